@@ -1,0 +1,14 @@
+# Published by the player when a move starts, ends, is cancelled or aborted.
+uint8 STARTED=1
+uint8 FINISHED=2
+uint8 CANCELLED=3
+uint8 ABORTED=4
+std_msgs/Header header     # stamp: time of the event
+uint32 move_id             # [-]
+uint8 event                # one of the constants above
+string method              # shaping method of the move
+float64 duration           # [s] planned t_f
+float64 start_position     # [m]
+float64 distance           # [m] planned net travel
+float64 settle_time        # [s] how long the evaluator should observe after t_f
+string message             # reason for CANCELLED / ABORTED, else empty

@@ -1,0 +1,11 @@
+"""zvshape_ros: time-domain zero-vibration command generation for carriage-pendulum rigs.
+
+Floors, bottom up (nothing imports a floor above its own):
+
+- ``zvshape_ros.shaping``: the paper's method and the shapers it is compared with (numpy/scipy).
+- ``zvshape_ros.rig``: the test-bed physics: pendulum, PI carriage, encoder, gyro (numpy/scipy).
+- ``zvshape_ros.analysis``: angle from gyro, residual, identification, bags, reports.
+- ``zvshape_ros.nodes`` and ``zvshape_ros.cli``: thin rclpy / argparse glue.
+"""
+
+__version__ = "0.1.0"
