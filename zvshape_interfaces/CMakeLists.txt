@@ -15,6 +15,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/PendulumAngle.msg"
   "msg/ResidualReport.msg"
   "srv/PlanMove.srv"
+  "srv/Record.srv"
   "action/ExecuteMove.action"
   DEPENDENCIES std_msgs trajectory_msgs action_msgs
 )

@@ -1,0 +1,34 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = "zvshape_ros"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(include=[package_name, package_name + ".*"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+        ("share/" + package_name + "/config", glob("config/*.yaml")),
+        ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="zvshape_ros maintainers",
+    maintainer_email="maintainers@zvshape-ros.org",
+    description="Time-domain zero-vibration command generation for carriage-pendulum rigs",
+    license="Apache-2.0",
+    python_requires=">=3.10",
+    entry_points={
+        "console_scripts": [
+            "zvshape = zvshape_ros.cli:main",
+            "shaper = zvshape_ros.nodes.shaper:main",
+            "player = zvshape_ros.nodes.player:main",
+            "rig_simulator = zvshape_ros.nodes.rig_simulator:main",
+            "evaluator = zvshape_ros.nodes.evaluator:main",
+            "recorder = zvshape_ros.nodes.recorder:main",
+        ],
+    },
+)

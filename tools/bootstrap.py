@@ -1,0 +1,262 @@
+#!/usr/bin/env python3
+"""Set up the project's ROS 2 Jazzy environment in ``.venv`` (stdlib only).
+
+Run by ``make test`` / ``make demo`` / ``make bench`` before anything else; a new user
+never calls it by hand. Each step is skipped when its inputs have not changed since it
+last succeeded (a stamp file with a hash of the inputs), so a second run takes seconds.
+
+Steps:
+
+1. tools     -- CPython 3.11 (the ros-jazzy wheels are cp311), cmake, a C and C++ compiler.
+2. venv      -- create ``.venv``; a venv whose interpreter no longer runs is rebuilt.
+3. deps      -- ``pip install -r requirements.txt -c constraints.txt`` (pinned).
+4. verify    -- the pinned packages import; a half-built venv is detected and rebuilt.
+5. cmake-fix -- rewrite the wheel builder's include paths in the CMake exports
+                (see shared/notes/ros-jazzy-from-pypi.md).
+6. interfaces-- build zvshape_interfaces with cmake into the venv prefix.
+7. package   -- install zvshape_ros into the venv, with lib/zvshape_ros/<exe>, the ament
+                index marker and share/zvshape_ros/{package.xml,config,launch}.
+"""
+
+import hashlib
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+VENV = Path(os.environ.get("ZVSHAPE_VENV", ROOT / ".venv"))
+STAMPS = VENV / ".zvshape-stamps"
+BUILD = ROOT / "build" / "zvshape_interfaces"
+PY = VENV / "bin" / "python"
+EXECUTABLES = ("shaper", "player", "rig_simulator", "evaluator", "recorder", "zvshape")
+IMPORT_CHECK = ("import rclpy, rclpy.action, numpy, scipy, matplotlib, yaml, rosbags, mcap, "
+                "mcap_ros2, catkin_pkg, pytest, sensor_msgs.msg, trajectory_msgs.msg")
+NETWORK_HINTS = ("Failed to establish a new connection", "Temporary failure in name resolution",
+                 "Network is unreachable", "Could not fetch URL", "ConnectionError",
+                 "No matching distribution found", "Read timed out")
+
+
+class StepFailed(Exception):
+    def __init__(self, step, what, todo):
+        super().__init__(f"setup step '{step}' failed: {what}\n  what to do: {todo}")
+
+
+def say(msg):
+    print(f"[setup] {msg}", flush=True)
+
+
+def digest(*paths, extra=""):
+    """Hash of the contents of the given files and folders (recursively)."""
+    h = hashlib.sha256(extra.encode())
+    for base in paths:
+        base = Path(base)
+        files = sorted(p for p in base.rglob("*") if p.is_file()) if base.is_dir() else [base]
+        for p in files:
+            if "__pycache__" in p.parts or p.suffix == ".pyc":
+                continue
+            h.update(str(p.relative_to(ROOT)).encode())
+            h.update(p.read_bytes())
+    return h.hexdigest()
+
+
+def done(step, key):
+    stamp = STAMPS / step
+    return stamp.is_file() and stamp.read_text() == key
+
+
+def mark(step, key):
+    STAMPS.mkdir(parents=True, exist_ok=True)
+    (STAMPS / step).write_text(key)
+
+
+def run(step, cmd, todo, env=None, log_name=None, capture=True):
+    """Run a command; on failure raise StepFailed with the tail of its output."""
+    log = ROOT / "build" / f"setup-{log_name or step}.log"
+    log.parent.mkdir(parents=True, exist_ok=True)
+    with open(log, "w") as fh:
+        proc = subprocess.run(cmd, cwd=ROOT, env=env, stdout=fh, stderr=subprocess.STDOUT)
+    if proc.returncode != 0:
+        text = log.read_text(errors="replace")
+        tail = "\n".join("    " + line for line in text.splitlines()[-15:])
+        raise StepFailed(step, f"`{' '.join(map(str, cmd))}` exited {proc.returncode} "
+                         f"(full log: {log})\n{tail}", todo(text) if callable(todo) else todo)
+    return log
+
+
+def clean_env():
+    """Environment for child tools: no leftovers of another bootstrapped ROS venv."""
+    env = dict(os.environ)
+    for var in ("_ROS_WHEELS_BOOTSTRAP_COMPLETE", "PYTHONPATH", "PYTHONHOME"):
+        env.pop(var, None)
+    env["VIRTUAL_ENV"] = str(VENV)
+    env["PATH"] = f"{VENV / 'bin'}{os.pathsep}{env.get('PATH', '')}"
+    env["PIP_DISABLE_PIP_VERSION_CHECK"] = "1"
+    return env
+
+
+def step_tools():
+    if sys.version_info[:2] != (3, 11):
+        raise StepFailed("tools", f"this is Python {sys.version.split()[0]}; the ros-jazzy "
+                         "wheels exist for CPython 3.11 only",
+                         "install python3.11 and run `make PYTHON=python3.11 test`")
+    missing = []
+    if not shutil.which("cmake"):
+        missing.append("cmake (>= 3.8)")
+    if not (shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")):
+        missing.append("a C compiler (cc/gcc)")
+    if not (shutil.which("c++") or shutil.which("g++") or shutil.which("clang++")):
+        missing.append("a C++ compiler (c++/g++)")
+    if not (shutil.which("make") or shutil.which("ninja")):
+        missing.append("make or ninja")
+    if missing:
+        raise StepFailed("tools", "missing " + ", ".join(missing),
+                         "install them, e.g. `apt-get install cmake build-essential`, "
+                         "then run the command again")
+
+
+def venv_python_works():
+    if not PY.exists():
+        return False
+    try:
+        out = subprocess.run([str(PY), "-c", "import sys; print(sys.version_info[:2])"],
+                             env=clean_env(), capture_output=True, text=True, timeout=60)
+    except (OSError, subprocess.TimeoutExpired):
+        return False
+    return out.returncode == 0 and out.stdout.strip() == "(3, 11)"
+
+
+def rebuild_venv(reason):
+    say(f"{reason}: rebuilding {VENV}")
+    shutil.rmtree(VENV, ignore_errors=True)
+    shutil.rmtree(BUILD, ignore_errors=True)
+
+
+def step_venv():
+    if VENV.exists() and not venv_python_works():
+        rebuild_venv("the existing .venv has no working Python 3.11")
+    if not VENV.exists():
+        say(f"creating {VENV}")
+        run("venv", [sys.executable, "-m", "venv", str(VENV)],
+            "check that the Python venv module is installed (Debian: python3-venv)")
+
+
+def pip_todo(text):
+    if any(hint in text for hint in NETWORK_HINTS):
+        return ("pip could not reach the package index it is configured for; check the "
+                "network, a proxy (HTTPS_PROXY) or PIP_INDEX_URL, then run the command again")
+    return "read the log above; if a pin is wrong, fix constraints.txt (see `make lock`)"
+
+
+def step_deps():
+    key = digest(ROOT / "requirements.txt", ROOT / "constraints.txt")
+    if done("deps", key):
+        return key
+    say("installing pinned dependencies (first run: about a minute)")
+    run("deps", [str(PY), "-m", "pip", "install", "--retries", "2", "--timeout", "30",
+                 "-r", "requirements.txt", "-c", "constraints.txt"], pip_todo, env=clean_env())
+    mark("deps", key)
+    return key
+
+
+def imports_ok():
+    out = subprocess.run([str(PY), "-c", IMPORT_CHECK], env=clean_env(),
+                         capture_output=True, text=True, timeout=120)
+    return out.returncode == 0, (out.stderr.strip().splitlines() or [""])[-1]
+
+
+def step_verify():
+    ok, why = imports_ok()
+    if ok:
+        return
+    rebuild_venv(f"the .venv is half-built or broken ({why})")
+    step_venv()
+    step_deps()
+    ok, why = imports_ok()
+    if not ok:
+        raise StepFailed("verify", f"a fresh .venv still cannot import its pinned packages: {why}",
+                         "report this with build/setup-deps.log")
+
+
+def step_cmake_fix(deps_key):
+    if done("cmake-fix", deps_key):
+        return
+    say("rewriting the wheel builder's include paths in the CMake exports")
+    script = (
+        "import numpy, pathlib, sys, sysconfig\n"
+        "new = {'/opt/python/cp311-cp311/lib/python3.11/site-packages/numpy/_core/include':"
+        " numpy.get_include(), '/opt/python/cp311-cp311/include/python3.11':"
+        " sysconfig.get_paths()['include']}\n"
+        "n = 0\n"
+        "for p in (pathlib.Path(sys.prefix) / 'share').rglob('*.cmake'):\n"
+        "    t = p.read_text(errors='replace')\n"
+        "    if any(k in t for k in new):\n"
+        "        for k, v in new.items():\n"
+        "            t = t.replace(k, v)\n"
+        "        p.write_text(t)\n"
+        "        n += 1\n"
+        "print(n, 'files rewritten')\n")
+    run("cmake-fix", [str(PY), "-c", script], "report this with the log", env=clean_env())
+    mark("cmake-fix", deps_key)
+
+
+def step_interfaces(deps_key):
+    key = digest(ROOT / "zvshape_interfaces", extra=deps_key)
+    if done("interfaces", key):
+        return
+    say("building zvshape_interfaces (cmake + rosidl, about 40 s)")
+    env = clean_env()
+    env["AMENT_PREFIX_PATH"] = str(VENV)
+    env["CMAKE_PREFIX_PATH"] = str(VENV)
+    todo = "read the log; a stale build folder can be removed with `rm -rf build`"
+    run("interfaces", ["cmake", "-S", "zvshape_interfaces", "-B", str(BUILD),
+                       f"-DCMAKE_PREFIX_PATH={VENV}", f"-DCMAKE_INSTALL_PREFIX={VENV}",
+                       f"-DPython3_EXECUTABLE={PY}", "-DBUILD_TESTING=OFF"],
+        todo, env=env, log_name="interfaces-configure")
+    run("interfaces", ["cmake", "--build", str(BUILD), "-j", str(os.cpu_count() or 2)],
+        todo, env=env, log_name="interfaces-build")
+    run("interfaces", ["cmake", "--install", str(BUILD)], todo, env=env,
+        log_name="interfaces-install")
+    mark("interfaces", key)
+
+
+def step_package(deps_key):
+    key = digest(ROOT / "setup.py", ROOT / "setup.cfg", ROOT / "package.xml",
+                 ROOT / "resource", ROOT / "zvshape_ros", ROOT / "config", ROOT / "launch",
+                 extra=deps_key)
+    if done("package", key):
+        return
+    say("installing zvshape_ros into the venv")
+    run("package", [str(PY), "-m", "pip", "install", "--no-deps", "--no-build-isolation",
+                    "--no-index", "--force-reinstall", "."],
+        "read the log; setup.py or package.xml may be broken", env=clean_env())
+    # `ros2 run zvshape_ros EXE` looks in <prefix>/lib/zvshape_ros, pip puts console
+    # scripts in bin/: link them (colcon does the same through setup.cfg).
+    libdir = VENV / "lib" / "zvshape_ros"
+    libdir.mkdir(parents=True, exist_ok=True)
+    for exe in EXECUTABLES:
+        link = libdir / exe
+        if link.is_symlink() or link.exists():
+            link.unlink()
+        link.symlink_to(Path("..") / ".." / "bin" / exe)
+    mark("package", key)
+
+
+def main():
+    try:
+        step_tools()
+        step_venv()
+        deps_key = step_deps()
+        step_verify()
+        step_cmake_fix(deps_key)
+        step_interfaces(deps_key)
+        step_package(deps_key)
+    except StepFailed as err:
+        print(f"\n[setup] ERROR: {err}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,54 @@
+"""zvshape: design shaped moves, reproduce the paper, run the rig, analyse bags.
+
+Each verb lives in its own module under ``zvshape_ros.cli`` with ``add_arguments(parser)``
+and ``run(args) -> int``; the module docstring is the verb's help. Verbs are imported only
+when used, so ``zvshape plan`` does not pay for rclpy.
+"""
+
+import argparse
+import importlib
+import sys
+
+# verb -> (module, one-line help, needs a ROS graph)
+VERBS = {
+    "plan": ("zvshape_ros.cli.plan", "design one command and print its metrics", False),
+    "compare": ("zvshape_ros.cli.compare", "reproduce the paper's Section 4 tables", False),
+    "demo": ("zvshape_ros.cli.demo", "run the paper's two experiments on the simulated rig", True),
+    "launch": ("zvshape_ros.cli.launch", "start the node suite (shaper, player, rig, ...)", True),
+    "analyze": ("zvshape_ros.cli.analyze", "analyse recorded bags", False),
+    "replay": ("zvshape_ros.cli.replay", "republish a bag to a live graph", True),
+    "identify": ("zvshape_ros.cli.identify", "identify f_d and zeta from a bag or the rig", False),
+}
+
+
+def build_parser():
+    parser = argparse.ArgumentParser(prog="zvshape", description=__doc__.splitlines()[0])
+    parser.add_argument("--network", choices=("loopback", "rig"), default=None,
+                        help="DDS network: loopback (default) or rig (deliberately open "
+                             "discovery to the rig network; same as ZVSHAPE_NETWORK=rig)")
+    sub = parser.add_subparsers(dest="verb", metavar="VERB", required=True)
+    for verb, (modname, summary, _) in VERBS.items():
+        try:
+            module = importlib.import_module(modname)
+        except ModuleNotFoundError as err:
+            if err.name != modname:
+                raise
+            continue
+        p = sub.add_parser(verb, help=summary, description=module.__doc__,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+        module.add_arguments(p)
+        p.set_defaults(_module=module, _ros=VERBS[verb][2])
+    return parser
+
+
+def main(argv=None):
+    from zvshape_ros import rosenv
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    rosenv.apply(network=args.network)
+    return args._module.run(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,86 @@
+"""The one place that decides where DDS traffic may go.
+
+Every entry point of the project (node executables, the ``zvshape`` CLI, the demo
+launcher, the test session, the benchmarks) calls :func:`apply` before rclpy starts.
+By default DDS stays on loopback: ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and no
+static peers. Only the deliberate option ``ZVSHAPE_NETWORK=rig`` (or ``--network rig``
+on the CLI) leaves the discovery range to the user's environment, for a real rig network.
+
+:func:`claim_domain` picks a ``ROS_DOMAIN_ID`` that no other run on this machine holds
+(an advisory lock file per id), so parallel test sessions and demos never meet.
+"""
+
+import fcntl
+import os
+import random
+import tempfile
+
+LOOPBACK = "loopback"
+RIG = "rig"
+_LOCK_DIR = os.path.join(tempfile.gettempdir(), "zvshape_ros_domains")
+# Fast DDS maps domain d to UDP ports 7400 + 250 d (+ offsets): d <= 232 stays valid.
+_DOMAIN_RANGE = range(1, 200)
+_held = {}
+
+
+def network_mode(environ=None):
+    """``"rig"`` if the user deliberately opened the network, else ``"loopback"``."""
+    environ = os.environ if environ is None else environ
+    mode = environ.get("ZVSHAPE_NETWORK", LOOPBACK).strip().lower() or LOOPBACK
+    if mode not in (LOOPBACK, RIG):
+        raise ValueError(f"ZVSHAPE_NETWORK = {mode!r}: must be 'loopback' (default) or 'rig'")
+    return mode
+
+
+def apply(environ=None, network=None):
+    """Confine DDS to loopback unless the rig network was chosen on purpose.
+
+    Parameters
+    ----------
+    environ : dict, optional
+        Environment to edit (default ``os.environ``, inherited by child processes).
+    network : {"loopback", "rig"}, optional
+        Overrides ``ZVSHAPE_NETWORK``.
+
+    Returns
+    -------
+    str
+        The mode in force.
+    """
+    environ = os.environ if environ is None else environ
+    if network is not None:
+        environ["ZVSHAPE_NETWORK"] = network
+    mode = network_mode(environ)
+    if mode == LOOPBACK:
+        environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        environ.pop("ROS_STATIC_PEERS", None)
+        environ["ROS_LOCALHOST_ONLY"] = "0"  # deprecated in Jazzy; must not contradict the range
+    return mode
+
+
+def claim_domain(environ=None):
+    """Hold a free ``ROS_DOMAIN_ID`` for the life of this process and export it.
+
+    Children inherit it through the environment. Returns the id.
+    """
+    environ = os.environ if environ is None else environ
+    os.makedirs(_LOCK_DIR, exist_ok=True)
+    ids = list(_DOMAIN_RANGE)
+    random.Random(os.getpid()).shuffle(ids)
+    for domain in ids:
+        fh = open(os.path.join(_LOCK_DIR, f"{domain}.lock"), "w")
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            fh.close()
+            continue
+        _held[domain] = fh
+        environ["ROS_DOMAIN_ID"] = str(domain)
+        return domain
+    raise RuntimeError(f"no free ROS_DOMAIN_ID in {_DOMAIN_RANGE} (all locked in {_LOCK_DIR})")
+
+
+def apply_for_run(environ=None, network=None):
+    """:func:`apply` plus a fresh per-run domain id (demos, tests, benchmarks)."""
+    mode = apply(environ, network)
+    return mode, claim_domain(environ)
