@@ -217,8 +217,8 @@ def _pendulum(sec):
     inertia = _nonneg(f + "inertia", sec.get("inertia", 0.0))
     g = _positive(f + "gravity", sec.get("gravity", 9.81))
     nonlinear = _bool(f + "nonlinear", sec.get("nonlinear", True))
-    mech = [k for k in ("length", "damping") if k in sec]
-    meas = [k for k in ("fd", "zeta") if k in sec]
+    mech = [k for k in ("length", "damping") if sec.get(k) is not None]
+    meas = [k for k in ("fd", "zeta") if sec.get(k) is not None]
     if len(mech) == 2 and not meas:
         length = _positive(f + "length", sec["length"])
         c = _nonneg(f + "damping", sec["damping"])
