@@ -38,7 +38,7 @@ from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_
 
 __all__ = [
     "Bag", "BagError", "BagRecorder", "BagWarning", "Run", "find_gaps", "list_topics",
-    "load_run", "open_bag", "qos_profile", "read_messages", "typestore",
+    "deserialize", "load_run", "open_bag", "qos_profile", "read_messages", "typestore",
 ]
 
 IMU = "sensor_msgs/msg/Imu"
@@ -142,11 +142,13 @@ def typestore(interface_dir=None):
 
 
 def deserialize(store, raw, msgtype):
-    """``store.deserialize_cdr`` that tolerates up to 7 trailing padding bytes.
+    """``store.deserialize_cdr`` that tolerates trailing bytes after the message.
 
-    Messages serialised by rmw_fastrtps (``rclpy.serialization.serialize_message`` and
-    raw subscriptions) can end with alignment padding that rosbags' strict size check
-    (at most 3 bytes) rejects, e.g. a JointState with an empty ``effort``.
+    Messages serialised by rmw_fastrtps (``rclpy.serialization.serialize_message``, and
+    so what a node records) can be longer than their content: the buffer length is the
+    estimate that counts 8-byte alignment even for empty float64 sequences, e.g. 4 bytes
+    for a JointState with empty ``effort``, 12 for a JointTrajectory of 3 such points.
+    rosbags' size check (at most 3 bytes) rejects them; like rmw, we ignore the rest.
     """
     try:
         return store.deserialize_cdr(raw, msgtype)
@@ -154,10 +156,7 @@ def deserialize(store, raw, msgtype):
         if "size mismatch" not in str(err) or raw[:2] != b"\0\1":
             raise
         md = store.get_msgdef(msgtype)
-        msg, pos = md.deserialize_cdr_le(raw[4:], 0, md.cls, store)
-        if len(raw) - 4 - pos > 7:
-            raise
-        return msg
+        return md.deserialize_cdr_le(raw[4:], 0, md.cls, store)[0]
 
 
 def _to_dict(msg):
@@ -651,17 +650,49 @@ def _header_end(b):
     return 16 + _U32.unpack_from(b, 12)[0]
 
 
-def _layout_imu(b):
-    av = _a8(_header_end(b)) + 104  # after orientation (4 f8) and its covariance (9 f8)
-    return [(12, 16)], {**_STAMP, "angular_velocity": (av, "<f8", 3)}, None
+_BASE = {"bool": "?", "byte": "u1", "char": "u1", "int8": "i1", "uint8": "u1", "int16": "<i2",
+         "uint16": "<u2", "int32": "<i4", "uint32": "<u4", "int64": "<i8", "uint64": "<u8",
+         "float32": "<f4", "float64": "<f8"}
 
 
-def _layout_setpoint(b):
-    mid = _a4(_header_end(b))
-    seq = _a8(mid + 4)
-    return [(12, 16)], {**_STAMP, "move_id": (mid, "<u4", 1), "seq": (seq, "<u8", 1),
-                        "position": (seq + 8, "<f8", 1), "velocity": (seq + 16, "<f8", 1),
-                        "acceleration": (seq + 24, "<f8", 1), "last": (seq + 32, "u1", 1)}, None
+def _flat_fields(store, msgtype, prefix="", skip=0):
+    """``[(path, dtype, count)]`` of a fixed-size type, or None (strings, sequences)."""
+    out = []
+    for name, (kind, arg) in store.fielddefs[msgtype][1][skip:]:
+        path = prefix + name
+        if kind == 1 and arg[0] in _BASE:  # BASE
+            out.append((path, _BASE[arg[0]], 1))
+        elif kind == 2:  # NAME: nested message
+            sub = _flat_fields(store, arg, path + ".")
+            if sub is None:
+                return None
+            out += sub
+        elif kind == 3 and arg[0][0] == 1 and arg[0][1][0] in _BASE:  # ARRAY of base
+            out.append((path, _BASE[arg[0][1][0]], arg[1]))
+        else:
+            return None
+    return out
+
+
+@functools.lru_cache(maxsize=64)
+def _flat_layout(store, msgtype):
+    """Layout function for ``std_msgs/Header header`` followed by fixed-size fields."""
+    fields = store.fielddefs[msgtype][1]
+    if not fields or fields[0] != ("header", (2, "std_msgs/msg/Header")):
+        return None
+    flat = _flat_fields(store, msgtype, skip=1)
+    if flat is None:
+        return None
+
+    def layout(b):
+        p, cols = _header_end(b), dict(_STAMP)
+        for path, dt, cnt in flat:
+            size = np.dtype(dt).itemsize
+            p = ((p - 4 + size - 1) // size) * size + 4
+            cols[path] = (p, dt, cnt)
+            p += size * cnt
+        return [(12, 16)], cols, None
+    return layout
 
 
 def _layout_joint_state(b):
@@ -731,7 +762,7 @@ def _decode(raws, msgtype, store, extract, fast=True):
     ``extract(msg)`` returns the same fields from a deserialised message; it is used for
     the rows the fast path leaves (and for all rows with ``fast=False``).
     """
-    layout = _LAYOUTS.get(msgtype) if fast else None
+    layout = (_layout_joint_state if msgtype == JOINT_STATE else _flat_layout(store, msgtype)) if fast else None
     cols, ok = _fast_columns(raws, layout) if layout and raws else (None, np.zeros(len(raws), bool))
     for i in np.flatnonzero(~ok):
         vals = extract(deserialize(store, raws[i], msgtype))
@@ -748,7 +779,6 @@ def _decode(raws, msgtype, store, extract, fast=True):
     return cols
 
 
-_LAYOUTS = {IMU: _layout_imu, SETPOINT: _layout_setpoint, JOINT_STATE: _layout_joint_state}
 
 
 def _stamp_fields(msg):
@@ -759,14 +789,7 @@ def _ns(cols):
     return cols["sec"][:, 0].astype(np.int64) * 1_000_000_000 + cols["nanosec"][:, 0].astype(np.int64)
 
 
-def _layout_angle(b):
-    p = _a8(_header_end(b))
-    return [(12, 16)], {**_STAMP, "angle": (p, "<f8", 1), "rate": (p + 8, "<f8", 1),
-                        "bias": (p + 16, "<f8", 1)}, None
-
-
 ANGLE = "zvshape_interfaces/msg/PendulumAngle"
-_LAYOUTS[ANGLE] = _layout_angle
 
 
 # ---------------------------------------------------------------------------- load_run
@@ -828,6 +851,32 @@ def _stream(raws, msgtype, store, extract, fast):
     ns = _ns(cols)
     return {"stamp_ns": ns, "t": cols["sec"][:, 0] + cols["nanosec"][:, 0] * 1e-9,
             **{k: v for k, v in cols.items() if k not in _STAMP}}
+
+
+def _flat_stream(raws, msgtype, store, fast, squeeze=False):
+    """Columns of a header + fixed-size message stream: ``stamp_ns``, ``t`` and each
+    field by dotted path (``angular_velocity.z``); None without messages unless
+    ``squeeze`` (then empty 1-D arrays, and every column 1-D)."""
+    if msgtype not in store.fielddefs:  # not in the bag: our definitions give the empty columns
+        store = typestore()
+    flat = _flat_fields(store, msgtype, skip=1) or []
+
+    def extract(m):
+        out = {}
+        for path, _, _ in flat:
+            v = m
+            for part in path.split("."):
+                v = getattr(v, part)
+            out[path] = np.ravel(v)
+        return out
+    d = _stream(raws, msgtype, store, extract, fast)
+    if not squeeze:
+        return d
+    if d is None:
+        d = {"stamp_ns": np.zeros(0, np.int64), "t": np.zeros(0)}
+        d.update({p: np.zeros(0, np.dtype(dt)) for p, dt, _ in flat})
+    d = {k: (v[:, 0] if v.ndim == 2 and v.shape[1] == 1 else v) for k, v in d.items()}
+    return d
 
 
 def load_run(path, gyro_topic="/zvshape/gyro", carriage_topic="/zvshape/carriage/joint_states",
@@ -895,9 +944,7 @@ def load_run(path, gyro_topic="/zvshape/gyro", carriage_topic="/zvshape/carriage
         raws[use[topic]].append(raw)
         logs[use[topic]].append(t)
     store = bag.store
-    ax = "xyz".index(gyro_axis)
-    gyro = _stream(raws["gyro"], IMU, store, lambda m: {"angular_velocity": [
-        m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z]}, fast)
+    gyro = _flat_stream(raws["gyro"], IMU, store, fast)
     joint, car = None, None
     if raws["carriage"]:
         names = list(deserialize(store, raws["carriage"][0], JOINT_STATE).name)
@@ -918,17 +965,8 @@ def load_run(path, gyro_topic="/zvshape/gyro", carriage_topic="/zvshape/carriage
             return np.full(len(d["t"]) if d else 0, np.nan)
         return d[k][:, i].astype(np.float64)
 
-    sp = _stream(raws["setpoint"], SETPOINT, store, lambda m: {
-        "move_id": [m.move_id], "seq": [m.seq], "position": [m.position], "velocity": [m.velocity],
-        "acceleration": [m.acceleration], "last": [m.last]}, fast)
-    setpoints = {k: (v[:, 0] if v.ndim == 2 else v) for k, v in sp.items()} if sp else {
-        k: np.zeros(0, dt) for k, dt in (("stamp_ns", np.int64), ("t", float), ("move_id", np.uint32),
-                                         ("seq", np.uint64), ("position", float), ("velocity", float),
-                                         ("acceleration", float), ("last", np.uint8))}
-    setpoints["last"] = setpoints["last"].astype(bool)
-    an = _stream(raws["angle"], ANGLE, store, lambda m: {"angle": [m.angle], "rate": [m.rate], "bias": [m.bias]}, fast)
-    angle = {k: (v[:, 0] if v.ndim == 2 else v) for k, v in an.items()} if an else {
-        k: np.zeros(0, np.int64 if k == "stamp_ns" else float) for k in ("stamp_ns", "t", "angle", "rate", "bias")}
+    setpoints = _flat_stream(raws["setpoint"], SETPOINT, store, fast, squeeze=True)
+    angle = _flat_stream(raws["angle"], ANGLE, store, fast, squeeze=True)
 
     def dicts(role):
         typ = spec[role][1]
@@ -937,7 +975,7 @@ def load_run(path, gyro_topic="/zvshape/gyro", carriage_topic="/zvshape/carriage
     empty_i = np.zeros(0, np.int64)
     return Run(str(path), dict(bag.topics),
                gyro["stamp_ns"] if gyro else empty_i, gyro["t"] if gyro else np.zeros(0),
-               col(gyro, "angular_velocity", ax), gyro_axis,
+               col(gyro, "angular_velocity." + gyro_axis), gyro_axis,
                car["stamp_ns"] if car else empty_i, car["t"] if car else np.zeros(0),
                col(car, "position", j), col(car, "velocity", j), joint, setpoints, angle,
                dicts("event"), dicts("report"), dicts("request"), dicts("trajectory"), list(bag.warnings))
