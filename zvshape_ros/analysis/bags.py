@@ -253,7 +253,7 @@ class BagRecorder:
     >>> import tempfile
     >>> with tempfile.TemporaryDirectory() as tmp:
     ...     with BagRecorder(tmp, "demo", [("/chatter", "std_msgs/msg/String")]) as rec:
-    ...         rec.write_message("/chatter", 1, rec.types["std_msgs/msg/String"](data="hi"))
+    ...         ok = rec.write_message("/chatter", 1, rec.types["std_msgs/msg/String"](data="hi"))
     ...     list_topics(rec.path)
     {'/chatter': ('std_msgs/msg/String', 1)}
     """
