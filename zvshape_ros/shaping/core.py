@@ -1,0 +1,584 @@
+"""Building blocks: modes, unshaped functions u_a, base functions u_b and kernels.
+
+Every shaped command of this package has the form (Sec. 2.3, eqs. 11-12, 23)
+
+    s(t) = A * [K ⊗ u_a](t),     K(t) = sum_j w_j R(t - tau_j)
+
+where ``K`` is the *shaper kernel*: an impulse train (times ``tau_j``, weights
+``w_j``) convolved with ``R``, either a Dirac delta (impulse shapers: ZV, ZVD, EI,
+OAT) or a real exponential polynomial ``R(t) = Re sum c t^q e^(lam t) / q!`` for
+``t >= 0`` (the proposed method).  The damped rescaled pulse of eq. (6),
+``e^(-a t)`` on ``[0, 1/f_d)``, is ``E_a ⊗ (delta - e^(-a t_b) delta_(t_b))`` with
+``E_a(t) = e^(-a t) H(t)``, so convolving single-mode designs (eq. 23) stays in this
+class and the convolution with u_a is one smooth quadrature: exact to rounding.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from math import comb, factorial
+
+import numpy as np
+
+from .errors import ShapingError
+
+# Gauss-Legendre rule used for every integral of a smooth piece.
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(12)
+_SUBPIECES = 2  # each smooth piece split in 2 x 12 nodes: rounding-level here (tested)
+
+
+def _finite_positive(field, value, unit=""):
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ShapingError(field, value, f"a positive finite number{unit}") from None
+    if not math.isfinite(v) or v <= 0.0:
+        raise ShapingError(field, value, f"a positive finite number{unit}")
+    return v
+
+
+@dataclasses.dataclass(frozen=True)
+class Mode:
+    """One vibration mode of the Fig. 2 system, x'' + 2 zeta w0 x' + w0^2 x = -y'' (eq. 2).
+
+    Parameters
+    ----------
+    f0 : float
+        Natural frequency (Hz), > 0 and finite.
+    zeta : float
+        Damping ratio in [0, 1).
+
+    Raises
+    ------
+    ShapingError
+        If ``f0`` is not positive and finite or ``zeta`` is outside [0, 1).
+
+    Examples
+    --------
+    >>> m = Mode.from_damped(1.42, 0.15)
+    >>> round(m.f0, 3), round(m.fd, 3)
+    (1.436, 1.42)
+    """
+
+    f0: float
+    zeta: float = 0.0
+
+    def __post_init__(self):
+        object.__setattr__(self, "f0", _finite_positive("f0", self.f0, " (Hz)"))
+        try:
+            z = float(self.zeta)
+        except (TypeError, ValueError):
+            raise ShapingError("zeta", self.zeta, "in [0, 1)") from None
+        if not (0.0 <= z < 1.0):
+            raise ShapingError("zeta", self.zeta, "in [0, 1)", "an oscillating mode needs 0 <= zeta < 1")
+        object.__setattr__(self, "zeta", z)
+
+    @classmethod
+    def from_damped(cls, fd, zeta):
+        """Mode from its damped (oscillation) frequency f_d = f0 sqrt(1 - zeta^2) (Hz)."""
+        fd = _finite_positive("fd", fd, " (Hz)")
+        z = cls(1.0, zeta).zeta  # validates zeta
+        return cls(fd / math.sqrt(1.0 - z * z), z)
+
+    @property
+    def fd(self):
+        """Damped frequency f_d = f0 sqrt(1 - zeta^2) (Hz)."""
+        return self.f0 * math.sqrt(1.0 - self.zeta ** 2)
+
+    @property
+    def w0(self):
+        """Natural angular frequency (rad/s)."""
+        return 2.0 * math.pi * self.f0
+
+    @property
+    def wd(self):
+        """Damped angular frequency (rad/s)."""
+        return 2.0 * math.pi * self.fd
+
+    @property
+    def decay(self):
+        """zeta * w0 (1/s): the exponent of eq. (6)."""
+        return self.zeta * self.w0
+
+    @property
+    def pole(self):
+        """The pole s1 = -zeta w0 + j w_d (eq. 3)."""
+        return complex(-self.decay, self.wd)
+
+
+def as_modes(modes):
+    """Normalise ``modes`` (a Mode, or a non-empty sequence of Modes) to a tuple."""
+    if isinstance(modes, Mode):
+        return (modes,)
+    try:
+        out = tuple(modes)
+    except TypeError:
+        raise ShapingError("modes", modes, "a Mode or a non-empty sequence of Mode") from None
+    if not out or not all(isinstance(m, Mode) for m in out):
+        raise ShapingError("modes", modes, "a Mode or a non-empty sequence of Mode")
+    return out
+
+
+# --------------------------------------------------------------------------- u_a
+class Unshaped:
+    """An unshaped function u_a on [0, t_a] and its first two derivatives.
+
+    ``value(sigma, k)`` is the regular part of d^k u_a / dsigma^k (k = 0, 1, 2);
+    ``impulses(k)`` lists the Dirac impulses (sigma_i, c_i) of that derivative, which
+    exist for the pulse (k >= 1) and the trapezium (k = 2).
+    """
+
+    name = ""
+    min_duration = 0.0
+
+    def __init__(self, ta):
+        self.ta = float(ta)
+
+    def breakpoints(self):
+        return np.array([0.0, self.ta])
+
+    def impulses(self, k):
+        return np.empty(0), np.empty(0)
+
+    def integral(self):
+        """Integral of u_a over [0, t_a]."""
+        raise NotImplementedError
+
+
+class _Trig(Unshaped):
+    """u_a(s) = sum_m b_m cos(2 pi m s) for s = sigma/t_a in [0, 1] (eqs. 26-27)."""
+
+    coeffs = ()
+
+    def value(self, sigma, k):
+        w = 2.0 * math.pi / self.ta
+        inside = (sigma >= 0.0) & (sigma <= self.ta)
+        out = np.zeros_like(sigma)
+        for m, b in enumerate(self.coeffs):
+            if m == 0:
+                if k == 0:
+                    out = out + b
+                continue
+            out = out + b * (m * w) ** k * np.cos(m * w * sigma + k * math.pi / 2)
+        return np.where(inside, out, 0.0)
+
+    def integral(self):
+        return self.coeffs[0] * self.ta
+
+
+class Versine(_Trig):
+    """Versine, eq. (26): u_a(s) = 1 - cos(2 pi s); C1 at both ends."""
+
+    name = "versine"
+    coeffs = (1.0, -1.0)
+
+
+class DoubleHarmonic(_Trig):
+    """Double harmonic, eq. (27): [1 - cos 2 pi s] - [1 - cos 4 pi s]/4; C2 at both ends."""
+
+    name = "double_harmonic"
+    coeffs = (0.75, -1.0, 0.25)
+
+
+class _Spline(Unshaped):
+    """u_a(sigma) = sum_i c_i (sigma - s_i)_+^p / p!  (a truncated-power spline)."""
+
+    power = 0
+
+    def knots(self):
+        raise NotImplementedError
+
+    def breakpoints(self):
+        return self.knots()[0]
+
+    def value(self, sigma, k):
+        s, c = self.knots()
+        p = self.power - k
+        if p < 0:
+            return np.zeros_like(sigma)  # only impulses (or worse, rejected by impulses())
+        d = sigma[..., None] - s
+        base = (d >= 0.0) if p == 0 else np.where(d > 0.0, d, 0.0) ** p / factorial(p)
+        return np.sum(c * base, axis=-1)
+
+    def impulses(self, k):
+        s, c = self.knots()
+        p = self.power - k
+        if p == -1:
+            return s, c
+        if p < -1:
+            raise ShapingError(
+                "unshaped", self.name, "smooth enough for this use",
+                f"derivative {k} of a {self.name} contains derivatives of Dirac impulses; "
+                "use it as a velocity or acceleration command")
+        return np.empty(0), np.empty(0)
+
+
+class Pulse(_Spline):
+    """Rectangular pulse of height 1 on [0, t_a)."""
+
+    name = "pulse"
+    power = 0
+
+    def knots(self):
+        return np.array([0.0, self.ta]), np.array([1.0, -1.0])
+
+    def integral(self):
+        return self.ta
+
+
+class Trapezium(_Spline):
+    """Trapezium of height 1 with 0.04 s linear slopes (the paper's "fast" one, Sec. 4)."""
+
+    name = "trapezium"
+    power = 1
+    slope = 0.04
+    min_duration = 2 * 0.04
+
+    def knots(self):
+        r, ta = self.slope, self.ta
+        return np.array([0.0, r, ta - r, ta]), np.array([1.0, -1.0, -1.0, 1.0]) / r
+
+    def integral(self):
+        return self.ta - self.slope
+
+
+UNSHAPED_CLASSES = {c.name: c for c in (Versine, DoubleHarmonic, Trapezium, Pulse)}
+UNSHAPED = tuple(UNSHAPED_CLASSES)
+
+
+def make_unshaped(name, ta):
+    """Instantiate the unshaped function ``name`` with duration ``ta`` (s)."""
+    if name not in UNSHAPED_CLASSES:
+        raise ShapingError("unshaped", name, f"one of {', '.join(UNSHAPED)}")
+    cls = UNSHAPED_CLASSES[name]
+    ta = _finite_positive("unshaped_duration", ta, " (s)")
+    if ta < cls.min_duration:
+        raise ShapingError("unshaped_duration", ta, f">= {cls.min_duration:g} s",
+                           f"a {name} needs room for its two {Trapezium.slope:g} s slopes")
+    return cls(ta)
+
+
+# --------------------------------------------------------------------------- kernels
+@dataclasses.dataclass(frozen=True)
+class Kernel:
+    """K(t) = sum_j w_j R(t - tau_j); ``terms`` empty means R = Dirac delta.
+
+    Attributes
+    ----------
+    times, weights : ndarray
+        Impulse train (s, dimensionless).
+    terms : tuple of (complex c, int q, complex lam)
+        R(t) = Re sum c t^q e^(lam t) / q! for t >= 0.
+    length : float
+        Support [0, length] of K (s).
+    """
+
+    times: np.ndarray
+    weights: np.ndarray
+    terms: tuple = ()
+    length: float = 0.0
+
+    @property
+    def is_impulsive(self):
+        return not self.terms
+
+    def R(self, tau):
+        """R(tau) for tau >= 0 (regular kernels only)."""
+        tau = np.asarray(tau, dtype=float)
+        out = np.zeros(tau.shape, dtype=complex)
+        for c, q, lam in self.terms:
+            out += c * tau ** q * np.exp(lam * tau) / factorial(q)
+        return np.where(tau >= 0.0, out.real, 0.0)
+
+    def laplace(self, s):
+        """Laplace transform of K at complex ``s`` (closed form)."""
+        train = np.sum(self.weights * np.exp(-s * self.times))
+        if self.is_impulsive:
+            return complex(train)
+        # Re-part of R is taken by pairing each complex term with its conjugate in s.
+        rs = sum(c / (s - lam) ** (q + 1) for c, q, lam in self.terms)
+        rc = sum(np.conj(c) / (s - np.conj(lam)) ** (q + 1) for c, q, lam in self.terms)
+        return complex(train * 0.5 * (rs + rc))
+
+    def integral(self):
+        """Integral of K over its support (the DC gain)."""
+        if self.is_impulsive:
+            return float(np.sum(self.weights))
+        t, w = _support_nodes(np.concatenate([[0.0, self.length], self.times]))
+        return float(np.sum(w * self.evaluate(t)))
+
+    def evaluate(self, t):
+        """K(t) (regular kernels only)."""
+        t = np.asarray(t, dtype=float)
+        return np.sum(self.weights * self.R(t[..., None] - self.times), axis=-1)
+
+
+def _gl_nodes(a, b, sub=_SUBPIECES):
+    """Gauss nodes/weights on pieces [a, b] (arrays of the same shape), split ``sub`` times."""
+    a = np.asarray(a)[..., None]
+    b = np.asarray(b)[..., None]
+    m = np.arange(sub)
+    lo = a + (b - a) * m / sub
+    hi = a + (b - a) * (m + 1) / sub
+    x = 0.5 * (lo + hi)[..., None] + 0.5 * (hi - lo)[..., None] * _GL_X
+    w = 0.5 * (hi - lo)[..., None] * _GL_W
+    shape = x.shape[:-2] + (-1,)
+    return x.reshape(shape), w.reshape(shape)
+
+
+def _support_nodes(edges):
+    edges = np.unique(edges)
+    x, w = _gl_nodes(edges[:-1], edges[1:])
+    return x.ravel(), w.ravel()
+
+
+def _merge_terms(terms):
+    merged = {}
+    for c, q, lam in terms:
+        key = (q, round(lam.real, 12), round(lam.imag, 12))
+        merged[key] = merged.get(key, (0j, q, lam))
+        merged[key] = (merged[key][0] + c, q, lam)
+    return tuple(v for v in merged.values() if abs(v[0]) > 0.0)
+
+
+def _conv_terms(t1, t2):
+    """Convolve two exponential polynomials term by term (Laplace partial fractions).
+
+    t^(m-1) e^(lam t)/(m-1)! <-> 1/(s - lam)^m, so the product of two terms is
+    expanded in partial fractions; equal rates give t^(m+n-1) e^(lam t)/(m+n-1)!.
+    The real part is taken at evaluation, so complex terms and their conjugates are
+    both carried (see ``base_kernel``).
+    """
+    out = []
+    for c1, q1, l1 in t1:
+        for c2, q2, l2 in t2:
+            m, n, c = q1 + 1, q2 + 1, c1 * c2
+            if abs(l1 - l2) <= 1e-12 * max(1.0, abs(l1)):
+                out.append((c, m + n - 1, l1))
+                continue
+            d = l1 - l2
+            for i in range(1, m + 1):  # coefficient of 1/(s - l1)^i
+                coef = (-1) ** (m - i) * comb(n + m - i - 1, m - i) / d ** (n + m - i)
+                out.append((c * coef, i - 1, l1))
+            for j in range(1, n + 1):
+                coef = (-1) ** (n - j) * comb(m + n - j - 1, n - j) / (-d) ** (m + n - j)
+                out.append((c * coef, j - 1, l2))
+    return _merge_terms(out)
+
+
+def convolve(k1, k2):
+    """Kernel of k1 ⊗ k2 (eq. 23)."""
+    times = (k1.times[:, None] + k2.times[None, :]).ravel()
+    weights = (k1.weights[:, None] * k2.weights[None, :]).ravel()
+    if k1.is_impulsive or k2.is_impulsive:
+        terms = k1.terms or k2.terms
+    else:
+        # Re(a) * Re(b) convolutions: carry conjugates so that Re of the product is right.
+        full1 = k1.terms + tuple((np.conj(c), q, np.conj(l)) for c, q, l in k1.terms)
+        full2 = k2.terms + tuple((np.conj(c), q, np.conj(l)) for c, q, l in k2.terms)
+        # full1 = 2 Re R1, full2 = 2 Re R2, so Re R1 ⊗ Re R2 is a quarter of their product.
+        terms = tuple((0.25 * c, q, l) for c, q, l in _conv_terms(full1, full2))
+    order = np.argsort(times, kind="stable")
+    return Kernel(times[order], weights[order], terms, k1.length + k2.length)
+
+
+def impulse_kernel(times, weights):
+    """Impulse-shaper kernel (R = delta)."""
+    times = np.asarray(times, dtype=float)
+    return Kernel(times, np.asarray(weights, dtype=float), (), float(times.max()))
+
+
+# --------------------------------------------------------------------------- u_b
+BASES = ("pulse", "versine", "double_harmonic", "trapezium")
+TRAPEZIUM_BASE_RISE = 0.25  # rise fraction of the trapezium used as a *base* function
+
+
+def _base_prototype(name):
+    """Prototype b(s) on [0, 1] as a callable."""
+    if name == "pulse":
+        return lambda s: np.ones_like(s)
+    if name == "versine":
+        return lambda s: 1.0 - np.cos(2 * np.pi * s)
+    if name == "double_harmonic":
+        return lambda s: (1 - np.cos(2 * np.pi * s)) - 0.25 * (1 - np.cos(4 * np.pi * s))
+    if name == "trapezium":
+        r = TRAPEZIUM_BASE_RISE
+        return lambda s: np.clip(np.minimum(s, 1 - s) / r, 0.0, 1.0)
+    raise ShapingError("base", name, f"one of {', '.join(BASES)}")
+
+
+def first_spectral_zero(name):
+    """First zero (cycles per unit duration) of the spectrum of a symmetric prototype.
+
+    The prototype b(s) lives on [0, 1] and is symmetric about s = 1/2, so its Fourier
+    transform times e^(j pi nu) is the real cosine transform of eq. (8); its first sign
+    change is found by scanning and refined with ``brentq``.  Rescaling the prototype to
+    a duration t_b = nu_1 / f_d puts the zero at f_d (Sec. 2.2).
+
+    Examples
+    --------
+    >>> round(first_spectral_zero("pulse"), 9), round(first_spectral_zero("versine"), 9)
+    (1.0, 2.0)
+    """
+    from scipy.optimize import brentq
+
+    b = _base_prototype(name)
+    edges = np.array([0.0, TRAPEZIUM_BASE_RISE, 1 - TRAPEZIUM_BASE_RISE, 1.0])
+    s, w = _support_nodes(edges)
+    bs = b(s)
+
+    def ct(nu):
+        return float(np.sum(w * bs * np.cos(2 * np.pi * nu * (s - 0.5))))
+
+    grid = np.arange(0.25, 8.0, 0.01)
+    vals = np.array([ct(v) for v in grid])
+    idx = np.nonzero(np.sign(vals[:-1]) * np.sign(vals[1:]) <= 0)[0]
+    if not idx.size:
+        raise ShapingError("base", name, "a function with a spectral zero")
+    i = idx[0]
+    return brentq(ct, grid[i], grid[i + 1], xtol=1e-15, rtol=1e-15)
+
+
+_ZERO_CACHE = {}
+
+
+def base_duration(name, fd):
+    """Duration t_b (s) of base ``name`` rescaled so its first spectral zero is at f_d."""
+    if name not in _ZERO_CACHE:
+        _ZERO_CACHE[name] = first_spectral_zero(name)
+    return _ZERO_CACHE[name] / fd
+
+
+def base_kernel(name, mode, decay=None):
+    """The damped, rescaled base function u_b(t) e^(-a t) of eq. (6) as a Kernel.
+
+    Parameters
+    ----------
+    name : {"pulse", "versine", "double_harmonic", "trapezium"}
+        Base function u_b.
+    mode : Mode
+        The mode whose damped frequency f_d receives the spectral zero.
+    decay : float, optional
+        The exponent a (1/s); default ``mode.decay`` = zeta 2 pi f0 (eq. 6).  0 gives
+        the undamped design of eq. (38).
+
+    Examples
+    --------
+    >>> k = base_kernel("pulse", Mode(1.0, 0.2))
+    >>> abs(k.laplace(Mode(1.0, 0.2).pole)) < 1e-15
+    True
+    """
+    a = mode.decay if decay is None else float(decay)
+    tb = base_duration(name, mode.fd)
+    e = math.exp(-a * tb)
+    if name == "trapezium":
+        r = TRAPEZIUM_BASE_RISE * tb
+        s = np.array([0.0, r, tb - r, tb])
+        c = np.array([1.0, -1.0, -1.0, 1.0]) / r * np.exp(-a * s)
+        return Kernel(s, c, ((1.0 + 0j, 1, complex(-a)),), tb)
+    # pulse/versine/double harmonic: sum_m b_m cos(m w t) e^(-a t) on [0, tb), w tb = 2 pi,
+    # so every harmonic is truncated by the same pair of impulses (delta - e^(-a tb) delta_tb).
+    coeffs = {"pulse": (1.0,), "versine": (1.0, -1.0), "double_harmonic": (0.75, -1.0, 0.25)}[name]
+    w = 2 * math.pi / tb
+    terms = tuple((complex(b), 0, complex(-a, m * w)) for m, b in enumerate(coeffs))
+    return Kernel(np.array([0.0, tb]), np.array([1.0, -e]), terms, tb)
+
+
+# --------------------------------------------------------------------------- evaluation
+def _conv_R_with(kernel, ua, k, x):
+    """F(x) = int_0^x R(tau) u_a^(k)(x - tau) dtau, by Gauss quadrature between breakpoints."""
+    x = np.asarray(x, dtype=float)
+    lo = np.clip(x - ua.ta, 0.0, None)
+    hi = np.clip(x, 0.0, None)
+    lo = np.minimum(lo, hi)
+    bps = np.clip(x[:, None] - ua.breakpoints()[None, :], lo[:, None], hi[:, None])
+    edges = np.sort(np.concatenate([lo[:, None], bps, hi[:, None]], axis=1), axis=1)
+    tau, w = _gl_nodes(edges[:, :-1], edges[:, 1:])
+    tau = tau.reshape(len(x), -1)
+    w = w.reshape(len(x), -1)
+    val = np.sum(w * kernel.R(tau) * ua.value(x[:, None] - tau, k), axis=1)
+    s_i, c_i = ua.impulses(k)
+    for s, c in zip(s_i, c_i):
+        val = val + c * kernel.R(x - s)
+    return val
+
+
+def shape_derivative(kernel, ua, k, t):
+    """Regular part of d^k/dt^k [K ⊗ u_a](t) = [K ⊗ u_a^(k)](t), k in {0, 1, 2}.
+
+    Derivatives fall on u_a (analytic), never on samples (Sec. 3.1).
+    """
+    t = np.asarray(t, dtype=float)
+    out = np.zeros_like(t)
+    if kernel.is_impulsive:
+        for tau, w in zip(kernel.times, kernel.weights):
+            out += w * ua.value(t - tau, k)
+        ua.impulses(k)  # raises if the derivative needs Dirac derivatives
+        return out
+    for tau, w in zip(kernel.times, kernel.weights):
+        mask = t > tau
+        if np.any(mask):
+            out[mask] += w * _conv_R_with(kernel, ua, k, t[mask] - tau)
+    return out
+
+
+def shape_impulses(kernel, ua, k):
+    """Dirac impulses (times, weights) of d^k/dt^k [K ⊗ u_a] (impulse shapers only)."""
+    s_i, c_i = ua.impulses(k)
+    if not kernel.is_impulsive or not len(s_i):
+        return np.empty(0), np.empty(0)
+    times = (kernel.times[:, None] + s_i[None, :]).ravel()
+    weights = (kernel.weights[:, None] * c_i[None, :]).ravel()
+    order = np.argsort(times)
+    times, weights = times[order], weights[order]
+    # coincident impulses add (e.g. ZV impulse landing on a trapezium corner)
+    keep_t, keep_w = [], []
+    for tt, ww in zip(times, weights):
+        if keep_t and abs(tt - keep_t[-1]) < 1e-12:
+            keep_w[-1] += ww
+        else:
+            keep_t.append(tt)
+            keep_w.append(ww)
+    keep_w = np.array(keep_w)
+    scale = np.max(np.abs(weights))
+    sel = np.abs(keep_w) > 1e-12 * scale
+    return np.array(keep_t)[sel], keep_w[sel]
+
+
+def shape_breakpoints(kernel, ua):
+    """Times where [K ⊗ u_a] or its derivatives may be non-smooth."""
+    pts = (kernel.times[:, None] + ua.breakpoints()[None, :]).ravel()
+    if not kernel.is_impulsive:
+        pts = np.concatenate([pts, kernel.times])
+    return np.unique(pts)
+
+
+def moments(fun, breakpoints, t_end):
+    """(int_0^T f, int_0^T (T - t) f) of a piecewise-smooth f, exact to rounding."""
+    edges = np.unique(np.concatenate([[0.0, t_end], np.clip(breakpoints, 0.0, t_end)]))
+    t, w = _support_nodes(edges)
+    f = fun(t)
+    return float(np.sum(w * f)), float(np.sum(w * (t_end - t) * f))
+
+
+def cumulative_integrals(fun, breakpoints, grid):
+    """First and second running integrals of f at ``grid`` (grid[0] = 0), exact to rounding.
+
+    Gauss quadrature on every interval of the grid merged with the breakpoints, so a
+    kink or jump between samples costs no accuracy.
+    """
+    edges = np.unique(np.concatenate([grid, np.clip(breakpoints, grid[0], grid[-1])]))
+    a, b = edges[:-1], edges[1:]
+    # 1 ms pieces: a 4-point rule (exact to degree 7) is at rounding level
+    x4, w4 = np.polynomial.legendre.leggauss(4)
+    t = 0.5 * (a + b)[:, None] + 0.5 * (b - a)[:, None] * x4
+    w = 0.5 * (b - a)[:, None] * w4
+    f = fun(t.ravel()).reshape(t.shape)
+    i1 = np.sum(w * f, axis=1)
+    i2 = np.sum(w * (b[:, None] - t) * f, axis=1)
+    v = np.concatenate([[0.0], np.cumsum(i1)])
+    # p(b) = p(a) + (b - a) v(a) + int_a^b (b - t) f dt
+    p = np.concatenate([[0.0], np.cumsum((b - a) * v[:-1] + i2)])
+    idx = np.searchsorted(edges, grid)
+    return v[idx], p[idx]

@@ -1,0 +1,238 @@
+"""Single-mode shaper kernels and the registry of methods (one frozen record each).
+
+Impulse shapers (K = impulse train, convolved with u_a):
+
+- ``zv``: positive ZV, Singer & Seering (1990): A = [1, K]/(1+K) at [0, T_d/2],
+  K = exp(-zeta pi / sqrt(1 - zeta^2)).
+- ``zv_negative``: negative ZV with P = 1 (Singhose, Seering & Singer 1997), amplitudes
+  [1, -2, 2] (the shaped step's partial sums 1, -1, 1 stay within +-1), impulse times
+  solved for zero vibration including damping.  Table 1 selects this reading: it
+  reproduces the paper's negative-ZV column (e.g. 24.0 m, displacement/versine/zeta 0),
+  whereas the unity-magnitude reading gives about 11 m there.
+- ``zv_negative_unity``: the unity-magnitude negative ZV (UM-ZV), amplitudes [1, -1, 1],
+  at [0, T/6, T/3] undamped; times solved with damping.  Not the paper's reading.
+- ``oat``: optimal arbitrary time-delay filter (Magee & Book 1998) for one mode: impulses
+  at 0, T, 2T with A proportional to [1, -2 e^(-zeta w0 T) cos(w_d T), e^(-2 zeta w0 T)],
+  the numerator that cancels the discrete poles e^(s_{1,2} T), normalised to unit DC
+  gain.  T = 0.2/f0 by default (the paper's T = 0.2 T0).
+- ``zvd``: [1, 2K, K^2]/(1+K)^2 at [0, T_d/2, T_d].
+- ``ei``: extra-insensitive shaper, 5 % tolerance: residual V(w0) = 0.05 with zero slope
+  at w0 and exact zeros at two neighbouring frequencies, solved numerically with damping.
+
+Proposed method (regular kernels, Sec. 2): ``proposed`` input ii (eq. 12), ``proposed_i``
+input i (eq. 11), ``proposed_robust`` (design convolved with itself) and
+``proposed_undamped`` (zeta forced to 0 in the design, eq. 38).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Callable
+
+import numpy as np
+from scipy.optimize import fsolve
+
+from .core import Kernel, Mode, base_duration, base_kernel, impulse_kernel
+from .errors import ShapingError
+
+EI_TOLERANCE = 0.05
+OAT_DELAY_FACTOR = 0.2  # T = 0.2 T0 = 0.2 / f0 (Sec. 4, item 1)
+
+
+def _zv_K(mode):
+    return math.exp(-mode.zeta * math.pi / math.sqrt(1.0 - mode.zeta ** 2))
+
+
+def zv_kernel(mode, **_):
+    """Positive ZV shaper (Singer & Seering 1990)."""
+    K = _zv_K(mode)
+    return impulse_kernel([0.0, 0.5 / mode.fd], np.array([1.0, K]) / (1 + K))
+
+
+def zvd_kernel(mode, **_):
+    """ZVD shaper: ZV convolved with itself."""
+    K = _zv_K(mode)
+    return impulse_kernel([0.0, 0.5 / mode.fd, 1.0 / mode.fd], np.array([1.0, 2 * K, K * K]) / (1 + K) ** 2)
+
+
+def _solve_times(mode, amps, guess_periods):
+    """Times t2, t3 (s) making sum A_j exp(-s1 t_j) = 0 for fixed amplitudes (eq. 3)."""
+    p = mode.pole
+    amps = np.asarray(amps, dtype=float)
+    scale = 1.0 / mode.fd
+
+    def eq(x):
+        t = np.concatenate([[0.0], x * scale])
+        z = np.sum(amps * np.exp(-p * t))
+        return [z.real, z.imag]
+
+    x, info, ier, msg = fsolve(eq, guess_periods, full_output=True, xtol=1e-14)
+    # judge by the residual: fsolve reports "xtol too small" once it is at rounding level
+    if max(abs(v) for v in eq(x)) > 1e-11 or not (0 < x[0] < x[1]):
+        raise ShapingError("zeta", mode.zeta, "a damping ratio the negative shaper can be solved for",
+                           f"fsolve: {msg}")
+    return np.concatenate([[0.0], x * scale])
+
+
+def zv_negative_kernel(mode, **_):
+    """Negative ZV with P = 1, amplitudes [1, -2, 2] (Singhose et al. 1997) - the paper's."""
+    th2 = math.acos(0.25)  # undamped solution: |2 e^(-j th2) - 1| = 2
+    th3 = -np.angle(np.exp(-1j * th2) - 0.5)
+    amps = [1.0, -2.0, 2.0]
+    return impulse_kernel(_solve_times(mode, amps, [th2 / (2 * math.pi), th3 / (2 * math.pi)]), amps)
+
+
+def zv_negative_unity_kernel(mode, **_):
+    """Unity-magnitude negative ZV, amplitudes [1, -1, 1] (UM-ZV); not the paper's reading."""
+    amps = [1.0, -1.0, 1.0]
+    return impulse_kernel(_solve_times(mode, amps, [1 / 6, 1 / 3]), amps)
+
+
+def oat_delay(mode, oat_delay=None):
+    """OAT time delay T (s): given, or 0.2/f0."""
+    if oat_delay is None:
+        return OAT_DELAY_FACTOR / mode.f0
+    try:
+        T = float(oat_delay)
+    except (TypeError, ValueError):
+        raise ShapingError("oat_delay", oat_delay, "a positive finite number (s)") from None
+    if not math.isfinite(T) or T <= 0:
+        raise ShapingError("oat_delay", oat_delay, "a positive finite number (s)")
+    if abs(math.sin(mode.wd * T)) < 1e-6 and math.cos(mode.wd * T) > 0:
+        raise ShapingError("oat_delay", oat_delay, "not a multiple of 1/f_d",
+                           "the filter numerator degenerates to (1 - e^(-aT) z^-1)^2")
+    return T
+
+
+def oat_kernel(mode, oat_delay=None, **_):
+    """OAT filter (Magee & Book 1998): zeros of the 3-tap FIR on the discrete poles."""
+    T = globals()["oat_delay"](mode, oat_delay)
+    e = math.exp(-mode.decay * T)
+    a = np.array([1.0, -2.0 * e * math.cos(mode.wd * T), e * e])
+    return impulse_kernel([0.0, T, 2 * T], a / a.sum())
+
+
+def _ei_solution(zeta, vtol=EI_TOLERANCE):
+    """EI amplitudes and times in units of T_d = 1/f_d for f_d = 1 (cached per zeta)."""
+    m = Mode.from_damped(1.0, zeta)
+
+    def vib(A, t, w):
+        s = complex(-zeta * w, w * math.sqrt(1 - zeta ** 2))
+        return np.sum(A * np.exp(-s * t)) * np.exp(-zeta * w * t[-1])
+
+    def unpack(x):
+        A = np.array([x[0], x[1], 1.0 - x[0] - x[1]])
+        return A, np.array([0.0, x[2], x[3]])
+
+    w0 = m.w0
+
+    def eqs(x):
+        A, t = unpack(x)
+        v0 = abs(vib(A, t, w0))
+        dw = 1e-5 * w0
+        dv = (abs(vib(A, t, w0 + dw)) - abs(vib(A, t, w0 - dw))) / (2 * dw)
+        zl, zh = vib(A, t, x[4] * w0), vib(A, t, x[5] * w0)
+        return [v0 - vtol, dv, zl.real, zl.imag, zh.real, zh.imag]
+
+    r = math.acos(-(1 - vtol) / (1 + vtol)) / math.pi
+    x0 = [(1 + vtol) / 4, (1 - vtol) / 2, 0.5, 1.0, r, 2 - r]
+    x, info, ier, msg = fsolve(eqs, x0, full_output=True, xtol=1e-13)
+    if max(map(abs, eqs(x))) > 1e-8:
+        raise ShapingError("zeta", zeta, "a damping ratio the EI shaper can be solved for", msg)
+    return unpack(x)
+
+
+_EI_CACHE = {}
+
+
+def ei_kernel(mode, **_):
+    """Extra-insensitive shaper with 5 % tolerance (Singhose et al.), solved with damping."""
+    key = round(mode.zeta, 12)
+    if key not in _EI_CACHE:
+        _EI_CACHE[key] = _ei_solution(mode.zeta)
+    A, t = _EI_CACHE[key]
+    return impulse_kernel(t / mode.fd, A)
+
+
+def proposed_kernel(mode, base="pulse", **_):
+    """Input ii, eq. (12): the damped rescaled base u_b(t) e^(-zeta w0 t) (eq. 6)."""
+    return base_kernel(base, mode)
+
+
+def proposed_undamped_kernel(mode, base="pulse", **_):
+    """Eq. (38): the rescaled base with zeta omitted from the design (a = 0)."""
+    return base_kernel(base, mode, decay=0.0)
+
+
+def proposed_robust_kernel(mode, base="pulse", **_):
+    """The eq. (6) design convolved with itself: a double spectral zero at f_d."""
+    from .core import convolve
+
+    k = base_kernel(base, mode)
+    return convolve(k, k)
+
+
+@dataclasses.dataclass(frozen=True)
+class Method:
+    """One row of the registry (cf. Klipper's ``INPUT_SHAPERS``).
+
+    Attributes
+    ----------
+    name : str
+    kernel : callable
+        ``kernel(mode, base=..., oat_delay=...) -> Kernel`` for one mode; several modes
+        are handled by convolving the kernels (eq. 23).
+    min_duration : callable
+        ``min_duration(mode, **options) -> float``: the shortest total command for one
+        mode (s), reached as t_a -> 0; the multi-mode minimum is the sum.
+    description : str
+    zero_vibration : bool
+        True if the method cancels the nominal mode exactly (EI deliberately leaves 5 %;
+        ``proposed_undamped`` leaves residual unless zeta = 0; ``unshaped`` shapes nothing).
+    input_i : bool
+        True for eq. (11): the exponential multiplies u_b ⊗ u_a after the convolution.
+    """
+
+    name: str
+    kernel: Callable
+    min_duration: Callable
+    description: str
+    zero_vibration: bool = True
+    input_i: bool = False
+
+
+def _unit_kernel(mode, **_):
+    return impulse_kernel([0.0], [1.0])
+
+
+def _len(fn):
+    return lambda mode, **kw: fn(mode, **kw).length
+
+
+METHODS = {m.name: m for m in (
+    Method("proposed", proposed_kernel, lambda m, base="pulse", **_: base_duration(base, m.fd),
+           "Proposed, input ii (eq. 12): [u_b e^(-zeta w0 t)] ⊗ u_a; minimum 1/f_d for the pulse base"),
+    Method("proposed_i", proposed_undamped_kernel, lambda m, base="pulse", **_: base_duration(base, m.fd),
+           "Proposed, input i (eq. 11): [u_b ⊗ u_a] e^(-zeta w0 t); minimum 1/f_d; single mode",
+           input_i=True),
+    Method("proposed_robust", proposed_robust_kernel,
+           lambda m, base="pulse", **_: 2 * base_duration(base, m.fd),
+           "Proposed design convolved with itself (double zero, robust); minimum 2/f_d"),
+    Method("proposed_undamped", proposed_undamped_kernel,
+           lambda m, base="pulse", **_: base_duration(base, m.fd),
+           "Proposed with zeta omitted (eq. 38); leaves residual on damped modes", zero_vibration=False),
+    Method("zv", zv_kernel, lambda m, **_: 0.5 / m.fd,
+           "Positive ZV shaper (Singer & Seering 1990); minimum 1/(2 f_d)"),
+    Method("zv_negative", zv_negative_kernel, _len(zv_negative_kernel),
+           "Negative ZV, P = 1, amplitudes 1, -2, 2 (Singhose et al. 1997): the paper's, per Table 1"),
+    Method("zv_negative_unity", zv_negative_unity_kernel, _len(zv_negative_unity_kernel),
+           "Unity-magnitude negative ZV, amplitudes 1, -1, 1 (not the paper's reading)"),
+    Method("zvd", zvd_kernel, lambda m, **_: 1.0 / m.fd, "ZVD shaper; minimum 1/f_d"),
+    Method("ei", ei_kernel, _len(ei_kernel), "EI shaper, 5 % tolerance; minimum ~1/f_d",
+           zero_vibration=False),
+    Method("oat", oat_kernel, lambda m, oat_delay=None, **_: 2 * globals()["oat_delay"](m, oat_delay),
+           "OAT filter (Magee & Book 1998), 3 impulses at 0, T, 2T; T = 0.2/f0 by default; minimum 2T"),
+    Method("unshaped", _unit_kernel, lambda m, **_: 0.0,
+           "The unshaped function alone (baseline)", zero_vibration=False),
+)}
