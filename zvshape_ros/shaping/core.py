@@ -228,19 +228,26 @@ class Pulse(_Spline):
 
 
 class Trapezium(_Spline):
-    """Trapezium of height 1 with 0.04 s linear slopes (the paper's "fast" one, Sec. 4)."""
+    """Trapezium of height 1 with 0.04 s linear slopes (the paper's "fast" one, Sec. 4).
+
+    Shorter than 0.08 s it becomes a triangle (slopes t_a/2): Table 3's proposed cell at
+    t_f = 1.1 s, zeta = 0.2 needs t_a = 1.1 - 1/f_d = 0.0794 s.
+    """
 
     name = "trapezium"
     power = 1
     slope = 0.04
-    min_duration = 2 * 0.04
+
+    @property
+    def rise(self):
+        return min(self.slope, self.ta / 2)
 
     def knots(self):
-        r, ta = self.slope, self.ta
+        r, ta = self.rise, self.ta
         return np.array([0.0, r, ta - r, ta]), np.array([1.0, -1.0, -1.0, 1.0]) / r
 
     def integral(self):
-        return self.ta - self.slope
+        return self.ta - self.rise
 
 
 UNSHAPED_CLASSES = {c.name: c for c in (Versine, DoubleHarmonic, Trapezium, Pulse)}
@@ -253,9 +260,6 @@ def make_unshaped(name, ta):
         raise ShapingError("unshaped", name, f"one of {', '.join(UNSHAPED)}")
     cls = UNSHAPED_CLASSES[name]
     ta = _finite_positive("unshaped_duration", ta, " (s)")
-    if ta < cls.min_duration:
-        raise ShapingError("unshaped_duration", ta, f">= {cls.min_duration:g} s",
-                           f"a {name} needs room for its two {Trapezium.slope:g} s slopes")
     return cls(ta)
 
 

@@ -171,7 +171,7 @@ def _sampled_zero_correction(g, t, modes, rows_extra):
 
 def design_move(method="proposed", *, unshaped="versine", use="velocity", modes, distance=None,
                 velocity_change=None, duration=None, unshaped_duration=None, rate=1000.0,
-                oat_delay=None, base="pulse", exact_sampled_zero=True):
+                oat_delay=None, base="pulse", exact_sampled_zero=True, command_only=False):
     """Design one residual-vibration-free command (Secs. 2-3).
 
     Parameters
@@ -208,6 +208,8 @@ def design_move(method="proposed", *, unshaped="versine", use="velocity", modes,
     exact_sampled_zero : bool
         For zero-vibration methods, apply the O((w h)^2) correction that makes the
         linearly interpolated samples cancel every mode exactly.
+    command_only : bool
+        Compute only the designed array (the others are left as NaN) - for fast scans.
 
     The amount (``distance``/``velocity_change``) defaults to 1.
 
@@ -290,6 +292,12 @@ def design_move(method="proposed", *, unshaped="versine", use="velocity", modes,
     t = np.arange(n + 1) / rate
     orders = {"displacement": (0, 1, 2), "velocity": (None, 0, 1), "acceleration": (None, None, 0)}[use]
     arrays = [None, None, None]
+    if command_only:
+        nan = np.full(len(t), np.nan)
+        arrays = [nan, nan, nan]
+        arrays[{"displacement": 0, "velocity": 1, "acceleration": 2}[use]] = A * shape(t, 0)
+        return Trajectory(t, *arrays, float(tf), float(ta), rate, method, unshaped, use, modes,
+                          float(A), (), base)
     for slot, k in enumerate(orders):
         if k is not None:
             arrays[slot] = A * shape(t, k)
