@@ -216,7 +216,7 @@ def check_series(t, x, name="rate", drop_nan=True):
         raise ShapingError("t", "non-finite stamps", "finite")
     if t.size > 1 and not np.all(np.diff(t) > 0):
         k = int(np.argmax(~(np.diff(t) > 0)))
-        raise ShapingError("t", f"t[{k + 1}] = {t[k + 1]!r} after t[{k}] = {t[k]!r}", "strictly increasing")
+        raise ShapingError("t", f"t[{k + 1}] = {float(t[k + 1])!r} after t[{k}] = {float(t[k])!r}", "strictly increasing")
     if drop_nan:
         ok = np.isfinite(x)
         t, x = t[ok], x[ok]

@@ -1,0 +1,11 @@
+"""Analysis floor: angle from gyro, residual evaluation, identification, bags and reports.
+
+Import the submodule you need; this package imports nothing at import time, so loading
+``zvshape_ros.analysis.theta`` in the 1 kHz evaluator does not pull in scipy or bag code.
+
+- :mod:`zvshape_ros.analysis.theta`: ``GyroIntegrator`` / ``integrate_gyro`` (numpy only),
+  shared by the live evaluator and bag analysis.
+- :mod:`zvshape_ros.analysis.residual`: ``evaluate_move`` -> ``MoveEvaluation``.
+- :mod:`zvshape_ros.analysis.identify`: ``identify_free_oscillation``, ``write_modes_yaml``.
+- :mod:`zvshape_ros.analysis.bags`: rosbag2 / MCAP reading and writing.
+"""
