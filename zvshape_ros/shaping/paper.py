@@ -106,14 +106,14 @@ def xmax(method, z, use, ua, rate=1000.0, **kw):
     return predict(tr)["peak_transient"]
 
 
-def lower_up_to(z, use, ua, t_grid=None, rate=500.0):
+def lower_up_to(z, use, ua, t_grid=None, rate=250.0):
     """Per compared method, the first t_f where its x_max falls below the proposed one.
 
-    Scans t_f on ``t_grid`` (default 1.10..2.00 s every 0.01 s) and interpolates the
+    Scans t_f on ``t_grid`` (default 1.10..2.00 s every 0.02 s, 250 Hz) and interpolates the
     crossing linearly; None when the proposed is never lowest or stays lowest.
     Returns (dict method -> t or None, overall = min over methods or None).
     """
-    t_grid = np.round(np.arange(1.10, 2.0001, 0.01), 10) if t_grid is None else np.asarray(t_grid)
+    t_grid = np.round(np.arange(1.10, 2.0001, 0.02), 10) if t_grid is None else np.asarray(t_grid)
     curves = {m: np.array([xmax(m, z, use, ua, rate, duration=tf) for tf in t_grid]) for m in COMPARED}
     out = {}
     for m in COMPARED[:-1]:
