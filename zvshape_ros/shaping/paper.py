@@ -93,7 +93,33 @@ def published():
 
 # Cells that do not reproduce within the stated tolerance, with the reason.  Tests check
 # these against a wider tolerance stated per entry; nothing here is tuned.
-KNOWN_DIFFERENCES = {}
+# Tolerance for a reproduced x_max cell: half a unit of the last printed digit (the
+# paper's rounding) plus 1 % of the value; crossings ("up to" durations): 0.02 s.
+KNOWN_DIFFERENCES = {
+    (0.2, "displacement", "trapezium", "zv", "xmax_table1"): (
+        0.05, "ours 3.85 vs 3.74 (+3 %); every other trapezium cell agrees within 1 %, so the "
+              "paper's trapezium/ZV simulation differs in a detail we cannot identify; not tuned"),
+    (0.2, "velocity", "trapezium", "zv_negative", "xmax"): (
+        0.03, "ours 0.161 vs 0.164 (-1.7 %); same unidentified trapezium detail as above"),
+    (0.2, "displacement", "versine", "zv", "sign_changes"): (
+        None, "ours 4, paper 6 (also for zv_negative and oat, while zeta = 0 and the double "
+              "harmonic agree): the displacement-use acceleration of a versine jumps at its "
+              "ends, and the paper apparently counts those jumps differently; our count is "
+              "checked against an independent sign count of the analytic acceleration"),
+    (0.2, "displacement", "versine", "zv_negative", "sign_changes"): (None, "see the zv entry"),
+    (0.2, "displacement", "versine", "oat", "sign_changes"): (None, "see the zv entry"),
+    (0.0, "acceleration", "double_harmonic", "proposed", "lower_up_to"): (
+        0.03, "ours 1.699 s vs 1.72 s: the crossing is with the negative ZV curve, which meets "
+              "the proposed one at a shallow angle, so a 0.1 % x_max difference moves it ~0.02 s"),
+}
+
+
+def tolerance(paper_value):
+    """Absolute tolerance for a published x_max: half the last printed digit + 1 %."""
+    text = repr(float(paper_value))
+    mant = text.split("e")[0]
+    decimals = len(mant.split(".")[1].rstrip("0")) if "." in mant else 0
+    return 0.5 * 10.0 ** (-decimals) + 0.01 * abs(paper_value)
 
 
 def _design(method, z, use, ua, rate, **kw):
