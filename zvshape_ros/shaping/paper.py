@@ -104,8 +104,8 @@ KNOWN_DIFFERENCES = {
     (0.2, "displacement", "versine", "zv", "sign_changes"): (
         None, "ours 4, paper 6 (also for zv_negative and oat, while zeta = 0 and the double "
               "harmonic agree): the displacement-use acceleration of a versine jumps at its "
-              "ends, and the paper apparently counts those jumps differently; our count is "
-              "checked against an independent sign count of the analytic acceleration"),
+              "ends, and the paper apparently counts those jumps differently (not verified; "
+              "our count uses the documented 1e-4 relative zero threshold)"),
     (0.2, "displacement", "versine", "zv_negative", "sign_changes"): (None, "see the zv entry"),
     (0.2, "displacement", "versine", "oat", "sign_changes"): (None, "see the zv entry"),
     (0.0, "acceleration", "double_harmonic", "proposed", "lower_up_to"): (
