@@ -58,7 +58,8 @@ class NodeProcess:
                                      start_new_session=True)
 
     def output(self):
-        self._log.flush()
+        if not self._log.closed:
+            self._log.flush()
         return self.log_path.read_text(errors="replace")
 
     def stop(self, timeout=10.0):
@@ -78,7 +79,18 @@ class NodeProcess:
 
 
 @pytest.fixture
-def start_node(tmp_path):
+def ros_domain():
+    """A domain id of this test's own: nodes of earlier tests (still in DDS discovery
+    caches after they stopped) are never seen."""
+    session = os.environ["ROS_DOMAIN_ID"]
+    domain = rosenv.claim_domain()
+    yield domain
+    os.environ["ROS_DOMAIN_ID"] = session
+    rosenv.release_domain(domain)
+
+
+@pytest.fixture
+def start_node(tmp_path, ros_domain):
     """Start installed node executables; all are stopped at the end of the test."""
     started = []
 
@@ -93,7 +105,7 @@ def start_node(tmp_path):
 
 
 @pytest.fixture
-def ros_context():
+def ros_context(ros_domain):
     """A fresh rclpy Context for this test, shut down afterwards."""
     import rclpy
 

@@ -54,7 +54,6 @@ def apply(environ=None, network=None):
     if mode == LOOPBACK:
         environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
         environ.pop("ROS_STATIC_PEERS", None)
-        environ["ROS_LOCALHOST_ONLY"] = "0"  # deprecated in Jazzy; must not contradict the range
     return mode
 
 
@@ -78,6 +77,13 @@ def claim_domain(environ=None):
         environ["ROS_DOMAIN_ID"] = str(domain)
         return domain
     raise RuntimeError(f"no free ROS_DOMAIN_ID in {_DOMAIN_RANGE} (all locked in {_LOCK_DIR})")
+
+
+def release_domain(domain):
+    """Give back a domain id claimed by :func:`claim_domain` in this process."""
+    fh = _held.pop(domain, None)
+    if fh is not None:
+        fh.close()
 
 
 def apply_for_run(environ=None, network=None):

@@ -1,0 +1,112 @@
+"""The stack is real: installed layout, generated interfaces, nodes in separate processes."""
+
+import os
+import sys
+from pathlib import Path
+
+import pytest
+
+from conftest import executable, spin_until, wait_future
+
+NODES = ("shaper", "player", "rig_simulator", "evaluator", "recorder")
+NODE_NAMES = {"shaper": "zvshape_shaper", "player": "zvshape_player",
+              "rig_simulator": "zvshape_rig_simulator", "evaluator": "zvshape_evaluator",
+              "recorder": "zvshape_recorder"}
+
+
+def test_generated_interfaces_import():
+    from zvshape_interfaces.action import ExecuteMove
+    from zvshape_interfaces.msg import MoveRequest, ResidualReport, Setpoint
+    from zvshape_interfaces.srv import PlanMove, Record
+
+    assert MoveRequest.METHOD_PROPOSED == "proposed"
+    assert MoveRequest.USE_VELOCITY == "velocity"
+    assert Record.Request.STOP == 2
+    goal = ExecuteMove.Goal()
+    assert list(goal.move.mode_frequencies) == []
+    assert PlanMove.Response().trajectory.points == []
+    assert {"seq", "move_id", "position", "velocity", "acceleration"} <= set(
+        Setpoint.get_fields_and_field_types())
+    assert "setpoint_stats" in ResidualReport.get_fields_and_field_types()
+
+
+def test_installed_layout_is_what_ros2_run_and_launch_need():
+    prefix = Path(sys.prefix)
+    marker = prefix / "share/ament_index/resource_index/packages/zvshape_ros"
+    assert marker.is_file()
+    assert (prefix / "share/ament_index/resource_index/packages/zvshape_interfaces").is_file()
+    assert (prefix / "share/zvshape_ros/package.xml").is_file()
+    assert (prefix / "share/zvshape_ros/config/zvshape.yaml").is_file()
+    assert (prefix / "share/zvshape_ros/config/rig_measured.yaml").is_file()
+    assert (prefix / "share/zvshape_ros/launch/rig.launch.py").is_file()
+    for name in NODES + ("zvshape",):
+        exe = executable(name)
+        assert exe.is_file() and os.access(exe, os.X_OK), exe
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("name", NODES)
+def test_installed_executable_starts_and_stops_on_sigint(name, start_node, ros_node, ros_domain):
+    args = ["--ros-args", "-p", "config:=ideal"] if name == "rig_simulator" else []
+    proc = start_node(name, *args)
+
+    def visible():
+        return NODE_NAMES[name] in ros_node.get_node_names()
+
+    assert spin_until(ros_node, visible, 30.0), proc.output()
+    env = Path(f"/proc/{proc.proc.pid}/environ").read_bytes().split(b"\0")
+    assert b"ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST" in env
+    assert f"ROS_DOMAIN_ID={ros_domain}".encode() in env
+    code = proc.stop()
+    assert code == 0, f"exit code {code}\n{proc.output()}"
+
+
+@pytest.mark.ros
+def test_plan_move_request_response_between_processes(start_node, ros_node):
+    from zvshape_interfaces.srv import PlanMove
+
+    shaper = start_node("shaper")
+    client = ros_node.create_client(PlanMove, "/zvshape/plan_move")
+    assert spin_until(ros_node, client.service_is_ready, 30.0), shaper.output()
+    request = PlanMove.Request()
+    request.move.distance = 0.16
+    request.move.duration = 0.76
+    request.move.method = "proposed"
+    response = wait_future(ros_node, client.call_async(request), 20.0)
+    assert response.success, response.message
+    points = response.trajectory.points
+    assert response.trajectory.joint_names == ["carriage"]
+    assert len(points) == 761
+    assert points[-1].positions[0] == pytest.approx(0.16, abs=1e-9)
+    assert points[-1].velocities[0] == pytest.approx(0.0, abs=1e-9)
+    assert points[-1].time_from_start.nanosec == 760_000_000
+    assert response.predicted_residual < 1e-6 * response.predicted_peak
+
+
+@pytest.mark.ros
+def test_execute_move_goal_feedback_result_between_processes(start_node, ros_node, tmp_path):
+    from rclpy.action import ActionClient
+
+    from zvshape_interfaces.action import ExecuteMove
+
+    start_node("shaper")
+    start_node("rig_simulator", "--ros-args", "-p", "config:=ideal")
+    evaluator = start_node("evaluator")
+    start_node("recorder", "--ros-args", "-p", f"bag_root:={tmp_path / 'bags'}")
+    player = start_node("player")
+    client = ActionClient(ros_node, ExecuteMove, "/zvshape/execute_move")
+    assert spin_until(ros_node, client.server_is_ready, 30.0), player.output()
+    feedback = []
+    goal = ExecuteMove.Goal()
+    goal.move.distance = 0.16
+    goal.move.duration = 0.76
+    goal.settle_time = 1.0
+    handle = wait_future(ros_node, client.send_goal_async(
+        goal, feedback_callback=lambda fb: feedback.append(fb.feedback)), 20.0)
+    assert handle.accepted
+    result = wait_future(ros_node, handle.get_result_async(), 60.0).result
+    assert result.success, "\n".join([result.message, player.output(), evaluator.output()])
+    assert feedback and feedback[-1].progress == pytest.approx(1.0, abs=0.05)
+    stats = result.setpoint_stats
+    assert stats.planned == 761 and stats.sent + stats.missed == 761
+    assert Path(result.bag_path, "metadata.yaml").is_file()

@@ -1,0 +1,1 @@
+"""Thin rclpy glue: one module per node, plus the launcher and the setpoint loop."""

@@ -1,0 +1,142 @@
+"""Evaluator node: pendulum angle from the gyro, and a residual report after each move.
+
+θ is published for every gyro sample (``GyroIntegrator``, bias frozen at the move start).
+The report is made by :func:`zvshape_ros.analysis.report.evaluate_run` on exactly the gyro
+samples this node received, selected by :func:`zvshape_ros.analysis.report.select_samples`
+-- the same two functions ``zvshape analyze`` applies to a bag, so a bag's numbers equal
+the live report recorded in it.
+"""
+
+import collections
+import math
+import threading
+
+import numpy as np
+import rclpy
+from rclpy.node import Node
+from sensor_msgs.msg import Imu
+
+from zvshape_interfaces.msg import MoveEvent, PendulumAngle, ResidualReport, Setpoint
+from zvshape_ros.analysis.report import evaluate_run, report_to_msg_fields, select_samples
+from zvshape_ros.analysis.theta import GyroIntegrator
+from zvshape_ros.nodes import common
+from zvshape_ros.shaping.errors import ShapingError
+
+
+class EvaluatorNode(Node):
+    def __init__(self):
+        super().__init__("zvshape_evaluator")
+        self.rest_window = common.float_param(
+            self, "rest_window", 0.5, 0.01, 10.0, "gyro bias averaged over this rest before the move [s]")
+        self.residual_window = common.float_param(
+            self, "residual_window", 3.0, 0.1, 60.0, "residual evaluated over this after t_f [s]")
+        self.threshold = math.radians(common.float_param(
+            self, "settling_threshold_deg", 0.5, 0.0, 90.0, "settled below this |theta| [deg]"))
+        history = common.float_param(self, "history", 60.0, 1.0, 3600.0, "gyro samples kept [s]")
+        self.gyro = collections.deque(maxlen=int(history * 1000) + 1)
+        self.integrator = GyroIntegrator(rest_window=self.rest_window)
+        self._lock = threading.Lock()
+        self.pending = {}          # move_id -> (event, stats) until its window is complete
+        self.started = {}          # move_id -> STARTED event
+        self.seq_seen = {}         # move_id -> [received, missing]
+        self._last_seq = None
+        self.theta_pub = self.create_publisher(PendulumAngle, common.THETA_TOPIC, common.STREAM_QOS)
+        self.report_pub = self.create_publisher(ResidualReport, common.REPORT_TOPIC,
+                                                common.LATCHED_QOS)
+        self.create_subscription(Imu, common.GYRO_TOPIC, self._on_gyro, common.STREAM_QOS)
+        self.create_subscription(MoveEvent, common.EVENT_TOPIC, self._on_event, common.LATCHED_QOS)
+        self.create_subscription(Setpoint, common.SETPOINT_TOPIC, self._on_setpoint,
+                                 common.STREAM_QOS)
+        self._angle = PendulumAngle()
+        self.get_logger().info(f"integrating {common.GYRO_TOPIC} into {common.THETA_TOPIC}")
+
+    def _on_setpoint(self, msg):
+        if msg.move_id:
+            counts = self.seq_seen.setdefault(msg.move_id, [0, 0])
+            counts[0] += 1
+            if self._last_seq is not None and msg.seq > self._last_seq + 1:
+                counts[1] += msg.seq - self._last_seq - 1
+        self._last_seq = msg.seq
+
+    def _on_event(self, msg):
+        if msg.event == MoveEvent.STARTED:
+            self.started[msg.move_id] = msg
+            # samples already received after the start are re-integrated inside
+            self.integrator.begin_move(common.from_time_msg(msg.header.stamp))
+        else:
+            self.pending[msg.move_id] = msg
+
+    def _on_gyro(self, msg):
+        stamp_ns = common.stamp_ns(msg.header.stamp)
+        t = stamp_ns * 1e-9
+        rate = msg.angular_velocity.z
+        if self.gyro and stamp_ns <= self.gyro[-1][0]:
+            # an older stamp: the rig restarted; start a fresh history
+            self.get_logger().warning("gyro stamps went back: rig restarted, history cleared")
+            self.gyro.clear()
+            self.integrator = GyroIntegrator(rest_window=self.rest_window)
+        self.gyro.append((stamp_ns, rate))
+        angle = self.integrator.update(t, rate)
+        a = self._angle
+        a.header.stamp = msg.header.stamp
+        a.angle = angle
+        a.rate = rate - self.integrator.bias
+        a.bias = self.integrator.bias
+        self.theta_pub.publish(a)
+        if self.pending:
+            self._report_ready(t)
+
+    def _report_ready(self, now):
+        for move_id, end in list(self.pending.items()):
+            start_ns = common.stamp_ns(end.header.stamp)
+            window = min(self.residual_window, end.settle_time or self.residual_window)
+            if now < start_ns * 1e-9 + end.duration + window:
+                continue
+            del self.pending[move_id]
+            self.started.pop(move_id, None)
+            stamps = np.fromiter((s for s, _ in self.gyro), dtype=np.int64, count=len(self.gyro))
+            rates = np.fromiter((r for _, r in self.gyro), dtype=float, count=len(self.gyro))
+            sel = select_samples(stamps, start_ns, end.duration, window, self.rest_window)
+            msg = ResidualReport()
+            msg.header.stamp = self.get_clock().now().to_msg()
+            msg.move_id = move_id
+            msg.method = end.method
+            msg.duration = end.duration
+            try:
+                report = evaluate_run(stamps[sel], rates[sel], start_ns, end.duration, window,
+                                      rest_window=self.rest_window,
+                                      settling_threshold=self.threshold)
+            except ShapingError as err:
+                msg.message = f"no evaluation from {int(sel.sum())} gyro samples: {err}"
+                for key in ("residual_amplitude", "residual_peak", "peak_transient",
+                            "settling_time", "identified_fd", "identified_zeta"):
+                    setattr(msg, key, math.nan)
+                self.get_logger().error(f"move {move_id}: {msg.message}")
+            else:
+                for key, value in report_to_msg_fields(report).items():
+                    setattr(msg, key, value)
+                if report.gaps:
+                    msg.message = (f"{len(report.gaps)} gap(s) in {common.GYRO_TOPIC}, the "
+                                   f"longest {max(g.duration for g in report.gaps) * 1e3:.1f} ms")
+            msg.setpoint_stats = end.setpoint_stats
+            received, missing = self.seq_seen.pop(move_id, [0, 0])
+            msg.setpoint_stats.received = received
+            msg.setpoint_stats.missing = missing
+            self.report_pub.publish(msg)
+            self.get_logger().info(
+                f"move {move_id} ({end.method}): residual {math.degrees(msg.residual_amplitude):.3f} "
+                f"deg, peak {math.degrees(msg.peak_transient):.3f} deg")
+
+    def spin(self):
+        common.spin_events(self)
+
+    def close(self):
+        pass
+
+
+def main(args=None):
+    common.run_node(EvaluatorNode, args)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,119 @@
+"""A small process launcher for the node suite (``ros2 launch`` is not on PyPI).
+
+Each node runs as its own process, in its own session, with the parameters file and
+overrides on its ``--ros-args`` command line. Children get ``PR_SET_PDEATHSIG`` so they die
+with the launcher even if it is killed with SIGKILL: no orphan processes. On a ROS
+install ``launch/rig.launch.py`` starts the same set.
+"""
+
+import ctypes
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from zvshape_ros.rig.config import _config_dirs
+
+NODES = ("shaper", "player", "rig_simulator", "evaluator", "recorder")
+MODULES = {name: f"zvshape_ros.nodes.{name}" for name in NODES}
+_PR_SET_PDEATHSIG = 1
+
+
+def params_file(name="zvshape.yaml"):
+    """The suite's parameters file: the repository's ``config/`` or the installed share."""
+    for folder in _config_dirs():
+        if (folder / name).is_file():
+            return folder / name
+    raise FileNotFoundError(f"{name} not found in " + ", ".join(map(str, _config_dirs())))
+
+
+def node_command(name):
+    """How to start node ``name``: the installed ``lib/zvshape_ros/<name>`` if present."""
+    exe = Path(sys.prefix) / "lib" / "zvshape_ros" / name
+    if exe.is_file() and os.access(exe, os.X_OK):
+        return [str(exe)]
+    return [sys.executable, "-m", MODULES[name]]
+
+
+def _die_with_parent():
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+
+
+class Suite:
+    """The node processes of one run.
+
+    Parameters
+    ----------
+    overrides : dict of str -> dict
+        Per node name, parameters given as ``-p name:=value``.
+    nodes : iterable of str
+        Which nodes to start (default all).
+    log_dir : path, optional
+        Each node's output goes to ``<log_dir>/<node>.log``; default: inherit the terminal.
+    """
+
+    def __init__(self, overrides=None, nodes=NODES, log_dir=None, params=None):
+        self.overrides = overrides or {}
+        self.names = tuple(nodes)
+        self.log_dir = Path(log_dir) if log_dir else None
+        self.params = Path(params) if params else params_file()
+        self.procs = {}
+
+    def command(self, name):
+        cmd = node_command(name) + ["--ros-args", "--params-file", str(self.params)]
+        for key, value in self.overrides.get(name, {}).items():
+            if isinstance(value, bool):
+                value = str(value).lower()
+            cmd += ["-p", f"{key}:={value}"]
+        return cmd
+
+    def start(self, name=None):
+        for n in ([name] if name else self.names):
+            env = dict(os.environ)
+            env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
+            out = None
+            if self.log_dir is not None:
+                self.log_dir.mkdir(parents=True, exist_ok=True)
+                out = open(self.log_dir / f"{n}.log", "a")
+            self.procs[n] = subprocess.Popen(
+                self.command(n), env=env, stdout=out, stderr=subprocess.STDOUT if out else None,
+                start_new_session=True, preexec_fn=_die_with_parent)
+            if out is not None:
+                out.close()
+        return self
+
+    def dead(self):
+        """Names of nodes that exited, with their exit codes."""
+        return {n: p.returncode for n, p in self.procs.items() if p.poll() is not None}
+
+    def stop(self, name=None, timeout=8.0):
+        """SIGINT (as Ctrl-C would), then SIGKILL after ``timeout``; returns exit codes."""
+        names = [name] if name else list(self.procs)
+        for n in names:
+            proc = self.procs[n]
+            if proc.poll() is None:
+                try:
+                    os.killpg(proc.pid, signal.SIGINT)
+                except ProcessLookupError:
+                    pass
+        deadline = time.monotonic() + timeout
+        codes = {}
+        for n in names:
+            proc = self.procs[n]
+            try:
+                proc.wait(max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait(5)
+            codes[n] = proc.returncode
+        return codes
+
+    def __enter__(self):
+        return self.start()
+
+    def __exit__(self, *exc):
+        self.stop()
+        return False
