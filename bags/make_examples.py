@@ -1,0 +1,141 @@
+#!/usr/bin/env python3
+"""Record the example bags of ``bags/examples/`` with the real node suite.
+
+Each example starts the whole suite (shaper, player, rig simulator, evaluator, recorder)
+on a fresh ROS domain, on loopback, sends one ``ExecuteMove`` goal, and lets the recorder
+write its bag. The recorder writes uncompressed MCAP (about 3.4 MB per 5 s run); the bag
+is then rewritten with zstd-compressed MCAP chunks (what ``ros2 bag record
+--storage-preset-profile zstd_fast`` gives), same records, same channels, same metadata,
+keeping only the topics listed in ``KEEP``. ``metadata.yaml`` is kept as written by the
+recorder except for the topic list and counts.
+
+Run from the repository root::
+
+    env -u _ROS_WHEELS_BOOTSTRAP_COMPLETE nice -n 19 .venv/bin/python bags/make_examples.py
+"""
+
+import argparse
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import yaml
+
+HERE = Path(__file__).resolve().parent
+# (bag name, rig config, method, distance [m], t_f [s], settle [s]); what each shows is in README.md
+EXAMPLES = (
+    ("ideal_proposed", "ideal", "proposed", 0.16, 0.76, 3.0),
+    ("measured_unshaped", "measured", "unshaped", 0.16, 0.76, 4.0),
+    ("table4_zv", "table4", "zv", 0.16, 0.76, 4.0),
+)
+# the analysis needs gyro, carriage, setpoints and the per-move messages; the evaluator's
+# /zvshape/theta and the simulator's truth are left out to keep a clone small
+KEEP = ("/zvshape/gyro", "/zvshape/carriage/joint_states", "/zvshape/setpoint",
+        "/zvshape/move_event", "/zvshape/report", "/zvshape/request",
+        "/zvshape/planned_trajectory", "/zvshape/rig/pendulum_truth")
+
+
+def record(rig, method, distance, duration, settle, root, log_dir):
+    """Run one move on the suite; return the bag folder the recorder wrote."""
+    import rclpy
+    from rclpy.action import ActionClient
+
+    from zvshape_interfaces.action import ExecuteMove
+    from zvshape_interfaces.srv import PlanMove, Record
+    from zvshape_ros import rosenv
+    from zvshape_ros.nodes.launcher import Suite
+
+    domain = rosenv.claim_domain()
+    suite = Suite({"rig_simulator": {"config": rig}, "recorder": {"bag_root": str(root)}},
+                  log_dir=log_dir).start()
+    try:
+        rclpy.init()
+        node = rclpy.create_node("zvshape_make_examples")
+        client = ActionClient(node, ExecuteMove, "/zvshape/execute_move")
+        if not client.wait_for_server(timeout_sec=60):
+            raise RuntimeError(f"no action server (logs in {log_dir})")
+        # the player's action server may be up before the shaper and recorder are
+        for srv, name in ((PlanMove, "/zvshape/plan_move"), (Record, "/zvshape/record")):
+            if not node.create_client(srv, name).wait_for_service(timeout_sec=60):
+                raise RuntimeError(f"no {name} service (logs in {log_dir})")
+        goal = ExecuteMove.Goal()
+        goal.move.method, goal.move.distance, goal.move.duration = method, distance, duration
+        goal.settle_time = settle
+        fut = client.send_goal_async(goal)
+        rclpy.spin_until_future_complete(node, fut, timeout_sec=30)
+        res = fut.result().get_result_async()
+        rclpy.spin_until_future_complete(node, res, timeout_sec=120)
+        result = res.result().result
+        node.destroy_node()
+        rclpy.try_shutdown()
+    finally:
+        suite.stop()
+        rosenv.release_domain(domain)
+    if not result.success:
+        raise RuntimeError(f"{rig}/{method}: move failed: {result.message}")
+    return Path(result.bag_path)
+
+
+def compact(src, dst, keep=KEEP):
+    """Rewrite bag ``src`` into ``dst`` with zstd MCAP chunks and only the ``keep`` topics."""
+    from mcap.reader import make_reader
+    from mcap.writer import CompressionType, Writer
+
+    dst.mkdir(parents=True)
+    meta = yaml.safe_load((src / "metadata.yaml").read_text())
+    info = meta["rosbag2_bagfile_information"]
+    for rel in info["relative_file_paths"]:
+        with open(src / rel, "rb") as fin, open(dst / rel, "wb") as fout:
+            reader = make_reader(fin)
+            writer = Writer(fout, compression=CompressionType.ZSTD)
+            writer.start(profile="ros2", library="zvshape_ros bags/make_examples.py")
+            schemas, channels, count = {}, {}, 0
+            for schema, channel, message in reader.iter_messages():
+                if channel.topic not in keep:
+                    continue
+                if schema.id not in schemas:
+                    schemas[schema.id] = writer.register_schema(schema.name, schema.encoding, schema.data)
+                if channel.id not in channels:
+                    channels[channel.id] = writer.register_channel(
+                        channel.topic, channel.message_encoding, schemas[schema.id], channel.metadata)
+                writer.add_message(channels[channel.id], message.log_time, message.data,
+                                   message.publish_time, message.sequence)
+                count += 1
+            writer.finish()
+    topics = [t for t in info["topics_with_message_count"] if t["topic_metadata"]["name"] in keep]
+    info["topics_with_message_count"] = topics
+    info["message_count"] = sum(t["message_count"] for t in topics)
+    for f in info.get("files", []):
+        f["message_count"] = info["message_count"]
+    (dst / "metadata.yaml").write_text(yaml.safe_dump(meta, sort_keys=False))
+    return dst
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=HERE / "examples", help="target folder")
+    ap.add_argument("--only", nargs="*", help="names of the examples to make (default all)")
+    args = ap.parse_args(argv)
+    from zvshape_ros import rosenv
+    rosenv.apply()
+    work = Path(tempfile.mkdtemp(prefix="zvshape-examples-"))
+    args.out.mkdir(parents=True, exist_ok=True)
+    for name, rig, method, distance, duration, settle in EXAMPLES:
+        if args.only and name not in args.only:
+            continue
+        t0 = time.monotonic()
+        raw = record(rig, method, distance, duration, settle, work / "raw", work / "logs" / name)
+        target = args.out / name
+        if target.exists():
+            shutil.rmtree(target)
+        compact(raw, target)
+        size = sum(f.stat().st_size for f in target.iterdir())
+        print(f"{name}: {rig} rig, {method}; {raw.name} -> {target} ({size / 1e3:.0f} kB, "
+              f"{time.monotonic() - t0:.0f} s)", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

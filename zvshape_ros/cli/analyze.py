@@ -1,0 +1,116 @@
+"""Analyse recorded bags: residual vibration, transient, settling, identified f_d and zeta.
+
+Reads rosbag2 folders or single .mcap files, without a ROS graph. Theta is re-integrated
+from the gyro rate with the live evaluator's own functions, so the numbers equal the live
+ResidualReport recorded in the bag when the same gyro samples are used. Bags from other
+recorders work too: name the sensor_msgs/Imu and sensor_msgs/JointState topics, and, if
+the bag has no zvshape move events, the move (--move-start, --duration); without either,
+the free oscillation is identified.
+
+Examples:
+  zvshape analyze bags/examples/ideal_proposed
+  zvshape analyze bags/examples/* --out report/ --json report/analysis.json
+  zvshape analyze other.mcap --gyro-topic /imu/data --gyro-axis y \\
+      --carriage-topic /joint_states --move-start 2.0 --duration 0.76
+
+Exit status: 0 if every bag was analysed, 1 if some bag gave nothing, 2 if none did.
+"""
+
+import argparse
+import math
+import sys
+
+
+def nonneg_float(text):
+    """argparse type: a float >= 0 (ros2cli style validator)."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (v >= 0 and math.isfinite(v)):
+        raise argparse.ArgumentTypeError(f"{text!r} must be a finite number >= 0")
+    return v
+
+
+def positive_float(text):
+    """argparse type: a finite float > 0."""
+    v = nonneg_float(text)
+    if v == 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be > 0")
+    return v
+
+
+def add_topic_arguments(parser):
+    """The topic options shared by ``analyze`` and ``identify``."""
+    parser.add_argument("--gyro-topic", default="/zvshape/gyro",
+                        help="sensor_msgs/msg/Imu topic of the pendulum gyro (default %(default)s)")
+    parser.add_argument("--gyro-axis", choices=("x", "y", "z"), default="z",
+                        help="angular_velocity component that is the pendulum rate (default z)")
+    parser.add_argument("--carriage-topic", default="/zvshape/carriage/joint_states",
+                        help="sensor_msgs/msg/JointState topic of the carriage (default %(default)s)")
+    parser.add_argument("--setpoint-topic", default="/zvshape/setpoint",
+                        help="zvshape_interfaces/msg/Setpoint topic, optional (default %(default)s)")
+    parser.add_argument("--rest-window", type=positive_float, default=0.5,
+                        help="gyro bias window before the move start [s] (default 0.5, as the evaluator)")
+
+
+def add_arguments(parser):
+    parser.add_argument("bags", nargs="+", metavar="BAG", help="rosbag2 folder or .mcap file")
+    add_topic_arguments(parser)
+    parser.add_argument("--move-start", type=nonneg_float, default=None,
+                        help="for bags without move events: move start [s after the first gyro sample]")
+    parser.add_argument("--duration", type=positive_float, default=None,
+                        help="with --move-start: the move's t_f [s]")
+    parser.add_argument("--window", type=positive_float, default=3.0,
+                        help="residual window after t_f [s] (default 3, capped by the move's settle time)")
+    parser.add_argument("--settling-threshold-deg", type=nonneg_float, default=0.5,
+                        help="settled below this |theta| [deg] (default 0.5)")
+    parser.add_argument("--out", metavar="DIR", default=None,
+                        help="write report.md and PNG plots (command, carriage, theta) into DIR")
+    parser.add_argument("--no-plots", action="store_true", help="with --out: Markdown only")
+    parser.add_argument("--json", metavar="FILE", default=None,
+                        help="write the results as JSON (schema zvshape.analyze/1); - for stdout")
+    parser.add_argument("--quiet", "-q", action="store_true", help="no text summary on stdout")
+
+
+def run(args):
+    import json
+
+    from zvshape_ros.analysis import analyze as A
+    from zvshape_ros.analysis.bags import BagError
+
+    if (args.move_start is None) != (args.duration is None):
+        print("zvshape analyze: error: --move-start and --duration go together", file=sys.stderr)
+        return 2
+    analyses, failed = [], []
+    for path in args.bags:
+        try:
+            a = A.analyze_bag(path, gyro_topic=args.gyro_topic, carriage_topic=args.carriage_topic,
+                              setpoint_topic=args.setpoint_topic, gyro_axis=args.gyro_axis,
+                              move_start=args.move_start, duration=args.duration,
+                              window=args.window, rest_window=args.rest_window,
+                              settling_threshold=math.radians(args.settling_threshold_deg))
+        except (BagError, ValueError) as err:
+            print(f"zvshape analyze: error: {err}", file=sys.stderr)
+            failed.append(path)
+            continue
+        for w in a.warnings:
+            print(f"zvshape analyze: warning: {w}", file=sys.stderr)
+        if not any(m.fields for m in a.moves):
+            why = "; ".join(m.error for m in a.moves if m.error) or "no move in it"
+            print(f"zvshape analyze: error: {path}: nothing could be analysed: {why}", file=sys.stderr)
+            failed.append(path)
+        analyses.append(a)
+    if analyses and not args.quiet and args.json != "-":
+        print(A.format_text(analyses))
+    if args.json == "-":
+        print(json.dumps(A.to_json(analyses), indent=2))
+    elif args.json:
+        A.write_json(args.json, analyses)
+    if args.out and analyses:
+        files = A.write_report(analyses, args.out, plots=not args.no_plots)
+        if not args.quiet:
+            print(f"wrote {len(files)} file(s) to {args.out}: " + ", ".join(f.name for f in files))
+    if not failed:
+        return 0
+    return 2 if len(failed) == len(args.bags) else 1
