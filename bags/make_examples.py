@@ -78,6 +78,13 @@ def record(rig, method, distance, duration, settle, root, log_dir):
     return Path(result.bag_path)
 
 
+def stream_gaps(bag):
+    """'' if the bag's gyro stream has no gap, else the analysis' warning text."""
+    from zvshape_ros.analysis.analyze import stream_gap_warnings
+    from zvshape_ros.analysis.bags import load_run
+    return "; ".join(stream_gap_warnings(load_run(bag), "/zvshape/gyro"))
+
+
 def compact(src, dst, keep=KEEP):
     """Rewrite bag ``src`` into ``dst`` with zstd MCAP chunks and only the ``keep`` topics."""
     from mcap.reader import make_reader
@@ -117,6 +124,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=HERE / "examples", help="target folder")
     ap.add_argument("--only", nargs="*", help="names of the examples to make (default all)")
+    ap.add_argument("--attempts", type=int, default=6, help="recordings tried per example")
     args = ap.parse_args(argv)
     from zvshape_ros import rosenv
     rosenv.apply()
@@ -126,7 +134,21 @@ def main(argv=None):
         if args.only and name not in args.only:
             continue
         t0 = time.monotonic()
-        raw = record(rig, method, distance, duration, settle, work / "raw", work / "logs" / name)
+        for attempt in range(args.attempts):
+            try:
+                raw = record(rig, method, distance, duration, settle, work / "raw",
+                             work / "logs" / f"{name}-{attempt}")
+            except RuntimeError as err:
+                print(f"{name}: attempt {attempt + 1}: {err}", flush=True)
+                continue
+            # an example must hold every gyro sample the live evaluator used: on a loaded
+            # machine the recorder can lose messages (seen: 1677 of 4300 recorded)
+            gaps = stream_gaps(raw)
+            if not gaps:
+                break
+            print(f"{name}: attempt {attempt + 1}: {gaps}; recording again", flush=True)
+        else:
+            raise SystemExit(f"{name}: no clean recording in {args.attempts} attempts")
         target = args.out / name
         if target.exists():
             shutil.rmtree(target)

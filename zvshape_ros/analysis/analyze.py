@@ -238,6 +238,103 @@ def free_oscillation(run, t_start=None, t_end=None, rest_window=0.5, max_modes=2
     return t, g.theta, ident
 
 
+def _recorded_moves(run, rest_window, window, settling_threshold):
+    """:func:`moves_from_run`, one terminal event at a time, so one move that cannot be
+    evaluated (e.g. gyro gaps leave no finite angle in its window, which
+    ``evaluate_move`` reports as IndexError) does not hide the others."""
+    from zvshape_ros.analysis.report import TERMINAL_EVENTS, RecordedMove
+
+    out = []
+    for ev in run.events:
+        if int(ev["event"]) not in TERMINAL_EVENTS:
+            continue
+        one = dataclasses.replace(run, events=[ev])
+        try:
+            out += moves_from_run(one, rest_window=rest_window, residual_window=window,
+                                  settling_threshold=settling_threshold)
+        except (IndexError, ValueError) as err:
+            s = ev["header"]["stamp"]
+            live = {int(r["move_id"]): r for r in run.reports}.get(int(ev["move_id"]))
+            out.append(RecordedMove(int(ev["move_id"]), ev["method"], TERMINAL_EVENTS[int(ev["event"])],
+                                    int(s["sec"]) * 1_000_000_000 + int(s["nanosec"]),
+                                    float(ev["duration"]), min(window, float(ev["settle_time"]) or window),
+                                    ev, None, live,
+                                    f"no finite angle to evaluate ({type(err).__name__}: {err}); "
+                                    f"see the gap warnings"))
+    return out
+
+
+def identify_bag(path, *, gyro_topic="/zvshape/gyro", gyro_axis="z",
+                 carriage_topic="/zvshape/carriage/joint_states", rest_window=0.5,
+                 t_start=None, t_end=None, after=0.3, max_modes=2):
+    """Identify f_d and zeta from the free oscillation in a bag.
+
+    With move events and no ``t_start``: theta is integrated as the evaluator does for
+    the last finished move (bias over ``rest_window`` before its start) and the span
+    runs from ``t_f + after`` to the next move start or the end of the record.
+    Otherwise the whole gyro stream is integrated (:func:`free_oscillation`).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+    gyro_topic, gyro_axis, carriage_topic
+        As in :func:`analyze_bag`; the carriage topic is optional here.
+    rest_window : float
+        Gyro bias window [s].
+    t_start, t_end : float, optional
+        Span [s after the first gyro sample].
+    after : float
+        Skip after t_f, while the carriage settles [s].
+    max_modes : {1, 2}
+
+    Returns
+    -------
+    dict
+        ``identification`` (Identification), ``span`` (str), ``warnings`` (list of str),
+        ``t`` and ``theta`` (arrays, s after the reference, rad).
+
+    Raises
+    ------
+    zvshape_ros.analysis.bags.BagError
+        Unreadable bag, missing or mistyped gyro topic.
+    zvshape_ros.shaping.errors.ShapingError
+        Too short a free oscillation.
+    """
+    from zvshape_ros.analysis.identify import identify_free_oscillation
+    from zvshape_ros.analysis.report import TERMINAL_EVENTS
+    from zvshape_ros.analysis.theta import integrate_gyro
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        run = _bags.load_run(path, gyro_topic, carriage_topic, None, gyro_axis=gyro_axis,
+                             require=("gyro",))
+    if run.gyro_t.size == 0:
+        raise _bags.BagError(f"{path}: topic {gyro_topic} has no message")
+    notes = [str(w) for w in run.warnings] + stream_gap_warnings(run, gyro_topic)
+    ends = [e for e in run.events if int(e["event"]) in TERMINAL_EVENTS]
+    if ends and t_start is None:
+        ev = ends[-1]
+        start_ns = int(ev["header"]["stamp"]["sec"]) * 1_000_000_000 + int(ev["header"]["stamp"]["nanosec"])
+        t = (run.gyro_stamp_ns - start_ns) * 1e-9
+        g = integrate_gyro(t, run.gyro_rate, 0.0, rest_window=rest_window)
+        lo = float(ev["duration"]) + after
+        later = [e for e in run.events if int(e["event"]) == 1 and e["move_id"] != ev["move_id"]
+                 and e["log_time_ns"] > ev["log_time_ns"]]
+        hi = t_end
+        if later:
+            s = later[0]["header"]["stamp"]
+            nxt = (int(s["sec"]) * 1_000_000_000 + int(s["nanosec"]) - start_ns) * 1e-9
+            hi = nxt if hi is None else min(hi, nxt)
+        ident = identify_free_oscillation(t, g.theta, lo, hi, max_modes=max_modes)
+        span = (f"free swing after move {ev['move_id']} ({ev['method']}, t_f {float(ev['duration']):.3f} s): "
+                f"{ident.t_start:.3f}..{ident.t_end:.3f} s after its start")
+        theta = g.theta
+    else:
+        t, theta, ident = free_oscillation(run, t_start, t_end, rest_window, max_modes)
+        span = f"{ident.t_start:.3f}..{ident.t_end:.3f} s after the first gyro sample"
+    return {"identification": ident, "span": span, "warnings": notes, "t": t, "theta": theta}
+
+
 def analyze_bag(path, *, gyro_topic="/zvshape/gyro", carriage_topic="/zvshape/carriage/joint_states",
                 setpoint_topic="/zvshape/setpoint", gyro_axis="z", move_start=None, duration=None,
                 window=3.0, rest_window=0.5, settling_threshold=math.radians(0.5)):
@@ -307,8 +404,7 @@ def analyze_bag(path, *, gyro_topic="/zvshape/gyro", carriage_topic="/zvshape/ca
                                  setpoint_statistics(run, t_lo=start_ns, t_hi=hi),
                                  _gaps(report), error=error, report=report))
     elif run.events:
-        for m in moves_from_run(run, rest_window=rest_window, residual_window=window,
-                                settling_threshold=settling_threshold):
+        for m in _recorded_moves(run, rest_window, window, settling_threshold):
             fields = report_to_msg_fields(m.report) if m.report is not None else None
             moves.append(MoveSummary(str(path), m.move_id, m.method, m.outcome, m.start_ns,
                                      m.duration, m.window, fields,
@@ -371,7 +467,8 @@ ROWS = (  # (label, getter) for the per-run block and the side-by-side table
     ("player late/missed", lambda m: (f"{m.setpoints.get('player_late', '-')}/"
                                       f"{m.setpoints.get('player_missed', '-')}")),
     ("|analysis - live| max [rad]", lambda m: (_f(m.live_max_angle_diff, ".2e")
-                                               if m.live_diff is not None else "no live report")),
+                                               if m.live_diff is not None else
+                                               ("not compared" if m.live else "no live report"))),
 )
 
 
@@ -639,6 +736,6 @@ def write_report(analyses, out_dir, plots=True):
 
 
 __all__ = ["ANGLE_FIELDS", "BagAnalysis", "MoveSummary", "SCHEMA", "analyze_bag", "format_text",
-           "free_oscillation", "markdown_table", "plot_move", "plot_overlay", "setpoint_statistics",
+           "free_oscillation", "identify_bag", "markdown_table", "plot_move", "plot_overlay", "setpoint_statistics",
            "to_json", "write_json", "write_report"]
 del os
