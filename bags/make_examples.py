@@ -81,8 +81,15 @@ def record(rig, method, distance, duration, settle, root, log_dir):
 def stream_gaps(bag):
     """'' if the bag's gyro stream has no gap, else the analysis' warning text."""
     from zvshape_ros.analysis.analyze import stream_gap_warnings
+    from zvshape_ros.analysis.analyze import analyze_bag
     from zvshape_ros.analysis.bags import load_run
-    return "; ".join(stream_gap_warnings(load_run(bag), "/zvshape/gyro"))
+    text = "; ".join(stream_gap_warnings(load_run(bag), "/zvshape/gyro"))
+    for m in analyze_bag(bag).moves:  # and the evaluator must have had every sample too
+        if m.live is None or m.fields is None or m.fields["gyro_samples"] != m.live["gyro_samples"]:
+            text += (f"; move {m.move_id}: live report used "
+                     f"{m.live and m.live['gyro_samples']} gyro samples, the bag has "
+                     f"{m.fields and m.fields['gyro_samples']}")
+    return text.strip("; ")
 
 
 def compact(src, dst, keep=KEEP):

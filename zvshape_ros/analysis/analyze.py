@@ -213,7 +213,8 @@ def free_oscillation(run, t_start=None, t_end=None, rest_window=0.5, max_modes=2
     ----------
     run : zvshape_ros.analysis.bags.Run
     t_start, t_end : float, optional
-        Span analysed [s after the first gyro sample]; default: after the bias window to the end.
+        Span analysed [s after the first gyro sample]; default: from the largest |theta|
+        (the start of the free decay) to the end.
     rest_window : float
         [s].
     max_modes : {1, 2}
@@ -233,7 +234,12 @@ def free_oscillation(run, t_start=None, t_end=None, rest_window=0.5, max_modes=2
 
     t = (run.gyro_stamp_ns - run.gyro_stamp_ns[0]) * 1e-9
     g = integrate_gyro(t, run.gyro_rate, rest_window, rest_window=rest_window)
-    lo = rest_window if t_start is None else t_start
+    if t_start is None:
+        # the free decay runs from the largest swing on (before it: rest or excitation)
+        ok = np.isfinite(g.theta) & (t >= rest_window)
+        lo = float(t[ok][np.argmax(np.abs(g.theta[ok]))]) if ok.any() else rest_window
+    else:
+        lo = t_start
     ident = identify_free_oscillation(t, g.theta, lo, t_end, max_modes=max_modes)
     return t, g.theta, ident
 
