@@ -34,7 +34,7 @@ zvshape_rig_simulator:
     seed: 0
     start_position: 0.0         # [m]
     realtime_delay: 0.002       # [s]
-    publish_truth: true
+    publish_truth: false        # true: the true pendulum angle on /zvshape/rig/pendulum_truth (tests)
 
 zvshape_evaluator:
   ros__parameters:

@@ -9,7 +9,7 @@ import os
 import time
 
 from zvshape_ros import rosenv
-from zvshape_ros.nodes.launcher import NODES, Suite
+from zvshape_ros.nodes.launcher import NODES, Suite, rig_overrides
 
 
 def add_arguments(parser):
@@ -29,9 +29,7 @@ def run(args):
     else:
         domain = args.domain
         os.environ["ROS_DOMAIN_ID"] = str(domain)
-    overrides = {"rig_simulator": {"config": args.rig, "clock": args.clock},
-                 "recorder": {"bag_root": args.bag_root}}
-    suite = Suite(overrides, nodes=args.nodes).start()
+    suite = Suite(rig_overrides(args.rig, args.clock, args.bag_root), nodes=args.nodes).start()
     print(f"zvshape: started {', '.join(args.nodes)} on ROS_DOMAIN_ID={domain}; Ctrl-C stops them",
           flush=True)
     try:

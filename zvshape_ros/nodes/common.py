@@ -1,9 +1,12 @@
 """What the nodes share: names, QoS profiles, conversions and the Jazzy ``main`` pattern."""
 
 import math
+import signal
+import threading
 
 import numpy as np
 import rclpy
+import rclpy.signals
 from builtin_interfaces.msg import Duration as DurationMsg
 from builtin_interfaces.msg import Time as TimeMsg
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -123,21 +126,32 @@ def resample(t, values, rate):
     return grid, [np.interp(grid, t, v) for v in values]
 
 
-def spin_events(node):
-    """Spin ``node`` with rclpy's C++ events executor.
+_stop_requested = threading.Event()
 
-    Its per-callback overhead is a fraction of the Python executors', which matters for
-    nodes that take 1 kHz streams (rig simulator, evaluator).
+
+def _request_stop(signum, frame):
+    # Only set a flag: raising KeyboardInterrupt here could land inside a callback
+    # invoked from C++ and abort the process before bags are closed.
+    _stop_requested.set()
+
+
+def spin(node, executor=None):
+    """Spin ``node`` until SIGINT/SIGTERM or context shutdown, then return normally.
+
+    ``executor`` defaults to rclpy's C++ events executor: its cost per callback is about
+    half the Python executors', which decides whether the 1 kHz streams fit on two cores
+    (measured idle: rig 23 % vs 48 % of a core). Control returns to Python every 0.1 s,
+    so a stop request is seen promptly even when no callback runs.
     """
     from rclpy.experimental import EventsExecutor
 
-    executor = EventsExecutor(context=node.context)
+    executor = executor or EventsExecutor(context=node.context)
     executor.add_node(node)
     try:
-        # spin_once in a loop, not spin(): control returns to Python often enough for
-        # SIGINT to end the node cleanly (spin() blocks in C++ and ignores it)
-        while node.context.ok():
+        while node.context.ok() and not _stop_requested.is_set():
             executor.spin_once(timeout_sec=0.1)
+    except ExternalShutdownException:
+        pass
     finally:
         executor.shutdown()
 
@@ -145,7 +159,9 @@ def spin_events(node):
 def run_node(node_class, args=None):
     """The Jazzy main pattern (demo_nodes_py add_two_ints_server.py), DDS confined first."""
     rosenv.apply()
-    rclpy.init(args=args)
+    rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    signal.signal(signal.SIGINT, _request_stop)
+    signal.signal(signal.SIGTERM, _request_stop)
     node = None
     try:
         node = node_class()

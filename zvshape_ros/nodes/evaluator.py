@@ -16,7 +16,7 @@ import rclpy
 from rclpy.node import Node
 from sensor_msgs.msg import Imu
 
-from zvshape_interfaces.msg import MoveEvent, PendulumAngle, ResidualReport, Setpoint
+from zvshape_interfaces.msg import MoveEvent, PendulumAngle, ResidualReport
 from zvshape_ros.analysis.report import evaluate_run, report_to_msg_fields, select_samples
 from zvshape_ros.analysis.theta import GyroIntegrator
 from zvshape_ros.nodes import common
@@ -38,25 +38,13 @@ class EvaluatorNode(Node):
         self._lock = threading.Lock()
         self.pending = {}          # move_id -> (event, stats) until its window is complete
         self.started = {}          # move_id -> STARTED event
-        self.seq_seen = {}         # move_id -> [received, missing]
-        self._last_seq = None
         self.theta_pub = self.create_publisher(PendulumAngle, common.THETA_TOPIC, common.STREAM_QOS)
         self.report_pub = self.create_publisher(ResidualReport, common.REPORT_TOPIC,
                                                 common.LATCHED_QOS)
         self.create_subscription(Imu, common.GYRO_TOPIC, self._on_gyro, common.STREAM_QOS)
         self.create_subscription(MoveEvent, common.EVENT_TOPIC, self._on_event, common.LATCHED_QOS)
-        self.create_subscription(Setpoint, common.SETPOINT_TOPIC, self._on_setpoint,
-                                 common.STREAM_QOS)
         self._angle = PendulumAngle()
         self.get_logger().info(f"integrating {common.GYRO_TOPIC} into {common.THETA_TOPIC}")
-
-    def _on_setpoint(self, msg):
-        if msg.move_id:
-            counts = self.seq_seen.setdefault(msg.move_id, [0, 0])
-            counts[0] += 1
-            if self._last_seq is not None and msg.seq > self._last_seq + 1:
-                counts[1] += msg.seq - self._last_seq - 1
-        self._last_seq = msg.seq
 
     def _on_event(self, msg):
         if msg.event == MoveEvent.STARTED:
@@ -118,17 +106,14 @@ class EvaluatorNode(Node):
                 if report.gaps:
                     msg.message = (f"{len(report.gaps)} gap(s) in {common.GYRO_TOPIC}, the "
                                    f"longest {max(g.duration for g in report.gaps) * 1e3:.1f} ms")
-            msg.setpoint_stats = end.setpoint_stats
-            received, missing = self.seq_seen.pop(move_id, [0, 0])
-            msg.setpoint_stats.received = received
-            msg.setpoint_stats.missing = missing
+            msg.setpoint_stats = end.setpoint_stats  # the player's; received/missing unknown here
             self.report_pub.publish(msg)
             self.get_logger().info(
                 f"move {move_id} ({end.method}): residual {math.degrees(msg.residual_amplitude):.3f} "
                 f"deg, peak {math.degrees(msg.peak_transient):.3f} deg")
 
     def spin(self):
-        common.spin_events(self)
+        common.spin(self)
 
     def close(self):
         pass

@@ -42,6 +42,20 @@ def _die_with_parent():
     libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
+def rig_overrides(rig="measured", clock="lockstep", bag_root="bags/runs"):
+    """Per-node parameter overrides for a simulated rig run.
+
+    With the lockstep clock the player never skips late samples (``max_catch_up`` large):
+    the rig steps once per setpoint whenever it arrives, so a skipped sample would change
+    the physics, while a late one does not.
+    """
+    overrides = {"rig_simulator": {"config": rig, "clock": clock},
+                 "recorder": {"bag_root": str(bag_root)}}
+    if clock == "lockstep":
+        overrides["player"] = {"max_catch_up": 10.0}
+    return overrides
+
+
 class Suite:
     """The node processes of one run.
 

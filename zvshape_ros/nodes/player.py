@@ -78,10 +78,14 @@ class PlayerNode(Node):
         self._angle = float("nan")
         self._reports = {}
         self._report_cv = threading.Condition()
-        self.create_subscription(JointState, common.CARRIAGE_TOPIC, self._on_carriage,
-                                 common.STREAM_QOS, callback_group=self._io)
-        self.create_subscription(PendulumAngle, common.THETA_TOPIC, self._on_angle,
-                                 common.STREAM_QOS, callback_group=self._io)
+        # The 1 kHz carriage and angle streams go to a monitor node with the events
+        # executor in a thread of its own: through this node's multi-threaded executor
+        # they would cost more CPU than the setpoint loop.
+        self.monitor = rclpy.create_node("zvshape_player_monitor", context=self.context)
+        self.monitor.create_subscription(JointState, common.CARRIAGE_TOPIC, self._on_carriage,
+                                         common.STREAM_QOS)
+        self.monitor.create_subscription(PendulumAngle, common.THETA_TOPIC, self._on_angle,
+                                         common.STREAM_QOS)
         self.create_subscription(ResidualReport, common.REPORT_TOPIC, self._on_report,
                                  common.LATCHED_QOS, callback_group=self._io)
         self.create_subscription(JointTrajectory, common.TRAJECTORY_IN_TOPIC,
@@ -322,15 +326,17 @@ class PlayerNode(Node):
             self._busy.release()
 
     def spin(self):
-        executor = MultiThreadedExecutor(num_threads=4)
-        executor.add_node(self)
+        monitor = threading.Thread(target=common.spin, args=(self.monitor,), name="monitor",
+                                   daemon=True)
+        monitor.start()
         try:
-            executor.spin()
+            common.spin(self, MultiThreadedExecutor(num_threads=4, context=self.context))
         finally:
-            executor.shutdown()
+            monitor.join(2.0)
 
     def close(self):
         self.stream.close()
+        self.monitor.destroy_node()
 
 
 def main(args=None):

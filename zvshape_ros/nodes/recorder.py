@@ -6,13 +6,9 @@ player opens and closes bags through ``/zvshape/record``. A bag is closed proper
 STOP, on Ctrl-C and on shutdown; a new bag never overwrites an earlier one.
 """
 
-import threading
 import time
 from pathlib import Path
 
-import rclpy
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu, JointState
@@ -44,17 +40,16 @@ class RecorderNode(Node):
         super().__init__("zvshape_recorder")
         self.root = Path(common.param(self, "bag_root", "bags/runs",
                                       "folder that receives one rosbag2 directory per run"))
-        self._lock = threading.Lock()
-        self._cv = threading.Condition(self._lock)
+        self.report_wait = common.float_param(
+            self, "report_wait", 2.0, 0.0, 60.0,
+            "after STOP, keep the bag open this long for the move's report if it is not in yet [s]")
         self.bag = None
         self.move_id = 0
-        self._reported = set()
-        self._io = ReentrantCallbackGroup()
-        for topic, (msg_type, _, qos) in TOPICS.items():
-            self.create_subscription(msg_type, topic, self._writer_for(topic), qos, raw=True,
-                                     callback_group=self._io)
-        self.create_service(Record, common.RECORD_SERVICE, self._on_record,
-                            callback_group=MutuallyExclusiveCallbackGroup())
+        self._subs = []
+        self._reported = False
+        self._close_at = None       # monotonic deadline of a STOP waiting for the report
+        self.create_service(Record, common.RECORD_SERVICE, self._on_record)
+        self.create_timer(0.05, self._check_deferred_close)
         self.get_logger().info(f"recording runs under {self.root.resolve()}")
 
     def _writer_for(self, topic):
@@ -65,62 +60,64 @@ class RecorderNode(Node):
             if bag is None:
                 return
             bag.write(topic, time.time_ns(), data)
-            if is_report:
-                move_id = deserialize_message(data, ResidualReport).move_id
-                with self._cv:
-                    self._reported.add(move_id)
-                    self._cv.notify_all()
+            if is_report and deserialize_message(data, ResidualReport).move_id == self.move_id:
+                self._reported = True
+                self._check_deferred_close()
         return write
 
     def _on_record(self, request, response):
         if request.command == Record.Request.START:
-            with self._lock:
-                if self.bag is not None:
-                    self._close_locked("a new START arrived")
-                try:
-                    bag = BagRecorder(self.root, request.label or "run", custom_data={
-                        "move_id": request.move_id, "recorder": "zvshape_ros"})
-                    for topic, (_, type_name, qos) in TOPICS.items():
-                        bag.add_topic(topic, type_name, qos_profile(qos))
-                except Exception as err:  # noqa: BLE001 - any failure is the answer
-                    response.success = False
-                    response.message = f"cannot open a bag under {self.root}: {err}"
-                    return response
-                self.bag, self.move_id = bag, request.move_id
+            if self.bag is not None:
+                self._close("a new START arrived")
+            try:
+                bag = BagRecorder(self.root, request.label or "run", custom_data={
+                    "move_id": request.move_id, "recorder": "zvshape_ros"})
+                for topic, (_, type_name, qos) in TOPICS.items():
+                    bag.add_topic(topic, type_name, qos_profile(qos))
+            except Exception as err:  # noqa: BLE001 - any failure is the answer
+                response.success = False
+                response.message = f"cannot open a bag under {self.root}: {err}"
+                return response
+            self.bag, self.move_id, self._reported = bag, request.move_id, False
+            # Subscribed only while recording: raw 1 kHz callbacks cost CPU even when
+            # nothing is written. The player's pre-roll covers the matching time.
+            self._subs = [self.create_subscription(msg_type, topic, self._writer_for(topic),
+                                                   qos, raw=True)
+                          for topic, (msg_type, _, qos) in TOPICS.items()]
             response.success, response.bag_path = True, str(bag.path)
             self.get_logger().info(f"recording move {request.move_id} to {bag.path}")
         elif request.command == Record.Request.STOP:
-            with self._cv:
-                if self.bag is None:
-                    response.success, response.message = False, "not recording"
-                    return response
-                # the report usually arrives here before STOP does; give it a moment
-                self._cv.wait_for(lambda: self.move_id in self._reported, timeout=1.0)
-                response.bag_path = str(self.bag.path)
-                self._close_locked("STOP")
-            response.success = True
+            if self.bag is None:
+                response.success, response.message = False, "not recording"
+                return response
+            response.success, response.bag_path = True, str(self.bag.path)
+            # the report normally arrived before the STOP; if not, close when it does
+            self._close_at = time.monotonic() + self.report_wait
+            self._check_deferred_close()
         else:
             response.success = False
             response.message = f"command = {request.command}: must be START (1) or STOP (2)"
         return response
 
-    def _close_locked(self, why):
+    def _check_deferred_close(self):
+        if self._close_at is not None and (self._reported or time.monotonic() >= self._close_at):
+            self._close("STOP" if self._reported else "STOP (report did not arrive)")
+
+    def _close(self, why):
+        for sub in self._subs:
+            self.destroy_subscription(sub)
+        self._subs = []
+        self._close_at = None
         bag, self.bag = self.bag, None
         if bag is not None:
             bag.close()
             self.get_logger().info(f"closed {bag.path} ({why})")
 
     def spin(self):
-        executor = MultiThreadedExecutor(num_threads=3)
-        executor.add_node(self)
-        try:
-            executor.spin()
-        finally:
-            executor.shutdown()
+        common.spin(self)
 
     def close(self):
-        with self._lock:
-            self._close_locked("shutdown")
+        self._close("shutdown")
 
 
 def main(args=None):

@@ -40,7 +40,7 @@ class RigSimulatorNode(Node):
             self, "realtime_delay", 0.002, 0.0, 0.1,
             "realtime clock: a tick at time T uses setpoints stamped <= T - this delay, "
             "the latency budget of the transport [s]"))
-        self.publish_truth = common.param(self, "publish_truth", True,
+        self.publish_truth = common.param(self, "publish_truth", False,
                                           f"publish the true pendulum angle on {common.TRUTH_TOPIC}")
         if self.clock_mode not in ("lockstep", "realtime"):
             raise ValueError(f"clock = {self.clock_mode!r}: must be 'lockstep' or 'realtime'")
@@ -141,7 +141,7 @@ class RigSimulatorNode(Node):
             k += 1
 
     def spin(self):
-        common.spin_events(self)
+        common.spin(self)
 
     def close(self):
         self._stop.set()

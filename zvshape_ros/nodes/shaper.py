@@ -167,7 +167,7 @@ class ShaperNode(Node):
         return response
 
     def spin(self):
-        common.spin_events(self)
+        common.spin(self)
 
     def close(self):
         pass
