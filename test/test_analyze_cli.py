@@ -60,6 +60,9 @@ def make_bag(root, *, seconds=6.0, events=True, drop=(), gyro_type=bags.IMU, nam
               "/zvshape/setpoint": bags.SETPOINT}
     if events:
         topics["/zvshape/move_event"] = "zvshape_interfaces/msg/MoveEvent"
+    # offered QoS as the suite's recorder stores it: per-move messages latched
+    topics = [(k, v, {"durability": "transient_local", "depth": 20} if k.endswith("move_event") else None)
+              for k, v in topics.items()]
     pos = np.clip((t - START) / TF, 0, 1) * 0.16
     with bags.BagRecorder(root, name, topics) as rec:
         for i in range(n):
