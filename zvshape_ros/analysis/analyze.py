@@ -202,6 +202,39 @@ def stream_gap_warnings(run, topic, factor=3.0):
             f"{period * 1e3:.3g} ms); the angle is not integrated across a gap (NaN after it)"]
 
 
+#: the free-oscillation fit uses at most this many points (block means beyond)
+FIT_POINTS = 5000
+
+
+def decimate(t, x, lo=None, hi=None, max_points=FIT_POINTS):
+    """Block means of ``x`` over ``[lo, hi]`` so that at most ``max_points`` remain.
+
+    A block mean is a linear time-invariant filter: a damped sinusoid stays one with the
+    same f_d and zeta (its amplitude is scaled by about ``sinc(f_d k dt)``, 0.9999 for
+    1.4 Hz and 6 ms blocks), so identification over a long record costs O(max_points)
+    least-squares points instead of O(samples). Blocks holding a NaN (gyro gap) are dropped.
+
+    Returns
+    -------
+    (t, x) : ndarray
+        Block-centre stamps [s] and means.
+    """
+    t, x = np.asarray(t, float), np.asarray(x, float)
+    sel = np.ones(t.size, bool)
+    if lo is not None:
+        sel &= t >= lo
+    if hi is not None:
+        sel &= t <= hi
+    t, x = t[sel], x[sel]
+    k = int(math.ceil(t.size / max_points)) if t.size > max_points else 1
+    if k == 1:
+        return t, x
+    n = (t.size // k) * k
+    tb, xb = t[:n].reshape(-1, k).mean(axis=1), x[:n].reshape(-1, k).mean(axis=1)
+    ok = np.isfinite(xb)
+    return tb[ok], xb[ok]
+
+
 def free_oscillation(run, t_start=None, t_end=None, rest_window=0.5, max_modes=2):
     """Angle of a bag's whole gyro stream and its free-oscillation identification.
 
@@ -214,7 +247,7 @@ def free_oscillation(run, t_start=None, t_end=None, rest_window=0.5, max_modes=2
     run : zvshape_ros.analysis.bags.Run
     t_start, t_end : float, optional
         Span analysed [s after the first gyro sample]; default: from the largest |theta|
-        (the start of the free decay) to the end.
+        in the first half of the record (the start of the free decay) to the end.
     rest_window : float
         [s].
     max_modes : {1, 2}
@@ -235,12 +268,13 @@ def free_oscillation(run, t_start=None, t_end=None, rest_window=0.5, max_modes=2
     t = (run.gyro_stamp_ns - run.gyro_stamp_ns[0]) * 1e-9
     g = integrate_gyro(t, run.gyro_rate, rest_window, rest_window=rest_window)
     if t_start is None:
-        # the free decay runs from the largest swing on (before it: rest or excitation)
-        ok = np.isfinite(g.theta) & (t >= rest_window)
+        # the free decay runs from the largest swing on (before it: rest or excitation);
+        # looked for in the first half, so a record that does not decay keeps a span
+        ok = np.isfinite(g.theta) & (t >= rest_window) & (t <= rest_window + 0.5 * (t[-1] - rest_window))
         lo = float(t[ok][np.argmax(np.abs(g.theta[ok]))]) if ok.any() else rest_window
     else:
         lo = t_start
-    ident = identify_free_oscillation(t, g.theta, lo, t_end, max_modes=max_modes)
+    ident = identify_free_oscillation(*decimate(t, g.theta, lo, t_end), lo, t_end, max_modes=max_modes)
     return t, g.theta, ident
 
 
@@ -331,7 +365,7 @@ def identify_bag(path, *, gyro_topic="/zvshape/gyro", gyro_axis="z",
             s = later[0]["header"]["stamp"]
             nxt = (int(s["sec"]) * 1_000_000_000 + int(s["nanosec"]) - start_ns) * 1e-9
             hi = nxt if hi is None else min(hi, nxt)
-        ident = identify_free_oscillation(t, g.theta, lo, hi, max_modes=max_modes)
+        ident = identify_free_oscillation(*decimate(t, g.theta, lo, hi), lo, hi, max_modes=max_modes)
         span = (f"free swing after move {ev['move_id']} ({ev['method']}, t_f {float(ev['duration']):.3f} s): "
                 f"{ident.t_start:.3f}..{ident.t_end:.3f} s after its start")
         theta = g.theta
