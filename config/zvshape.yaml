@@ -21,7 +21,7 @@ zvshape_player:
     pre_roll: 0.6               # [s] rest recorded before a move (gyro bias window is 0.5 s)
     rig_timeout: 1.0            # [s] no carriage state this long = rig lost (a restart takes longer)
     rig_wait: 5.0               # [s] a goal waits this long for a rig that is not up yet
-    stop_time: 0.0              # [s] shaped stop ramp on cancel; 0 = 1/f_d
+    stop_time: 0.0              # [s] ZV-shaped stop ramp on cancel; 0 = 1/(2 f_d) + 0.2 s
     service_timeout: 5.0        # [s]
     late_threshold: 0.0005      # [s]
     max_catch_up: 0.05          # [s]

@@ -89,9 +89,19 @@ def ros_domain():
     rosenv.release_domain(domain)
 
 
+@pytest.hookimpl(wrapper=True, tryfirst=True)
+def pytest_runtest_makereport(item, call):
+    report = yield
+    setattr(item, f"rep_{report.when}", report)
+    return report
+
+
 @pytest.fixture
-def start_node(tmp_path, ros_domain):
-    """Start installed node executables; all are stopped at the end of the test."""
+def start_node(request, tmp_path, ros_domain):
+    """Start installed node executables; all are stopped at the end of the test.
+
+    If the test failed, every node's output is printed (pytest shows it with the failure).
+    """
     started = []
 
     def start(name, *args):
@@ -102,6 +112,10 @@ def start_node(tmp_path, ros_domain):
     yield start
     for node in reversed(started):
         node.stop()
+    rep = getattr(request.node, "rep_call", None)
+    if rep is not None and rep.failed:
+        for node in started:
+            print(f"----- {node.name} (exit {node.proc.returncode}) -----\n{node.output()}")
 
 
 @pytest.fixture

@@ -220,6 +220,9 @@ def check_series(t, x, name="rate", drop_nan=True):
     if drop_nan:
         ok = np.isfinite(x)
         t, x = t[ok], x[ok]
+        if t.size == 0:
+            raise ShapingError(name, "no finite samples", "at least one finite sample",
+                               "a gap in the stream leaves the angle unknown after it")
     return t, x
 
 

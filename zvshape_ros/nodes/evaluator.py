@@ -10,6 +10,7 @@ the live report recorded in it.
 import collections
 import math
 import threading
+import traceback
 
 import numpy as np
 import rclpy
@@ -53,6 +54,8 @@ class EvaluatorNode(Node):
             self.integrator.begin_move(common.from_time_msg(msg.header.stamp))
         else:
             self.pending[msg.move_id] = msg
+            self.get_logger().info(f"move {msg.move_id} ended (event {msg.event}); report "
+                                   f"after {msg.duration + min(self.residual_window, msg.settle_time or self.residual_window):.2f} s of gyro data")
 
     def _on_gyro(self, msg):
         stamp_ns = common.stamp_ns(msg.header.stamp)
@@ -94,7 +97,9 @@ class EvaluatorNode(Node):
                 report = evaluate_run(stamps[sel], rates[sel], start_ns, end.duration, window,
                                       rest_window=self.rest_window,
                                       settling_threshold=self.threshold)
-            except ShapingError as err:
+            except Exception as err:  # noqa: BLE001 - a report must go out, the node must live
+                if not isinstance(err, ShapingError):
+                    self.get_logger().error(traceback.format_exc())
                 msg.message = f"no evaluation from {int(sel.sum())} gyro samples: {err}"
                 for key in ("residual_amplitude", "residual_peak", "peak_transient",
                             "settling_time", "identified_fd", "identified_zeta"):

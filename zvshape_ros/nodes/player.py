@@ -51,7 +51,7 @@ class PlayerNode(Node):
             "a goal waits this long for a rig that is not publishing yet [s]")
         self.stop_time = common.float_param(
             self, "stop_time", 0.0, 0.0, 10.0,
-            "duration of the shaped stop ramp on cancel; 0 = one period 1/f_d [s]")
+            "duration of the ZV-shaped stop ramp on cancel; 0 = 1/(2 f_d) + 0.2 s [s]")
         self.service_timeout = common.float_param(
             self, "service_timeout", 5.0, 0.1, 60.0, "wait for the shaper/recorder answers [s]")
         late = common.float_param(self, "late_threshold", 0.5e-3, 0.0, 0.1,
@@ -150,19 +150,30 @@ class PlayerNode(Node):
             ev.setpoint_stats = stats
         self.event_pub.publish(ev)
 
-    def _stop_ramp(self, prog):
-        """Arrays that bring the current velocity to zero with a shaped deceleration."""
-        p, v, a = self.stream.current_sample()
-        if abs(v) < 1e-6:
-            return (np.array([p]), np.array([0.0]), np.array([0.0]))
-        # the proposed pulse design needs 1/f_d plus some unshaped pulse: take 1.25/f_d
-        duration = self.stop_time or 1.25 * max(1.0 / m.fd for m in self._modes)
-        duration = math.ceil(duration * self.stream.rate) / self.stream.rate
-        ramp = shaping.design_move("proposed", unshaped="pulse", use="acceleration",
-                                   modes=self._modes, velocity_change=-v, duration=duration,
-                                   rate=self.stream.rate)
-        t = ramp.t
-        return (p + v * t + ramp.position, v + ramp.velocity, ramp.acceleration)
+    def _stop(self, prog):
+        """Splice a ramp to rest into ``prog`` a little ahead of the loop (no jump).
+
+        The ramp starts from the planned state at the splice sample, which is chosen
+        ``lead`` ahead of the sample being sent; if the design took longer than that, try
+        again further ahead.
+        """
+        for lead in (0.02, 0.1, 0.5):
+            at = min(prog.index + int(lead * self.stream.rate), prog.planned - 1)
+            p, v = float(prog.position[at]), float(prog.velocity[at])
+            if abs(v) < 1e-9:
+                stop = (np.array([p]), np.array([0.0]), np.array([0.0]))
+            else:
+                # A ZV-shaped versine deceleration: as short as zero vibration allows
+                # (1/(2 f_d) plus 0.2 s of versine), smooth in velocity, no swing after it.
+                duration = self.stop_time or 0.2 + sum(0.5 / m.fd for m in self._modes)
+                duration = math.ceil(duration * self.stream.rate) / self.stream.rate
+                ramp = shaping.design_move("zv", unshaped="versine", use="acceleration",
+                                           modes=self._modes, velocity_change=-v,
+                                           duration=duration, rate=self.stream.rate)
+                stop = (p + v * ramp.t + ramp.position, v + ramp.velocity, ramp.acceleration)
+            if self.stream.replace(prog, at, stop):
+                return True
+        return False
 
     def _stream_and_watch(self, prog, on_start, goal_handle=None):
         """Stream ``prog``; handle cancel and a lost rig. Returns (event kind, message).
@@ -186,7 +197,7 @@ class PlayerNode(Node):
                 if kind != MoveEvent.FINISHED:
                     self.get_logger().warning(f"move {prog.move_id}: {message}; stopping "
                                               "with a shaped ramp")
-                    self.stream.replace(prog, self._stop_ramp(prog))
+                    self._stop(prog)
             if goal_handle is not None and time.monotonic() >= next_feedback:
                 next_feedback += 0.05
                 self._feedback(goal_handle, prog)

@@ -19,6 +19,10 @@ from zvshape_ros.nodes import common
 from zvshape_ros.shaping.errors import ShapingError
 
 
+#: library argument -> MoveRequest field, for error messages
+REQUEST_FIELDS = {"rate": "sample_rate", "zeta": "damping_ratios", "fd": "mode_frequencies"}
+
+
 def design_from_request(move, modes_default, defaults, limits):
     """Design the move a ``MoveRequest`` asks for and check it against the carriage limits.
 
@@ -50,7 +54,13 @@ def design_from_request(move, modes_default, defaults, limits):
         if len(freqs) != len(zetas):
             raise ShapingError("damping_ratios", zetas,
                                f"the same length as mode_frequencies ({len(freqs)})")
-        modes = [shaping.Mode.from_damped(f, z) for f, z in zip(freqs, zetas)]
+        modes = []
+        for k, (f, z) in enumerate(zip(freqs, zetas)):
+            try:
+                modes.append(shaping.Mode.from_damped(f, z))
+            except ShapingError as err:
+                name = {"fd": "mode_frequencies", "zeta": "damping_ratios"}.get(err.field, err.field)
+                raise ShapingError(f"{name}[{k}]", err.value, err.limit, err.detail) from None
     else:
         modes = list(modes_default)
     for name in ("distance", "velocity_change", "duration", "unshaped_duration", "oat_delay",
@@ -83,7 +93,13 @@ def design_from_request(move, modes_default, defaults, limits):
             kwargs["distance"] = move.distance
     else:
         kwargs["distance"] = move.distance
-    traj = shaping.design_move(move.method or defaults["method"], **kwargs)
+    try:
+        traj = shaping.design_move(move.method or defaults["method"], **kwargs)
+    except ShapingError as err:
+        if err.field in REQUEST_FIELDS:  # name the request field the user actually set
+            raise ShapingError(REQUEST_FIELDS[err.field], err.value, err.limit,
+                               err.detail) from None
+        raise
     absolute = move.start_position + traj.position
     low, high = float(np.min(absolute)), float(np.max(absolute))
     if low < limits["stroke_min"] - 1e-12 or high > limits["stroke_max"] + 1e-12:

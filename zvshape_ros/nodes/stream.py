@@ -103,24 +103,18 @@ class SetpointStream:
             self._program = program
         return program
 
-    def current_sample(self):
-        """(position, velocity, acceleration) of the last sample sent."""
-        with self._lock:
-            prog = self._program
-            if prog is None or prog.index == 0:
-                return self._hold
-            k = min(prog.index, prog.planned) - 1
-            return (float(prog.position[k]), float(prog.velocity[k]), float(prog.acceleration[k]))
+    def replace(self, program, at, stop):
+        """From sample ``at`` on, stream the ``stop`` arrays (a ramp to rest) instead.
 
-    def replace(self, program, stop):
-        """Switch ``program`` to the ``stop`` arrays (a ramp to rest) from the next tick."""
+        ``stop`` must start from the program's state at sample ``at``. Returns False (and
+        changes nothing) if the loop has already passed ``at`` or the program is over.
+        """
         with self._lock:
-            if self._program is not program:
+            if self._program is not program or program.index > at:
                 return False
-            program.position = np.concatenate([program.position[:program.index], stop[0]])
-            program.velocity = np.concatenate([program.velocity[:program.index], stop[1]])
-            program.acceleration = np.concatenate(
-                [program.acceleration[:program.index], stop[2]])
+            program.position = np.concatenate([program.position[:at], stop[0]])
+            program.velocity = np.concatenate([program.velocity[:at], stop[1]])
+            program.acceleration = np.concatenate([program.acceleration[:at], stop[2]])
             program.replaced = True
             return True
 
