@@ -74,18 +74,19 @@ class PlayerNode(Node):
         self.record_client = self.create_client(Record, common.RECORD_SERVICE,
                                                 callback_group=self._cb)
         self._state_lock = threading.Lock()
-        self._last_carriage = (None, 0.0)     # (monotonic time, position)
+        self._last_carriage = (None, 0.0)     # (monotonic time seen, position)
         self._angle = float("nan")
         self._reports = {}
         self._report_cv = threading.Condition()
-        # The 1 kHz carriage and angle streams go to a monitor node with the events
-        # executor in a thread of its own: through this node's multi-threaded executor
-        # they would cost more CPU than the setpoint loop.
+        # The 1 kHz carriage and angle streams are only polled (latest sample, depth 1)
+        # from the action thread, on a node no executor spins: a callback per message
+        # would take the GIL 2000 times a second away from the setpoint loop.
         self.monitor = rclpy.create_node("zvshape_player_monitor", context=self.context)
-        self.monitor.create_subscription(JointState, common.CARRIAGE_TOPIC, self._on_carriage,
-                                         common.STREAM_QOS)
-        self.monitor.create_subscription(PendulumAngle, common.THETA_TOPIC, self._on_angle,
-                                         common.STREAM_QOS)
+        self._polled = [
+            self.monitor.create_subscription(JointState, common.CARRIAGE_TOPIC, lambda m: None,
+                                             common.LATEST_QOS),
+            self.monitor.create_subscription(PendulumAngle, common.THETA_TOPIC, lambda m: None,
+                                             common.LATEST_QOS)]
         self.create_subscription(ResidualReport, common.REPORT_TOPIC, self._on_report,
                                  common.LATCHED_QOS, callback_group=self._io)
         self.create_subscription(JointTrajectory, common.TRAJECTORY_IN_TOPIC,
@@ -104,13 +105,16 @@ class PlayerNode(Node):
                                f"{common.EXECUTE_ACTION}")
 
     # --- subscriptions ---
-    def _on_carriage(self, msg):
-        if msg.position:
+    def _poll(self):
+        """Take the newest carriage state and angle, if any arrived since the last poll."""
+        carriage, angle = self._polled
+        taken = carriage.handle.take_message(carriage.msg_type, False)
+        if taken is not None and taken[0].position:
             with self._state_lock:
-                self._last_carriage = (time.monotonic(), msg.position[0])
-
-    def _on_angle(self, msg):
-        self._angle = msg.angle
+                self._last_carriage = (time.monotonic(), taken[0].position[0])
+        taken = angle.handle.take_message(angle.msg_type, False)
+        if taken is not None:
+            self._angle = taken[0].angle
 
     def _on_report(self, msg):
         with self._report_cv:
@@ -118,6 +122,7 @@ class PlayerNode(Node):
             self._report_cv.notify_all()
 
     def rig_age(self):
+        self._poll()
         with self._state_lock:
             seen, _ = self._last_carriage
         return math.inf if seen is None else time.monotonic() - seen
@@ -337,13 +342,7 @@ class PlayerNode(Node):
             self._busy.release()
 
     def spin(self):
-        monitor = threading.Thread(target=common.spin, args=(self.monitor,), name="monitor",
-                                   daemon=True)
-        monitor.start()
-        try:
-            common.spin(self, MultiThreadedExecutor(num_threads=4, context=self.context))
-        finally:
-            monitor.join(2.0)
+        common.spin(self, MultiThreadedExecutor(num_threads=4, context=self.context))
 
     def close(self):
         self.stream.close()

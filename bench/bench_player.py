@@ -1,0 +1,153 @@
+"""Benchmark: the player's 1 kHz setpoint stream beside a plain rclpy 1 ms timer, and the
+shaper service round trip. Prints figures; asserts nothing.
+
+1. Baseline, measured in this run: a plain rclpy 1 ms timer publishing
+   ``sensor_msgs/JointState`` for 10 s to a subscriber in another process.
+2. The player streaming a 10 s move (``ExecuteMove``, not recorded) to the lockstep rig,
+   with its own statistics (periods measured at publication).
+3. ``PlanMove`` round trip for a 2 s, 1 kHz trajectory (proposed and ZV), p50/p99.
+
+DDS stays on loopback with a domain id of this run (zvshape_ros.rosenv).
+"""
+
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from zvshape_ros import rosenv
+
+SECONDS = 10.0
+SUBSCRIBER = r"""
+import sys, time, rclpy
+from sensor_msgs.msg import JointState
+from zvshape_ros.nodes.common import STREAM_QOS
+rclpy.init()
+node = rclpy.create_node("bench_sub")
+count = [0]
+node.create_subscription(JointState, "/bench/js", lambda m: count.__setitem__(0, count[0] + 1), STREAM_QOS)
+print("ready", flush=True)
+end = time.monotonic() + float(sys.argv[1])
+while time.monotonic() < end:
+    rclpy.spin_once(node, timeout_sec=0.05)
+print(count[0], flush=True)
+"""
+
+
+def _env():
+    env = dict(os.environ)
+    env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
+    return env
+
+
+def period_stats(stamps_ns, nominal=1e-3):
+    periods = np.diff(np.asarray(stamps_ns, dtype=np.int64)) * 1e-9
+    err = np.abs(periods - nominal)
+    return {"rate": 1.0 / periods.mean(), "mean": periods.mean(), "p99": np.percentile(err, 99),
+            "max": periods.max(), "over_1.5ms": float(np.mean(periods > 1.5e-3))}
+
+
+def plain_timer():
+    import rclpy
+    from sensor_msgs.msg import JointState
+
+    from zvshape_ros.nodes.common import STREAM_QOS
+
+    sub = subprocess.Popen([sys.executable, "-c", SUBSCRIBER, str(SECONDS + 3)], env=_env(),
+                           stdout=subprocess.PIPE, text=True)
+    assert sub.stdout.readline().strip() == "ready"
+    rclpy.init()
+    node = rclpy.create_node("bench_timer")
+    pub = node.create_publisher(JointState, "/bench/js", STREAM_QOS)
+    stamps = []
+    msg = JointState(name=["carriage"], position=[0.0], velocity=[0.0])
+
+    def tick():
+        stamps.append(time.perf_counter_ns())
+        pub.publish(msg)
+
+    time.sleep(1.0)  # matching
+    node.create_timer(1e-3, tick)
+    end = time.monotonic() + SECONDS
+    while time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.01)
+    node.destroy_node()
+    rclpy.try_shutdown()
+    received = int(sub.communicate(timeout=30)[0].strip())
+    stats = period_stats(stamps)
+    stats.update(sent=len(stamps), received=received)
+    return stats
+
+
+def player_and_shaper():
+    import rclpy
+    from rclpy.action import ActionClient
+
+    from zvshape_interfaces.action import ExecuteMove
+    from zvshape_interfaces.srv import PlanMove
+    from zvshape_ros.nodes.launcher import Suite, rig_overrides
+
+    suite = Suite(rig_overrides("ideal", "lockstep"),
+                  nodes=("shaper", "rig_simulator", "evaluator", "player")).start()
+    rclpy.init()
+    node = rclpy.create_node("bench_client")
+    try:
+        action = ActionClient(node, ExecuteMove, "/zvshape/execute_move")
+        plan = node.create_client(PlanMove, "/zvshape/plan_move")
+        assert action.wait_for_server(timeout_sec=60) and plan.wait_for_service(timeout_sec=60)
+
+        def wait(future, timeout):
+            rclpy.spin_until_future_complete(node, future, timeout_sec=timeout)
+            return future.result()
+
+        trips = {}
+        for method in ("zv", "proposed"):
+            request = PlanMove.Request()
+            request.move.method, request.move.distance, request.move.duration = method, 0.3, 2.0
+            wait(plan.call_async(request), 30)  # warm-up
+            times = []
+            for _ in range(30):
+                t0 = time.perf_counter()
+                response = wait(plan.call_async(request), 30)
+                times.append(time.perf_counter() - t0)
+                assert response.success, response.message
+            trips[method] = (np.percentile(times, 50), np.percentile(times, 99),
+                             len(response.trajectory.points))
+        goal = ExecuteMove.Goal(skip_recording=True, settle_time=0.5)
+        goal.move.distance, goal.move.duration, goal.move.method = 0.3, SECONDS, "zv"
+        handle = wait(action.send_goal_async(goal), 30)
+        result = wait(handle.get_result_async(), SECONDS + 60).result
+        return result.setpoint_stats, trips
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+        suite.stop()
+
+
+def main():
+    _, domain = rosenv.apply_for_run()
+    print(f"bench_player: ROS_DOMAIN_ID={domain}, loopback; {SECONDS:g} s each")
+    base = plain_timer()
+    print("\nplain rclpy 1 ms timer (baseline, this run):")
+    print(f"  rate {base['rate']:.2f} Hz, mean period {base['mean'] * 1e3:.4f} ms, "
+          f"p99 |period error| {base['p99'] * 1e3:.3f} ms, max {base['max'] * 1e3:.2f} ms, "
+          f"{base['over_1.5ms'] * 100:.1f} % of periods > 1.5 ms, "
+          f"sent {base['sent']}, received {base['received']}")
+    stats, trips = player_and_shaper()
+    rate = 1.0 / stats.mean_period if stats.mean_period else float("nan")
+    print("\nplayer setpoint stream (10 s move to the lockstep rig):")
+    print(f"  rate {rate:.2f} Hz ({(rate / 1000.0 - 1) * 100:+.3f} %), mean period "
+          f"{stats.mean_period * 1e3:.5f} ms, p99 |period error| {stats.p99_period_error * 1e3:.3f} ms, "
+          f"max lateness {stats.max_lateness * 1e3:.2f} ms, sent {stats.sent}/{stats.planned}, "
+          f"late {stats.late}, missed {stats.missed}")
+    print(f"  p99 period error vs plain timer: {stats.p99_period_error / base['p99']:.2f}x")
+    print("\nshaper PlanMove round trip, 2 s trajectory at 1 kHz (30 calls):")
+    for method, (p50, p99, n) in trips.items():
+        print(f"  {method:9s} p50 {p50 * 1e3:.1f} ms, p99 {p99 * 1e3:.1f} ms ({n} points)")
+    print(f"  proposed / zv p50: {trips['proposed'][0] / trips['zv'][0]:.2f}x")
+
+
+if __name__ == "__main__":
+    main()

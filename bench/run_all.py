@@ -1,0 +1,38 @@
+"""`make bench`: run every benchmark in its own process and print their figures.
+
+Benchmarks report figures and ratios against baselines measured in the same run; they
+assert nothing (tests never assert timings). DDS stays on loopback (zvshape_ros.rosenv).
+"""
+
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+BENCHES = ("bench_shaping.py", "bench_rig.py", "bench_bags.py", "bench_analyze.py",
+           "bench_player.py")
+
+
+def main():
+    from zvshape_ros import rosenv
+
+    rosenv.apply()
+    env = dict(os.environ)
+    env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
+    failed = []
+    for name in BENCHES:
+        print(f"\n===== {name} =====", flush=True)
+        t0 = time.monotonic()
+        code = subprocess.call([sys.executable, str(HERE / name)], env=env, cwd=HERE.parent)
+        print(f"===== {name}: {time.monotonic() - t0:.1f} s, exit {code} =====", flush=True)
+        if code:
+            failed.append(name)
+    if failed:
+        print(f"\nbenchmarks that failed to run: {', '.join(failed)}")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
