@@ -56,7 +56,7 @@ def digest(*paths, extra=""):
         for p in files:
             if "__pycache__" in p.parts or p.suffix == ".pyc":
                 continue
-            h.update(str(p.relative_to(ROOT)).encode())
+            h.update(str(p.relative_to(ROOT) if p.is_relative_to(ROOT) else p).encode())
             h.update(p.read_bytes())
     return h.hexdigest()
 
