@@ -1,5 +1,6 @@
 """The node suite in separate processes over DDS (lockstep rig clock): moves, bags, faults."""
 
+import json
 import math
 import os
 import signal
@@ -263,3 +264,23 @@ def test_ctrl_c_of_the_demo_leaves_no_process_and_readable_bags(tmp_path, ros_do
     for bag in bags.iterdir():
         assert (bag / "metadata.yaml").is_file(), bag
         assert "/zvshape/gyro" in list_topics(bag)
+
+
+def test_demo_runs_end_to_end_with_table_plots_and_report(tmp_path, ros_domain):
+    out = tmp_path / "demo"
+    env = dict(os.environ)
+    env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
+    proc = subprocess.run([sys.executable, "-m", "zvshape_ros.cli", "demo", "--out", str(out),
+                           "--rig", "ideal", "--only", "1", "--settle", "1.5"], env=env,
+                          capture_output=True, text=True, timeout=240)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "damped design (eq. 39)" in proc.stdout
+    rows = {r["method"]: r for r in json.loads((out / "results.json").read_text())}
+    undamped = float(rows["undamped design (eq. 38)"]["residual [deg]"])
+    damped = float(rows["damped design (eq. 39)"]["residual [deg]"])
+    assert damped < 0.01 * undamped          # eq. 39 leaves (almost) no residual, eq. 38 does
+    report = (out / "report.md").read_text()
+    assert "| 1 | damped design (eq. 39) |" in report
+    for name in ("exp1_commands.png", "exp1_theta.png"):
+        assert (out / name).stat().st_size > 10_000
+    assert len(list((out / "bags").iterdir())) == 2

@@ -15,6 +15,18 @@ def _pyplot():
     return plt
 
 
+def _finish(plt, fig, ax, path, title, xlabel, ylabel):
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="upper right", fontsize=8)
+    ax.set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
 def plot_commands(series, path, title):
     """Velocity commands with their displacement dashed, as in the paper's Figs. 16-17.
 
@@ -31,16 +43,8 @@ def plot_commands(series, path, title):
         color = f"C{i}"
         ax.plot(t, vel, color=color, label=label)
         ax2.plot(t, [p - pos[0] for p in pos], color=color, linestyle="--", linewidth=0.8)
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("velocity command [m/s] (solid)")
     ax2.set_ylabel("displacement [m] (dashed)")
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="upper right", fontsize=8)
-    ax.set_title(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return _finish(plt, fig, ax, path, title, "t [s]", "velocity command [m/s] (solid)")
 
 
 def plot_angles(series, path, title, window=None):
@@ -58,15 +62,7 @@ def plot_angles(series, path, title, window=None):
         ax.axvline(tf, color=f"C{i}", linestyle=":", linewidth=0.8)
     if window is not None:
         ax.axvspan(*window, color="0.9", zorder=0, label="residual window")
-    ax.set_xlabel("t from move start [s]")
-    ax.set_ylabel("theta [deg]")
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="upper right", fontsize=8)
-    ax.set_title(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return _finish(plt, fig, ax, path, title, "t from move start [s]", "theta [deg]")
 
 
 def markdown_table(columns, rows):

@@ -10,10 +10,11 @@ recorder) on a DDS domain of its own, on loopback, and executes through the
    negative ZV (P = 1) and OAT shapers, plus the unshaped versine as baseline.
 
 Moves alternate in direction (out and back) so the carriage stays inside its stroke.
-Prints the table, and writes the bags, PNG plots (Figs. 16-17 style) and report.md into
-``--out`` (default ``bags/demo/<date-time>``).
+Prints the table, and writes the bags, PNG plots (Figs. 16-17 style), report.md and
+results.json (the table's rows) into ``--out`` (default ``bags/demo/<date-time>``).
 """
 
+import json
 import math
 import sys
 import time
@@ -186,6 +187,8 @@ def run(args):
                 if move.report is not None:
                     angles[exp].append((label, move.report.t, move.report.theta, move.duration))
 
+    (out / "results.json").write_text(json.dumps(
+        [dict(zip(COLUMNS, row)) for row in rows], indent=1))
     table = plots.text_table(COLUMNS, rows)
     print("\n" + table + "\n")
     figures = []
