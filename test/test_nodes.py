@@ -284,3 +284,40 @@ def test_demo_runs_end_to_end_with_table_plots_and_report(tmp_path, ros_domain):
     for name in ("exp1_commands.png", "exp1_theta.png"):
         assert (out / name).stat().st_size > 10_000
     assert len(list((out / "bags").iterdir())) == 2
+
+
+def test_a_ready_trajectory_on_the_topic_is_streamed(suite, ros_node):
+    from trajectory_msgs.msg import JointTrajectory
+
+    from zvshape_interfaces.msg import MoveEvent, Setpoint
+    from zvshape_ros.nodes.common import LATCHED_QOS, STREAM_QOS, trajectory_to_msg
+
+    suite("ideal")
+    events, samples = [], []
+    ros_node.create_subscription(MoveEvent, "/zvshape/move_event", events.append, LATCHED_QOS)
+    ros_node.create_subscription(Setpoint, "/zvshape/setpoint",
+                                 lambda m: m.move_id and samples.append(m), STREAM_QOS)
+    pub = ros_node.create_publisher(JointTrajectory, "/zvshape/joint_trajectory", LATCHED_QOS)
+    t = np.linspace(0.0, 0.5, 11)                      # 50 ms points, resampled to 1 kHz
+    pos = 0.05 * (1 - np.cos(np.pi * t / 0.5)) / 2
+    msg = trajectory_to_msg(t, pos, np.gradient(pos, t), np.zeros_like(t))
+    assert spin_until(ros_node, lambda: pub.get_subscription_count() > 0, 10.0)
+    pub.publish(msg)
+    assert spin_until(ros_node, lambda: any(e.event == MoveEvent.FINISHED for e in events), 20.0)
+    assert spin_until(ros_node, lambda: samples and samples[-1].last, 5.0)
+    got = [s.move_sample for s in samples]
+    assert got == list(range(501)), sorted(set(range(501)) - set(got))
+    assert samples[-1].position == pytest.approx(0.05, abs=1e-12)
+
+
+def test_realtime_clock_rig_holds_setpoints_by_stamp(suite, ros_node):
+    _, client, _ = suite("ideal", rig_simulator={"clock": "realtime"},
+                         player={"max_catch_up": 0.05})
+    residual = {}
+    for method, distance in (("proposed", 0.16), ("unshaped", -0.16)):
+        _, result, _ = execute(ros_node, client, method=method, distance=distance, duration=0.76)
+        assert result.success, result.message
+        residual[method] = result.residual_amplitude
+    # sample-and-hold by stamp on the rig's own 1 kHz clock: jitter and late setpoints
+    # cost some of the zero (lockstep: < 1 %), but the shaped move still leaves < 10 %
+    assert residual["proposed"] < 0.1 * residual["unshaped"], residual

@@ -129,7 +129,7 @@ class PlayerNode(Node):
 
     # --- helpers ---
     def _call(self, client, request, what):
-        if not client.wait_for_service(timeout_sec=min(2.0, self.service_timeout)):
+        if not client.wait_for_service(timeout_sec=self.service_timeout):
             raise MoveFailed(f"{what} is not available ({client.srv_name}): is the node running?")
         future = client.call_async(request)
         done = threading.Event()
