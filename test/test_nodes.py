@@ -128,7 +128,9 @@ def test_bags_open_with_rosbags_and_the_mcap_reader(suite, ros_node):
                 report = reader.deserialize(raw, conn.msgtype)
     assert report.move_id == result.report.move_id
     assert report.residual_amplitude == result.residual_amplitude
-    assert counts["/zvshape/gyro"] > 0.5 * 1000 + 800 + 1500 - 100  # pre-roll, move, settle
+    # the bag alone must hold the bias window (0.5 s), the move (0.8 s) and the residual
+    # window (1.5 s): the gyro at 1 kHz
+    assert counts["/zvshape/gyro"] >= 500 + 800 + 1500
     assert counts["/zvshape/request"] == 1 and counts["/zvshape/planned_trajectory"] == 1
     mcap_file = next(bag.glob("*.mcap"))
     seen = {}

@@ -266,12 +266,19 @@ class PlayerNode(Node):
             t, pos, vel, acc = common.trajectory_from_msg(plan.trajectory)
             prog = MoveProgram(move_id, pos, vel, acc)
             if not goal.skip_recording:
+                readers = self.setpoint_pub.get_subscription_count()
                 rec = self._call(self.record_client, Record.Request(
                     command=Record.Request.START, move_id=move_id,
                     label=goal.bag_name or plan.method), "the recorder service")
                 if not rec.success:
                     raise MoveFailed(f"recorder refused to start: {rec.message}")
                 bag_path = rec.bag_path
+                # The recorder subscribes when it starts; the pre-roll (the evaluator's
+                # bias window, needed to analyse the bag alone) counts from the match.
+                deadline = time.monotonic() + self.service_timeout
+                while (self.setpoint_pub.get_subscription_count() <= readers
+                       and time.monotonic() < deadline):
+                    time.sleep(0.01)
             self.request_pub.publish(request.move)
             self.planned_pub.publish(plan.trajectory)
             time.sleep(self.pre_roll)
