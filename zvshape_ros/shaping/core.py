@@ -490,7 +490,7 @@ def base_kernel(name, mode, decay=None):
 
 
 # --------------------------------------------------------------------------- evaluation
-def _conv_R_with(kernel, ua, k, x):
+def _conv_R_with(kernel, ua, k, x, sub=_SUBPIECES):
     """F(x) = int_0^x R(tau) u_a^(k)(x - tau) dtau, by Gauss quadrature between breakpoints."""
     x = np.asarray(x, dtype=float)
     lo = np.clip(x - ua.ta, 0.0, None)
@@ -498,7 +498,7 @@ def _conv_R_with(kernel, ua, k, x):
     lo = np.minimum(lo, hi)
     bps = np.clip(x[:, None] - ua.breakpoints()[None, :], lo[:, None], hi[:, None])
     edges = np.sort(np.concatenate([lo[:, None], bps, hi[:, None]], axis=1), axis=1)
-    tau, w = _gl_nodes(edges[:, :-1], edges[:, 1:])
+    tau, w = _gl_nodes(edges[:, :-1], edges[:, 1:], sub)
     tau = tau.reshape(len(x), -1)
     w = w.reshape(len(x), -1)
     val = np.sum(w * kernel.R(tau) * ua.value(x[:, None] - tau, k), axis=1)
@@ -508,10 +508,15 @@ def _conv_R_with(kernel, ua, k, x):
     return val
 
 
-def shape_derivative(kernel, ua, k, t):
+_AUTO = object()
+
+
+def shape_derivative(kernel, ua, k, t, form=_AUTO):
     """Regular part of d^k/dt^k [K ⊗ u_a](t) = [K ⊗ u_a^(k)](t), k in {0, 1, 2}.
 
-    Derivatives fall on u_a (analytic), never on samples (Sec. 3.1).
+    Derivatives fall on u_a (analytic), never on samples (Sec. 3.1).  Regular kernels are
+    evaluated in closed form (``closed_form``; pass its result as ``form`` to reuse it)
+    where it applies, else by quadrature (``shape_derivative_quadrature``).
     """
     t = np.asarray(t, dtype=float)
     out = np.zeros_like(t)
@@ -520,11 +525,12 @@ def shape_derivative(kernel, ua, k, t):
             out += w * ua.value(t - tau, k)
         ua.impulses(k)  # raises if the derivative needs Dirac derivatives
         return out
-    for tau, w in zip(kernel.times, kernel.weights):
-        mask = t > tau
-        if np.any(mask):
-            out[mask] += w * _conv_R_with(kernel, ua, k, t[mask] - tau)
-    return out
+    if form is _AUTO:
+        form = closed_form(kernel, ua, k)
+    if form is None:
+        return shape_derivative_quadrature(kernel, ua, k, t)
+    out = form(t)
+    return _impulse_part(kernel, ua, k, t, out)
 
 
 def shape_impulses(kernel, ua, k):
@@ -586,3 +592,190 @@ def cumulative_integrals(fun, breakpoints, grid):
     p = np.concatenate([[0.0], np.cumsum((b - a) * v[:-1] + i2)])
     idx = np.searchsorted(edges, grid)
     return v[idx], p[idx]
+
+
+# --------------------------------------------------------------------------- closed form
+# The regular part of u_a^(k) is a sum of shifted one-sided exponential polynomials
+# (the trig functions are periodic in t_a, so the window [0, t_a] is the difference of two
+# one-sided copies; the splines are truncated powers), and so is R.  Their convolution is
+# again one (Laplace partial fractions, ``_conv_terms``), so K ⊗ u_a^(k) is, between
+# breakpoints, a finite sum  Re sum_nu e^(nu u) P_nu(u)  in u = t - (piece start): one
+# exponential per distinct rate and sample instead of a quadrature per sample.
+#
+# Partial fractions of two rates lam1 != lam2 divide by (lam1 - lam2)^n: near-equal rates
+# would cancel.  Rates closer than CLOSED_FORM_SEPARATION / (support length), without
+# being equal to rounding, fall back to the quadrature (``shape_derivative_quadrature``),
+# which bounds the amplification of rounding error by 10^3 at the highest order used.
+CLOSED_FORM_SEPARATION = 0.1
+# ... and so does a sum of one-sided copies whose magnitudes exceed the result by more
+# than this factor (e.g. robust multi-mode trapezium bases): rounding ~ 1e-16 x factor.
+CLOSED_FORM_AMPLIFICATION = 1e3
+
+
+def _ua_elements(ua, k):
+    """Regular part of u_a^(k) as [(shift, terms)], terms (c, q, nu): c x^q e^(nu x)/q! H(x).
+
+    Returns None for an unshaped function of unknown structure (quadrature then).
+    """
+    if isinstance(ua, _Trig):
+        w = 2.0 * math.pi / ua.ta
+        terms = []
+        for m, b in enumerate(ua.coeffs):
+            if m == 0:
+                if k == 0:
+                    terms.append((complex(b), 0, 0j))
+                continue
+            c = b * (1j * m * w) ** k  # b_m d^k/ds^k cos(m w s) = Re[b_m (j m w)^k e^(j m w s)]
+            terms.append((0.5 * c, 0, complex(0.0, m * w)))
+            terms.append((0.5 * np.conj(c), 0, complex(0.0, -m * w)))
+        terms = tuple(terms)
+        neg = tuple((-c, q, nu) for c, q, nu in terms)
+        return [(0.0, terms), (ua.ta, neg)]  # window = copy at 0 minus copy at t_a (period t_a)
+    if isinstance(ua, _Spline):
+        s, c = ua.knots()
+        p = ua.power - k
+        if p < 0:
+            return []
+        return [(float(si), ((complex(ci), p, 0j),)) for si, ci in zip(s, c)]
+    return None
+
+
+def _rates_separated(l1s, l2s, span):
+    for l1 in l1s:
+        for l2 in l2s:
+            d = abs(l1 - l2)
+            if d <= 1e-12 * max(1.0, abs(l1)):  # _conv_terms treats these as equal
+                continue
+            if d * span < CLOSED_FORM_SEPARATION:
+                return False
+    return True
+
+
+class PiecewiseExpPoly:
+    """f(t) = Re sum_nu e^(nu u) sum_r C[nu][p, r] u^r, u = t - edges[p], on piece p.
+
+    Zero before ``edges[0]``; the last piece extends to +inf.  Conjugate rates are folded
+    into one (Re(c e^(conj(nu) u)) = Re(conj(c) e^(nu u))), real rates use real arithmetic.
+    """
+
+    amplification = 1.0  # rounding amplification estimate (set by closed_form)
+
+    def __init__(self, edges, rates, coeffs):
+        self.edges = edges
+        self.rates = rates  # list of complex
+        self.coeffs = coeffs  # list of (n_pieces, r_max + 1) arrays, real for real rates
+
+    def __call__(self, t):
+        t = np.asarray(t, dtype=float)
+        flat = t.ravel()
+        idx = np.searchsorted(self.edges, flat, side="right") - 1
+        valid = idx >= 0
+        idx = np.where(valid, idx, 0)
+        u = flat - self.edges[idx]
+        out = np.zeros(flat.shape)
+        for nu, C in zip(self.rates, self.coeffs):
+            Ci = C[idx]
+            poly = Ci[:, -1]
+            for r in range(C.shape[1] - 2, -1, -1):
+                poly = poly * u + Ci[:, r]
+            if nu.imag == 0.0:
+                out += poly if nu.real == 0.0 else np.exp(nu.real * u) * poly
+            else:
+                out += (np.exp(nu * u) * poly).real
+        return np.where(valid, out, 0.0).reshape(t.shape)
+
+
+def closed_form(kernel, ua, k):
+    """Regular part of [K ⊗ u_a^(k)] without its Dirac part, as a PiecewiseExpPoly.
+
+    Returns None when the closed form does not apply (impulsive kernel, unknown u_a,
+    near-equal rates: see CLOSED_FORM_SEPARATION); the impulses of u_a^(k), which give
+    w_j c_i R(t - tau_j - s_i), are left to ``shape_derivative``.
+    """
+    if kernel.is_impulsive:
+        return None
+    elems = _ua_elements(ua, k)
+    if elems is None:
+        return None
+    span = kernel.length + ua.ta
+    lam_k = [lam for _, _, lam in kernel.terms]
+    lam_u = [nu for _, terms in elems for _, _, nu in terms]
+    if not _rates_separated(lam_k, lam_u, span):
+        return None
+    # one-sided pieces G_i = R_c ⊗ E_i, then copies at tau_j + s_i with weight w_j
+    copies = []
+    for s_i, terms in elems:
+        g = _conv_terms(kernel.terms, terms)
+        for tau, w in zip(kernel.times, kernel.weights):
+            if w != 0.0 and g:
+                copies.append((float(tau) + s_i, float(w), g))
+    if not copies:
+        return PiecewiseExpPoly(np.array([0.0]), [], [])
+    shifts = np.array([c[0] for c in copies])
+    edges = np.unique(shifts)
+    qmax = max(q for _, _, g in copies for _, q, _ in g)
+    keys, rates = {}, []
+    # accumulate complex coefficients per (rate, piece, power), and their absolute sums
+    acc, mag = [], []
+    for shift, w, g in copies:
+        first = int(np.searchsorted(edges, shift))
+        for c, q, nu in g:
+            if nu.imag < 0.0:
+                c, nu = np.conj(c), np.conj(nu)
+            key = (nu.real, nu.imag)
+            if key not in keys:
+                keys[key] = len(rates)
+                rates.append(nu)
+                acc.append(np.zeros((len(edges), qmax + 1), dtype=complex))
+                mag.append(np.zeros((len(edges), qmax + 1)))
+            C, M = acc[keys[key]], mag[keys[key]]
+            delta = edges[first:] - shift  # >= 0
+            scale = w * c * np.exp(nu * delta)
+            for r in range(q + 1):
+                v = scale * delta ** (q - r) / (factorial(r) * factorial(q - r))
+                C[first:, r] += v
+                M[first:, r] += np.abs(v)
+    coeffs = [C.real.copy() if nu.imag == 0.0 else C for nu, C in zip(rates, acc)]
+    form = PiecewiseExpPoly(edges, rates, coeffs)
+    # Rounding error of the sum of one-sided copies is ~ eps * (sum of magnitudes); they
+    # cancel to a compact-support result, so compare with that result's size.
+    lengths = np.diff(np.append(edges, max(span, edges[-1])))
+    bound = np.zeros(len(edges))
+    for M in mag:
+        bound += np.polynomial.polynomial.polyval(lengths, M.T, tensor=False)
+    probe = edges[:, None] + lengths[:, None] * np.linspace(0.0, 1.0, 9)
+    size = float(np.max(np.abs(form(probe)), initial=0.0))
+    form.amplification = float(np.max(bound)) / size if size > 0 else math.inf
+    return form if form.amplification <= CLOSED_FORM_AMPLIFICATION else None
+
+
+def shape_derivative_quadrature(kernel, ua, k, t, sub=_SUBPIECES):
+    """``shape_derivative`` by Gauss quadrature per sample (the independent oracle).
+
+    Each smooth piece gets ``sub`` x 12 Gauss nodes.  The default 2 x 12 is not always at
+    rounding level: over a long t_a, R of a multi-mode or versine-based kernel oscillates
+    too often for 24 nodes (relative errors up to ~1e-11 for k <= 1, ~1e-9 for k = 2).
+    """
+    t = np.asarray(t, dtype=float)
+    out = np.zeros_like(t)
+    for tau, w in zip(kernel.times, kernel.weights):
+        mask = t > tau
+        if np.any(mask):
+            out[mask] += w * _conv_R_with(kernel, ua, k, t[mask] - tau, sub)
+    return out
+
+
+def _impulse_part(kernel, ua, k, t, out):
+    """Adds sum_j w_j sum_i c_i R(t - tau_j - s_i) (impulses of u_a^(k)) to ``out``."""
+    s_i, c_i = ua.impulses(k)
+    if not len(s_i):
+        return out
+    for tau, w in zip(kernel.times, kernel.weights):
+        mask = t > tau
+        if np.any(mask):
+            x = t[mask] - tau
+            val = np.zeros_like(x)
+            for s, c in zip(s_i, c_i):
+                val = val + c * kernel.R(x - s)
+            out[mask] += w * val
+    return out

@@ -119,16 +119,25 @@ class _Shape:
         self.length = kernel.length + ua.ta
         bps = core.shape_breakpoints(kernel, ua)
         self.breakpoints = bps
+        self._forms = {}
+
+    def _g(self, k, t):
+        """d^k/dt^k [K ⊗ u_a] (closed form built once per k, else quadrature)."""
+        if self.kernel.is_impulsive:
+            return core.shape_derivative(self.kernel, self.ua, k, t)
+        if k not in self._forms:
+            self._forms[k] = core.closed_form(self.kernel, self.ua, k)
+        return core.shape_derivative(self.kernel, self.ua, k, t, form=self._forms[k])
 
     def __call__(self, t, k=0):
         t = np.asarray(t, dtype=float)
         if self.a == 0.0:
-            return core.shape_derivative(self.kernel, self.ua, k, t)
+            return self._g(k, t)
         # input i, eq. (11): e^(-a t) g(t); Leibniz puts derivatives on g = u_b ⊗ u_a.
         e = np.exp(-self.a * t)
         out = np.zeros_like(t)
         for i in range(k + 1):
-            out += math.comb(k, i) * (-self.a) ** (k - i) * core.shape_derivative(self.kernel, self.ua, i, t)
+            out += math.comb(k, i) * (-self.a) ** (k - i) * self._g(i, t)
         return e * out
 
     def impulses(self, k):

@@ -1,0 +1,78 @@
+"""The closed-form evaluation of K ⊗ u_a^(k) against the Gauss-quadrature path (oracle)."""
+
+import numpy as np
+import pytest
+
+from zvshape_ros.shaping import Mode, build_kernel, design_move
+from zvshape_ros.shaping import core
+
+MODESETS = [(Mode(1.0, 0.2),), (Mode(1.3, 0.0),), (Mode(1.0, 0.1), Mode(2.7, 0.05))]
+# The quadrature oracle (8 x 12 nodes per piece) is itself at rounding level for k = 0 only:
+# for k >= 1 the large u_a^(k) cancel inside its sums (checked against 40-digit mpmath, the
+# closed form was the accurate one, <= 2e-14, where the two differed).
+ORACLE_TOL = {0: 1e-12, 1: 2e-11, 2: 2e-10}
+
+
+@pytest.mark.parametrize("method", ["proposed", "proposed_undamped", "proposed_robust"])
+@pytest.mark.parametrize("modes", MODESETS, ids=lambda m: "+".join(f"{x.f0}/{x.zeta}" for x in m))
+@pytest.mark.parametrize("base", core.BASES)
+@pytest.mark.parametrize("unshaped", core.UNSHAPED)
+def test_closed_form_matches_quadrature(method, modes, base, unshaped):
+    if method == "proposed_robust" and len(modes) > 1 and base != "pulse":
+        pytest.skip("64-256 kernel impulses: slow, and covered by the pulse base")
+    K = build_kernel(method, modes, base)
+    for ta in (0.3, 0.98, 2.5):
+        ua = core.make_unshaped(unshaped, ta)
+        t = np.linspace(-0.05, K.length + ta + 0.1, 301)
+        for k in range(3):
+            try:
+                ua.impulses(k)
+            except core.ShapingError:
+                continue
+            form = core.closed_form(K, ua, k)
+            if form is None:  # ill-conditioned for the closed form: quadrature is used
+                continue
+            fast = core.shape_derivative(K, ua, k, t, form=form)
+            slow = core.shape_derivative_quadrature(K, ua, k, t, sub=8)
+            scale = np.max(np.abs(slow))
+            assert np.max(np.abs(fast - slow)) <= ORACLE_TOL[k] * scale, (ta, k, form.amplification)
+            assert np.array_equal(core.shape_derivative(K, ua, k, t), fast)
+
+
+def test_closed_form_used_for_the_benchmark_case():
+    K = build_kernel("proposed", (Mode(1.0, 0.2),), "pulse")
+    ua = core.make_unshaped("versine", 2.0 - K.length)
+    assert all(core.closed_form(K, ua, k) is not None for k in range(3))
+
+
+def test_near_equal_rates_fall_back_to_quadrature():
+    # decay 2 pi 1e-7 against the pulse's rate 0: partial fractions would divide by ~6e-7
+    K = build_kernel("proposed", (Mode(1.0, 1e-7),), "pulse")
+    ua = core.make_unshaped("pulse", 1.0)
+    assert core.closed_form(K, ua, 0) is None
+    t = np.linspace(0, 2.2, 301)
+    assert np.array_equal(core.shape_derivative(K, ua, 0, t),
+                          core.shape_derivative_quadrature(K, ua, 0, t))
+
+
+def test_ill_conditioned_sum_falls_back_to_quadrature():
+    # robust, two modes, trapezium base: the one-sided copies cancel by ~1e15
+    K = build_kernel("proposed_robust", (Mode(1.0, 0.1), Mode(2.7, 0.05)), "trapezium")
+    assert core.closed_form(K, core.make_unshaped("trapezium", 0.05), 0) is None
+
+
+@pytest.mark.parametrize("method", ["proposed", "proposed_i", "proposed_robust", "proposed_undamped"])
+@pytest.mark.parametrize("use", ["velocity", "acceleration", "displacement"])
+@pytest.mark.parametrize("unshaped", ["versine", "trapezium", "pulse"])
+def test_design_move_same_as_quadrature(monkeypatch, method, use, unshaped):
+    if use == "displacement" and unshaped == "pulse":
+        return
+    modes = Mode(1.0, 0.2) if method in ("proposed_i", "proposed_robust") else (Mode(1.0, 0.2), Mode(2.3, 0.1))
+    kw = dict(unshaped=unshaped, use=use, modes=modes, duration=3.0)
+    fast = design_move(method, **kw)
+    monkeypatch.setattr(core, "closed_form", lambda *a: None)
+    slow = design_move(method, **kw)
+    for name in ("position", "velocity", "acceleration"):
+        a, b = getattr(fast, name), getattr(slow, name)
+        assert np.max(np.abs(a - b)) <= 1e-11 * np.max(np.abs(b)), name
+    assert fast.amplitude == pytest.approx(slow.amplitude, rel=1e-13)
