@@ -76,3 +76,47 @@ def test_design_move_same_as_quadrature(monkeypatch, method, use, unshaped):
         a, b = getattr(fast, name), getattr(slow, name)
         assert np.max(np.abs(a - b)) <= 1e-11 * np.max(np.abs(b)), name
     assert fast.amplitude == pytest.approx(slow.amplitude, rel=1e-13)
+
+
+@pytest.mark.parametrize("method", ["proposed", "proposed_i", "proposed_robust"])
+@pytest.mark.parametrize("unshaped", core.UNSHAPED)
+@pytest.mark.parametrize("zeta", [0.0, 0.05, 0.3])
+def test_shape_forms_derivatives_and_integrals(method, unshaped, zeta):
+    """Derived (k >= 1) and integrated forms of the whole shape against direct evaluation."""
+    from zvshape_ros.shaping.design import _Shape
+
+    rec = __import__("zvshape_ros.shaping.shapers", fromlist=["METHODS"]).METHODS[method]
+    m = Mode(1.1, zeta)
+    K = build_kernel(method, (m,))
+    sh = _Shape(K, core.make_unshaped(unshaped, 0.7), m.decay if rec.input_i else 0.0)
+    t = np.arange(int(sh.length * 1000) + 2) / 1000.0
+    for k in range(3):
+        try:
+            f = sh.form(k)
+        except core.ShapingError:
+            continue
+        if f is None:
+            continue
+        ref = core.shape_derivative_quadrature(K, sh.ua, 0, t, sub=8) if sh.a == 0 and k == 0 else None
+        direct = sum(np.asarray(__import__("math").comb(k, i) * (-sh.a) ** (k - i)
+                                * core.shape_derivative_quadrature(K, sh.ua, i, t, sub=8))
+                     for i in range(k + 1)) * np.exp(-sh.a * t)
+        if ref is not None:
+            assert np.max(np.abs(direct - ref)) == 0.0
+        assert np.max(np.abs(f(t) - direct)) <= ORACLE_TOL[k] * np.max(np.abs(direct)), k
+    vp = sh.running_integrals(t)
+    if vp is not None:
+        v, p = core.cumulative_integrals(lambda x: core.shape_derivative_quadrature(K, sh.ua, 0, x, sub=8)
+                                         * np.exp(-sh.a * x), sh.breakpoints, t)
+        assert np.max(np.abs(vp[0] - v)) <= 1e-12 * np.max(np.abs(v))
+        assert np.max(np.abs(vp[1] - p)) <= 1e-12 * np.max(np.abs(p))
+
+
+def test_integral_refuses_rates_near_zero():
+    # input i with zeta = 1e-4: the shape's rates are -a and -a + j w, a = 6.9e-4
+    from zvshape_ros.shaping.design import _Shape
+
+    m = Mode(1.1, 1e-4)
+    sh = _Shape(build_kernel("proposed_i", (m,)), core.make_unshaped("versine", 1.0), m.decay)
+    assert sh.form(0) is not None and sh.form(0).integral() is None
+    assert sh.running_integrals(np.linspace(0, 1.5, 11)) is None

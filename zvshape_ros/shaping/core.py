@@ -656,14 +656,18 @@ class PiecewiseExpPoly:
 
     Zero before ``edges[0]``; the last piece extends to +inf.  Conjugate rates are folded
     into one (Re(c e^(conj(nu) u)) = Re(conj(c) e^(nu u))), real rates use real arithmetic.
+    ``mags`` bound the magnitudes summed into each coefficient (for the rounding estimate)
+    and ``span`` is the end of the support that matters.
     """
 
-    amplification = 1.0  # rounding amplification estimate (set by closed_form)
+    amplification = 1.0  # rounding amplification estimate (set by ``checked``)
 
-    def __init__(self, edges, rates, coeffs):
+    def __init__(self, edges, rates, coeffs, mags=None, span=None):
         self.edges = edges
         self.rates = rates  # list of complex
         self.coeffs = coeffs  # list of (n_pieces, r_max + 1) arrays, real for real rates
+        self.mags = mags if mags is not None else [np.abs(C) for C in coeffs]
+        self.span = float(edges[-1]) if span is None else float(span)
 
     def __call__(self, t):
         t = np.asarray(t, dtype=float)
@@ -684,6 +688,103 @@ class PiecewiseExpPoly:
                 out += (np.exp(nu * u) * poly).real
         return np.where(valid, out, 0.0).reshape(t.shape)
 
+    def _lengths(self):
+        return np.diff(np.append(self.edges, max(self.span, self.edges[-1])))
+
+    def checked(self, limit=None):
+        """self if its rounding amplification is below ``limit`` (default
+        CLOSED_FORM_AMPLIFICATION), else None.
+
+        The coefficients are sums of one-sided copies that cancel to a compact-support
+        result: rounding ~ eps * (sum of magnitudes over the piece), compared here with
+        the result's size on the support (9 probes per piece).
+        """
+        limit = CLOSED_FORM_AMPLIFICATION if limit is None else limit
+        lengths = self._lengths()
+        bound = np.zeros(len(self.edges))
+        for M in self.mags:
+            bound += np.polynomial.polynomial.polyval(lengths, M.T, tensor=False)
+        probe = self.edges[:, None] + lengths[:, None] * np.linspace(0.0, 1.0, 9)
+        size = float(np.max(np.abs(self(probe)), initial=0.0))
+        self.amplification = float(np.max(bound, initial=0.0)) / size if size > 0 else math.inf
+        if size == 0.0 and float(np.max(bound, initial=0.0)) == 0.0:
+            self.amplification = 1.0  # identically zero
+        return self if self.amplification <= limit else None
+
+    def derivative(self):
+        """d/dt: e^(nu u) (nu P + P') per rate (exact on the coefficients)."""
+        coeffs, mags = [], []
+        for nu, C, M in zip(self.rates, self.coeffs, self.mags):
+            n = nu.real if nu.imag == 0.0 else nu
+            D = n * C
+            D[:, :-1] += np.arange(1, C.shape[1]) * C[:, 1:]
+            B = abs(nu) * M
+            B[:, :-1] += np.arange(1, C.shape[1]) * M[:, 1:]
+            coeffs.append(D)
+            mags.append(B)
+        return PiecewiseExpPoly(self.edges, self.rates, coeffs, mags, self.span)
+
+    def times_exp(self, a):
+        """f(t) e^(-a t): every rate shifted by -a, piece p scaled by e^(-a edges[p])."""
+        e = np.exp(-a * self.edges)[:, None]
+        rates = [complex(nu.real - a, nu.imag) for nu in self.rates]
+        return PiecewiseExpPoly(self.edges, rates, [C * e for C in self.coeffs],
+                                [M * e for M in self.mags], self.span)
+
+    def integral(self):
+        """The running integral int_{edges[0]}^t f as a PiecewiseExpPoly, or None.
+
+        Per rate nu != 0 the antiderivative e^(nu u) Q(u) solves nu Q + Q' = P; for
+        nu = 0 it is the polynomial antiderivative.  Dividing by nu loses about
+        1/(|nu| span) digits, so a rate closer to 0 than CLOSED_FORM_SEPARATION / span
+        (without being 0) returns None (use a quadrature instead).
+        """
+        span = max(self.span, self.edges[-1] - self.edges[0])
+        for nu in self.rates:
+            if nu != 0 and abs(nu) * span < CLOSED_FORM_SEPARATION:
+                return None
+        P = len(self.edges)
+        npc = self.coeffs[0].shape[1] if self.coeffs else 1
+        lengths = np.diff(self.edges)  # the last piece is open: no end value needed
+        a0 = np.zeros(P)  # A_p(0): the antiderivative at the start of each piece
+        inc = np.zeros(P - 1)  # A_p(L_p) - A_p(0)
+        rates, coeffs, mags = [], [], []
+        for nu, C, M in zip(self.rates, self.coeffs, self.mags):
+            Q = np.zeros((P, npc + 1), dtype=C.dtype)
+            B = np.zeros((P, npc + 1))
+            if nu == 0:
+                Q[:, 1:] = C / np.arange(1, npc + 1)
+                B[:, 1:] = M / np.arange(1, npc + 1)
+                end = np.polynomial.polynomial.polyval(lengths, Q[:-1].T, tensor=False)
+            else:
+                n = nu.real if nu.imag == 0.0 else nu
+                for r in range(npc - 1, -1, -1):
+                    Q[:, r] = (C[:, r] - (r + 1) * Q[:, r + 1]) / n
+                    B[:, r] = (M[:, r] + (r + 1) * B[:, r + 1]) / abs(nu)
+                end = np.exp(n * lengths) * np.polynomial.polynomial.polyval(
+                    lengths, Q[:-1].T, tensor=False)
+            start = Q[:, 0].real
+            a0 += start
+            inc += end.real - start[:-1]
+            rates.append(nu)
+            coeffs.append(Q)
+            mags.append(B)
+        # J(edges[p]) = sum of the increments before p; on piece p add J(edges[p]) - A_p(0)
+        J = np.concatenate([[0.0], np.cumsum(inc)])
+        const = J - a0
+        if 0j in rates:
+            i0 = rates.index(0j)
+        else:
+            i0 = len(rates)
+            rates.append(0j)
+            coeffs.append(np.zeros((P, npc + 1)))
+            mags.append(np.zeros((P, npc + 1)))
+        coeffs[i0] = coeffs[i0].copy()
+        coeffs[i0][:, 0] += const
+        mags[i0] = mags[i0].copy()
+        mags[i0][:, 0] += np.abs(J) + np.abs(a0)
+        return PiecewiseExpPoly(self.edges, rates, coeffs, mags, self.span)
+
 
 def closed_form(kernel, ua, k):
     """Regular part of [K ⊗ u_a^(k)] without its Dirac part, as a PiecewiseExpPoly.
@@ -703,50 +804,57 @@ def closed_form(kernel, ua, k):
     if not _rates_separated(lam_k, lam_u, span):
         return None
     # one-sided pieces G_i = R_c ⊗ E_i, then copies at tau_j + s_i with weight w_j
-    copies = []
-    for s_i, terms in elems:
-        g = _conv_terms(kernel.terms, terms)
-        for tau, w in zip(kernel.times, kernel.weights):
-            if w != 0.0 and g:
-                copies.append((float(tau) + s_i, float(w), g))
-    if not copies:
-        return PiecewiseExpPoly(np.array([0.0]), [], [])
-    shifts = np.array([c[0] for c in copies])
-    edges = np.unique(shifts)
-    qmax = max(q for _, _, g in copies for _, q, _ in g)
+    # every term of every copy: shift tau_j + s_i, coefficient w_j c, power q, rate nu
+    # (conjugate rates folded into the upper half plane)
     keys, rates = {}, []
-    # accumulate complex coefficients per (rate, piece, power), and their absolute sums
-    acc, mag = [], []
-    for shift, w, g in copies:
-        first = int(np.searchsorted(edges, shift))
-        for c, q, nu in g:
+    s_e, c_e, q_e, g_e = [], [], [], []
+    for s_i, terms in elems:
+        for c, q, nu in _conv_terms(kernel.terms, terms):
             if nu.imag < 0.0:
                 c, nu = np.conj(c), np.conj(nu)
             key = (nu.real, nu.imag)
             if key not in keys:
                 keys[key] = len(rates)
-                rates.append(nu)
-                acc.append(np.zeros((len(edges), qmax + 1), dtype=complex))
-                mag.append(np.zeros((len(edges), qmax + 1)))
-            C, M = acc[keys[key]], mag[keys[key]]
-            delta = edges[first:] - shift  # >= 0
-            scale = w * c * np.exp(nu * delta)
-            for r in range(q + 1):
-                v = scale * delta ** (q - r) / (factorial(r) * factorial(q - r))
-                C[first:, r] += v
-                M[first:, r] += np.abs(v)
-    coeffs = [C.real.copy() if nu.imag == 0.0 else C for nu, C in zip(rates, acc)]
-    form = PiecewiseExpPoly(edges, rates, coeffs)
-    # Rounding error of the sum of one-sided copies is ~ eps * (sum of magnitudes); they
-    # cancel to a compact-support result, so compare with that result's size.
-    lengths = np.diff(np.append(edges, max(span, edges[-1])))
-    bound = np.zeros(len(edges))
-    for M in mag:
-        bound += np.polynomial.polynomial.polyval(lengths, M.T, tensor=False)
-    probe = edges[:, None] + lengths[:, None] * np.linspace(0.0, 1.0, 9)
-    size = float(np.max(np.abs(form(probe)), initial=0.0))
-    form.amplification = float(np.max(bound)) / size if size > 0 else math.inf
-    return form if form.amplification <= CLOSED_FORM_AMPLIFICATION else None
+                rates.append(complex(nu))
+            s_e.append(s_i)
+            c_e.append(c)
+            q_e.append(q)
+            g_e.append(keys[key])
+    live = kernel.weights != 0.0
+    if not s_e or not np.any(live):
+        return PiecewiseExpPoly(np.array([0.0]), [], [], [], span)
+    tau, w = kernel.times[live], kernel.weights[live]
+    n_t = len(s_e)
+    S = (tau[:, None] + np.array(s_e)[None, :]).ravel()
+    Cw = (w[:, None] * np.array(c_e, dtype=complex)[None, :]).ravel()
+    Q = np.tile(np.array(q_e), len(tau))
+    NU = np.tile(np.array([rates[g] for g in g_e]), len(tau))
+    onehot = np.zeros((n_t, len(rates)))
+    onehot[np.arange(n_t), g_e] = 1.0
+    onehot = np.tile(onehot, (len(tau), 1))
+    edges = np.unique(S)
+    qmax = int(Q.max())
+    inv_fact = np.array([1.0 / factorial(i) for i in range(qmax + 1)])
+    # C[p, g, r] = sum over active terms e of rate g: w c e^(nu d) d^(q-r) / (r! (q-r)!),
+    # d = edges[p] - shift >= 0; M the same with absolute values (for the rounding bound)
+    C = np.zeros((len(edges), len(rates), qmax + 1), dtype=complex)
+    M = np.zeros((len(edges), len(rates), qmax + 1))
+    chunk = max(1, 200000 // len(S))
+    for p0 in range(0, len(edges), chunk):
+        d = edges[p0:p0 + chunk, None] - S[None, :]
+        active = d >= 0.0
+        d = np.where(active, d, 0.0)
+        base = np.where(active, Cw * np.exp(NU * d), 0.0)
+        for r in range(qmax + 1):
+            pw = np.clip(Q - r, 0, None)
+            fac = np.where(Q >= r, d ** pw * (inv_fact[r] * inv_fact[pw]), 0.0)
+            v = base * fac
+            C[p0:p0 + chunk, :, r] = v @ onehot
+            M[p0:p0 + chunk, :, r] = np.abs(v) @ onehot
+    coeffs = [C[:, g, :].real.copy() if nu.imag == 0.0 else C[:, g, :].copy()
+              for g, nu in enumerate(rates)]
+    mag = [M[:, g, :] for g in range(len(rates))]
+    return PiecewiseExpPoly(edges, rates, coeffs, mag, span).checked()
 
 
 def shape_derivative_quadrature(kernel, ua, k, t, sub=_SUBPIECES):

@@ -119,7 +119,40 @@ class _Shape:
         self.length = kernel.length + ua.ta
         bps = core.shape_breakpoints(kernel, ua)
         self.breakpoints = bps
-        self._forms = {}
+        self._forms = {}  # closed forms of d^k/dt^k [K ⊗ u_a] (Dirac part excluded)
+        self._full = {}  # closed forms of d^k/dt^k of the whole shape, or None
+
+    def form(self, k):
+        """Closed form of d^k/dt^k of the shape (post-decay included), or None.
+
+        k = 0 from ``core.closed_form`` (times e^(-a t) for input i); k >= 1 by exact
+        differentiation of the coefficients while u_a^(k) has no Dirac impulses (those
+        make the derivative of the k-1 form differ from the regular part returned here).
+        """
+        if k not in self._full:
+            f = None
+            if not self.kernel.is_impulsive:
+                if k == 0:
+                    f = core.closed_form(self.kernel, self.ua, 0)
+                    self._forms[0] = f
+                    if f is not None and self.a != 0.0:
+                        f = f.times_exp(self.a).checked()
+                elif not len(self.ua.impulses(k)[0]):
+                    prev = self.form(k - 1)
+                    f = None if prev is None else prev.derivative().checked()
+            self._full[k] = f
+        return self._full[k]
+
+    def running_integrals(self, t, scale=1.0):
+        """(int_0^t s, int_0^t int_0 s) at ``t`` for s = scale x shape, closed form, or None."""
+        f = self.form(0)
+        j1 = None if f is None else f.integral()
+        j1 = None if j1 is None else j1.checked()
+        j2 = None if j1 is None else j1.integral()
+        j2 = None if j2 is None else j2.checked()
+        if j2 is None:
+            return None
+        return scale * j1(t), scale * j2(t)
 
     def _g(self, k, t):
         """d^k/dt^k [K ⊗ u_a] (closed form built once per k, else quadrature)."""
@@ -131,6 +164,9 @@ class _Shape:
 
     def __call__(self, t, k=0):
         t = np.asarray(t, dtype=float)
+        f = self.form(k)
+        if f is not None:
+            return f(t)
         if self.a == 0.0:
             return self._g(k, t)
         # input i, eq. (11): e^(-a t) g(t); Leibniz puts derivatives on g = u_b ⊗ u_a.
@@ -314,7 +350,10 @@ def design_move(method="proposed", *, unshaped="versine", use="velocity", modes,
     if use == "velocity" and len(shape.impulses(0)[0]):
         raise ShapingError("unshaped", unshaped, "regular as a velocity")
     if use != "displacement":
-        v, p = core.cumulative_integrals(lambda x: A * shape(x, 0), shape.breakpoints, t)
+        vp = shape.running_integrals(t, A)
+        if vp is None:
+            vp = core.cumulative_integrals(lambda x: A * shape(x, 0), shape.breakpoints, t)
+        v, p = vp
         if use == "velocity":
             arrays[0] = v
         else:
