@@ -5,7 +5,6 @@ them; no node is created. Bags are read back with rosbags and with the mcap libr
 """
 
 import threading
-from pathlib import Path
 
 import numpy as np
 import pytest

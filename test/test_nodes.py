@@ -264,7 +264,8 @@ def test_ctrl_c_of_the_demo_leaves_no_process_and_readable_bags(tmp_path, ros_do
     assert "interrupted" in output
     assert wait_for(lambda: not _children_of(str(out)), 15.0), _children_of(str(out))
     for bag in bags.iterdir():
-        assert (bag / "metadata.yaml").is_file(), bag
+        assert (bag / "metadata.yaml").is_file(), (
+            f"{bag}\n{output}\n" + (out / "logs" / "recorder.log").read_text())
         assert "/zvshape/gyro" in list_topics(bag)
 
 
@@ -273,7 +274,7 @@ def test_demo_runs_end_to_end_with_table_plots_and_report(tmp_path, ros_domain):
     env = dict(os.environ)
     env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
     proc = subprocess.run([sys.executable, "-m", "zvshape_ros.cli", "demo", "--out", str(out),
-                           "--rig", "ideal", "--only", "1", "--settle", "1.5"], env=env,
+                           "--rig", "ideal", "--only", "1"], env=env,
                           capture_output=True, text=True, timeout=240)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "damped design (eq. 39)" in proc.stdout

@@ -30,6 +30,11 @@ class RunReport:
     evaluation: MoveEvaluation
 
 
+def window_for(settle_time, residual_window):
+    """Residual window after t_f [s]: the configured one, capped by the move's settle time."""
+    return min(residual_window, settle_time or residual_window)
+
+
 def select_samples(stamps_ns, start_ns, duration, window, rest_window):
     """Mask of the samples a report uses: ``[start - rest_window, start + t_f + window]``.
 
@@ -154,8 +159,7 @@ def moves_from_run(run, *, rest_window=0.5, residual_window=3.0,
         if int(ev["event"]) not in TERMINAL_EVENTS:
             continue
         start_ns = _stamp(ev)
-        settle = float(ev["settle_time"]) or residual_window
-        window = min(residual_window, settle)
+        window = window_for(float(ev["settle_time"]), residual_window)
         sel = select_samples(run.gyro_stamp_ns, start_ns, float(ev["duration"]), window,
                              rest_window)
         report, error = None, ""

@@ -16,11 +16,12 @@ results.json (the table's rows) into ``--out`` (default ``bags/demo/<date-time>`
 
 import json
 import math
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
-import numpy as np
 
 from zvshape_ros import rosenv
 
@@ -57,6 +58,7 @@ class Demo:
 
     def __init__(self):
         import rclpy
+        import rclpy.signals
         from rclpy.action import ActionClient
 
         from zvshape_interfaces.action import ExecuteMove
@@ -65,22 +67,29 @@ class Demo:
 
         self.rclpy = rclpy
         self.ExecuteMove, self.PlanMove = ExecuteMove, PlanMove
-        rclpy.init()
+        # Ctrl-C sets a flag that _wait turns into KeyboardInterrupt between spins: raised
+        # by Python's default handler it can land inside a callback called from C.
+        self.interrupted = threading.Event()
+        rclpy.init(signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+        signal.signal(signal.SIGINT, lambda *_: self.interrupted.set())
         self.node = rclpy.create_node("zvshape_demo")
         self.action = ActionClient(self.node, ExecuteMove, common.EXECUTE_ACTION)
         self.plan = self.node.create_client(PlanMove, common.PLAN_SERVICE)
 
-    def wait_ready(self, timeout):
+    def _spin_until(self, done, timeout):
         deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if self.action.server_is_ready() and self.plan.service_is_ready():
-                return True
-            self.rclpy.spin_once(self.node, timeout_sec=0.1)
-        return False
+        while not done() and time.monotonic() < deadline:
+            if self.interrupted.is_set():
+                raise KeyboardInterrupt
+            self.rclpy.spin_once(self.node, timeout_sec=0.05)
+        return done()
+
+    def wait_ready(self, timeout):
+        return self._spin_until(
+            lambda: self.action.server_is_ready() and self.plan.service_is_ready(), timeout)
 
     def _wait(self, future, timeout, what):
-        self.rclpy.spin_until_future_complete(self.node, future, timeout_sec=timeout)
-        if not future.done():
+        if not self._spin_until(future.done, timeout):
             raise RuntimeError(f"{what}: no answer within {timeout} s")
         return future.result()
 

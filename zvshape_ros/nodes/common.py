@@ -1,5 +1,6 @@
 """What the nodes share: names, QoS profiles, conversions and the Jazzy ``main`` pattern."""
 
+import faulthandler
 import math
 import signal
 import threading
@@ -139,6 +140,11 @@ def _request_stop(signum, frame):
     _stop_requested.set()
 
 
+def stop_requested():
+    """True once SIGINT/SIGTERM asked this node process to stop."""
+    return _stop_requested.is_set()
+
+
 def spin(node, executor=None):
     """Spin ``node`` until SIGINT/SIGTERM or context shutdown, then return normally.
 
@@ -166,6 +172,7 @@ def run_node(node_class, args=None):
     rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     signal.signal(signal.SIGINT, _request_stop)
     signal.signal(signal.SIGTERM, _request_stop)
+    faulthandler.register(signal.SIGUSR1, all_threads=True)  # `kill -USR1 <pid>`: dump threads
     node = None
     try:
         node = node_class()

@@ -9,16 +9,15 @@ the live report recorded in it.
 
 import collections
 import math
-import threading
 import traceback
 
 import numpy as np
-import rclpy
 from rclpy.node import Node
 from sensor_msgs.msg import Imu
 
 from zvshape_interfaces.msg import MoveEvent, PendulumAngle, ResidualReport
-from zvshape_ros.analysis.report import evaluate_run, report_to_msg_fields, select_samples
+from zvshape_ros.analysis.report import (evaluate_run, report_to_msg_fields, select_samples,
+                                          window_for)
 from zvshape_ros.analysis.theta import GyroIntegrator
 from zvshape_ros.nodes import common
 from zvshape_ros.shaping.errors import ShapingError
@@ -36,9 +35,7 @@ class EvaluatorNode(Node):
         history = common.float_param(self, "history", 60.0, 1.0, 3600.0, "gyro samples kept [s]")
         self.gyro = collections.deque(maxlen=int(history * 1000) + 1)
         self.integrator = GyroIntegrator(rest_window=self.rest_window)
-        self._lock = threading.Lock()
         self.pending = {}          # move_id -> (event, stats) until its window is complete
-        self.started = {}          # move_id -> STARTED event
         self.theta_pub = self.create_publisher(PendulumAngle, common.THETA_TOPIC, common.STREAM_QOS)
         self.report_pub = self.create_publisher(ResidualReport, common.REPORT_TOPIC,
                                                 common.LATCHED_QOS)
@@ -49,13 +46,13 @@ class EvaluatorNode(Node):
 
     def _on_event(self, msg):
         if msg.event == MoveEvent.STARTED:
-            self.started[msg.move_id] = msg
             # samples already received after the start are re-integrated inside
             self.integrator.begin_move(common.from_time_msg(msg.header.stamp))
         else:
             self.pending[msg.move_id] = msg
+            window = window_for(msg.settle_time, self.residual_window)
             self.get_logger().info(f"move {msg.move_id} ended (event {msg.event}); report "
-                                   f"after {msg.duration + min(self.residual_window, msg.settle_time or self.residual_window):.2f} s of gyro data")
+                                   f"after {msg.duration + window:.2f} s of gyro data")
 
     def _on_gyro(self, msg):
         stamp_ns = common.stamp_ns(msg.header.stamp)
@@ -80,11 +77,10 @@ class EvaluatorNode(Node):
     def _report_ready(self, now):
         for move_id, end in list(self.pending.items()):
             start_ns = common.stamp_ns(end.header.stamp)
-            window = min(self.residual_window, end.settle_time or self.residual_window)
+            window = window_for(end.settle_time, self.residual_window)
             if now < start_ns * 1e-9 + end.duration + window:
                 continue
             del self.pending[move_id]
-            self.started.pop(move_id, None)
             stamps = np.fromiter((s for s, _ in self.gyro), dtype=np.int64, count=len(self.gyro))
             rates = np.fromiter((r for _, r in self.gyro), dtype=float, count=len(self.gyro))
             sel = select_samples(stamps, start_ns, end.duration, window, self.rest_window)

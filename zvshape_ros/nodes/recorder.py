@@ -6,8 +6,11 @@ player opens and closes bags through ``/zvshape/record``. A bag is closed proper
 STOP, on Ctrl-C and on shutdown; a new bag never overwrites an earlier one.
 """
 
+import threading
 import time
 from pathlib import Path
+
+import rclpy
 
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
@@ -36,23 +39,37 @@ TOPICS = {
 
 
 class RecorderNode(Node):
+    """``/zvshape/record`` service (this node) and the raw subscriptions (a writer node).
+
+    The writer node is spun by the events executor in a thread of its own, and it alone
+    creates and destroys the subscriptions (from a timer, in its own thread). So STOP can
+    wait for the move's report to be written and close the bag before it answers: when
+    the player's action result arrives, the bag is complete.
+    """
+
     def __init__(self):
         super().__init__("zvshape_recorder")
         self.root = Path(common.param(self, "bag_root", "bags/runs",
                                       "folder that receives one rosbag2 directory per run"))
         self.report_wait = common.float_param(
             self, "report_wait", 2.0, 0.0, 60.0,
-            "after STOP, keep the bag open this long for the move's report if it is not in yet [s]")
-        self.bag = None
+            "on STOP, wait this long for the move's report to be recorded [s]")
+        self._cv = threading.Condition()
+        self.bag = None             # open bag (written by the writer thread)
         self.move_id = 0
-        self._subs = []
         self._reported = False
-        self._close_at = None       # monotonic deadline of a STOP waiting for the report
+        self._want = None           # what the writer thread should do next: "subscribe" | "close"
+        self._subs = []
+        self._close_lock = threading.Lock()
+        self.writer = rclpy.create_node("zvshape_recorder_writer", context=self.context)
+        self.writer.create_timer(0.005, self._writer_tick)
+        self._writer_thread = threading.Thread(target=common.spin, args=(self.writer,),
+                                               name="writer", daemon=True)
         self.create_service(Record, common.RECORD_SERVICE, self._on_record)
-        self.create_timer(0.05, self._check_deferred_close)
         self.get_logger().info(f"recording runs under {self.root.resolve()}")
 
-    def _writer_for(self, topic):
+    # --- writer thread ---
+    def _write_fn(self, topic):
         is_report = topic == common.REPORT_TOPIC
 
         def write(data):
@@ -61,14 +78,54 @@ class RecorderNode(Node):
                 return
             bag.write(topic, time.time_ns(), data)
             if is_report and deserialize_message(data, ResidualReport).move_id == self.move_id:
-                self._reported = True
-                self._check_deferred_close()
+                with self._cv:
+                    self._reported = True
+                    self._cv.notify_all()
         return write
+
+    def _writer_tick(self):
+        with self._cv:
+            want, self._want = self._want, None
+        if want == "subscribe" and not self._subs:
+            # subscribed only while recording: raw 1 kHz callbacks cost CPU even when
+            # nothing is written; the player waits for the match before its pre-roll
+            self._subs = [self.writer.create_subscription(msg_type, topic, self._write_fn(topic),
+                                                          qos, raw=True)
+                          for topic, (msg_type, _, qos) in TOPICS.items()]
+        elif want == "close":
+            self._close("STOP" if self._reported else "STOP, report not recorded in time")
+
+    def _close(self, why):
+        with self._close_lock:  # the writer thread, or the service at shutdown
+            subs, self._subs = self._subs, []
+            for sub in subs:
+                self.writer.destroy_subscription(sub)
+            self._close_bag(why)
+
+    def _close_bag(self, why):
+        bag = self.bag
+        if bag is not None:
+            bag.close()  # metadata.yaml is written before STOP is answered
+            self.get_logger().info(f"closed {bag.path} ({why})")
+        with self._cv:
+            self.bag = None
+            self._cv.notify_all()
+
+    # --- service (main thread) ---
+    def _wait(self, predicate, timeout):
+        """Wait (holding ``_cv``) until ``predicate()``, a stop request or ``timeout``."""
+        deadline = time.monotonic() + timeout
+        while not (predicate() or common.stop_requested()) and time.monotonic() < deadline:
+            self._cv.wait(0.05)
 
     def _on_record(self, request, response):
         if request.command == Record.Request.START:
-            if self.bag is not None:
-                self._close("a new START arrived")
+            with self._cv:
+                busy = self.bag is not None
+            if busy:
+                response.success = False
+                response.message = f"already recording move {self.move_id}; STOP it first"
+                return response
             try:
                 bag = BagRecorder(self.root, request.label or "run", custom_data={
                     "move_id": request.move_id, "recorder": "zvshape_ros"})
@@ -78,46 +135,39 @@ class RecorderNode(Node):
                 response.success = False
                 response.message = f"cannot open a bag under {self.root}: {err}"
                 return response
-            self.bag, self.move_id, self._reported = bag, request.move_id, False
-            # Subscribed only while recording: raw 1 kHz callbacks cost CPU even when
-            # nothing is written. The player's pre-roll covers the matching time.
-            self._subs = [self.create_subscription(msg_type, topic, self._writer_for(topic),
-                                                   qos, raw=True)
-                          for topic, (msg_type, _, qos) in TOPICS.items()]
+            with self._cv:
+                self.bag, self.move_id, self._reported = bag, request.move_id, False
+                self._want = "subscribe"
             response.success, response.bag_path = True, str(bag.path)
             self.get_logger().info(f"recording move {request.move_id} to {bag.path}")
         elif request.command == Record.Request.STOP:
-            if self.bag is None:
-                response.success, response.message = False, "not recording"
-                return response
-            response.success, response.bag_path = True, str(self.bag.path)
-            # the report normally arrived before the STOP; if not, close when it does
-            self._close_at = time.monotonic() + self.report_wait
-            self._check_deferred_close()
+            with self._cv:
+                bag = self.bag
+                if bag is None:
+                    response.success, response.message = False, "not recording"
+                    return response
+                # the report normally is in already; else give it report_wait to arrive
+                self._wait(lambda: self._reported, self.report_wait)
+                self._want = "close"
+                self._wait(lambda: self.bag is None or not self._writer_thread.is_alive(), 10.0)
+            if self.bag is not None:  # shutting down: the writer thread is gone
+                self._close("STOP during shutdown")
+            response.success, response.bag_path = True, str(bag.path)
         else:
             response.success = False
             response.message = f"command = {request.command}: must be START (1) or STOP (2)"
         return response
 
-    def _check_deferred_close(self):
-        if self._close_at is not None and (self._reported or time.monotonic() >= self._close_at):
-            self._close("STOP" if self._reported else "STOP (report did not arrive)")
-
-    def _close(self, why):
-        for sub in self._subs:
-            self.destroy_subscription(sub)
-        self._subs = []
-        self._close_at = None
-        bag, self.bag = self.bag, None
-        if bag is not None:
-            bag.close()
-            self.get_logger().info(f"closed {bag.path} ({why})")
-
     def spin(self):
-        common.spin(self)
+        self._writer_thread.start()
+        try:
+            common.spin(self)
+        finally:
+            self._writer_thread.join(2.0)
 
     def close(self):
         self._close("shutdown")
+        self.writer.destroy_node()
 
 
 def main(args=None):

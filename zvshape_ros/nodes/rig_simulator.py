@@ -18,7 +18,6 @@ import collections
 import threading
 import time
 
-import rclpy
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState
 

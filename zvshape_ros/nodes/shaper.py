@@ -9,7 +9,6 @@ and the limit; the node keeps serving.
 import math
 
 import numpy as np
-import rclpy
 from rclpy.node import Node
 
 from zvshape_interfaces.msg import MoveRequest
