@@ -13,13 +13,18 @@ MODESETS = [(Mode(1.0, 0.2),), (Mode(1.3, 0.0),), (Mode(1.0, 0.1), Mode(2.7, 0.0
 ORACLE_TOL = {0: 1e-12, 1: 2e-11, 2: 2e-10}
 
 
-@pytest.mark.parametrize("method", ["proposed", "proposed_undamped", "proposed_robust"])
-@pytest.mark.parametrize("modes", MODESETS, ids=lambda m: "+".join(f"{x.f0}/{x.zeta}" for x in m))
-@pytest.mark.parametrize("base", core.BASES)
-@pytest.mark.parametrize("unshaped", core.UNSHAPED)
+# Every combination except the robust two-mode designs on non-pulse bases: their kernels
+# have 64-256 impulses (slow for the oracle), and the robust two-mode pulse case covers the
+# same code path.
+CASES = [pytest.param(method, modes, base, unshaped,
+                      id=f"{method}-{'+'.join(f'{x.f0}/{x.zeta}' for x in modes)}-{base}-{unshaped}")
+         for method in ("proposed", "proposed_undamped", "proposed_robust")
+         for modes in MODESETS for base in core.BASES for unshaped in core.UNSHAPED
+         if not (method == "proposed_robust" and len(modes) > 1 and base != "pulse")]
+
+
+@pytest.mark.parametrize("method, modes, base, unshaped", CASES)
 def test_closed_form_matches_quadrature(method, modes, base, unshaped):
-    if method == "proposed_robust" and len(modes) > 1 and base != "pulse":
-        pytest.skip("64-256 kernel impulses: slow, and covered by the pulse base")
     K = build_kernel(method, modes, base)
     for ta in (0.3, 0.98, 2.5):
         ua = core.make_unshaped(unshaped, ta)
