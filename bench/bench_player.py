@@ -81,7 +81,7 @@ def plain_timer():
     return stats
 
 
-def player_and_shaper():
+def player_and_shaper(priority=0):
     import rclpy
     from rclpy.action import ActionClient
 
@@ -89,8 +89,9 @@ def player_and_shaper():
     from zvshape_interfaces.srv import PlanMove
     from zvshape_ros.nodes.launcher import Suite, rig_overrides
 
-    suite = Suite(rig_overrides("ideal", "lockstep"),
-                  nodes=("shaper", "rig_simulator", "evaluator", "player")).start()
+    overrides = rig_overrides("ideal", "lockstep")
+    overrides["player"]["realtime_priority"] = priority
+    suite = Suite(overrides, nodes=("shaper", "rig_simulator", "evaluator", "player")).start()
     rclpy.init()
     node = rclpy.create_node("bench_client")
     try:
@@ -135,14 +136,19 @@ def main():
           f"p99 |period error| {base['p99'] * 1e3:.3f} ms, max {base['max'] * 1e3:.2f} ms, "
           f"{base['over_1.5ms'] * 100:.1f} % of periods > 1.5 ms, "
           f"sent {base['sent']}, received {base['received']}")
-    stats, trips = player_and_shaper()
-    rate = 1.0 / stats.mean_period if stats.mean_period else float("nan")
-    print("\nplayer setpoint stream (10 s move to the lockstep rig):")
-    print(f"  rate {rate:.2f} Hz ({(rate / 1000.0 - 1) * 100:+.3f} %), mean period "
-          f"{stats.mean_period * 1e3:.5f} ms, p99 |period error| {stats.p99_period_error * 1e3:.3f} ms, "
-          f"max lateness {stats.max_lateness * 1e3:.2f} ms, sent {stats.sent}/{stats.planned}, "
-          f"late {stats.late}, missed {stats.missed}")
-    print(f"  p99 period error vs plain timer: {stats.p99_period_error / base['p99']:.2f}x")
+    runs = [(0, *player_and_shaper(0))]
+    if os.geteuid() == 0:
+        runs.append((50, *player_and_shaper(50)))
+    for priority, stats, trips_run in runs:
+        rate = 1.0 / stats.mean_period if stats.mean_period else float("nan")
+        how = f"SCHED_FIFO {priority}" if priority else "normal scheduling"
+        print(f"\nplayer setpoint stream (10 s move to the lockstep rig), {how}:")
+        print(f"  rate {rate:.2f} Hz ({(rate / 1000.0 - 1) * 100:+.3f} %), mean period "
+              f"{stats.mean_period * 1e3:.5f} ms, p99 |period error| "
+              f"{stats.p99_period_error * 1e3:.3f} ms, max lateness {stats.max_lateness * 1e3:.2f} ms, "
+              f"sent {stats.sent}/{stats.planned}, late {stats.late}, missed {stats.missed}")
+        print(f"  p99 period error vs plain timer: {stats.p99_period_error / base['p99']:.2f}x")
+    trips = runs[0][2]
     print("\nshaper PlanMove round trip, 2 s trajectory at 1 kHz (30 calls):")
     for method, (p50, p99, n) in trips.items():
         print(f"  {method:9s} p50 {p50 * 1e3:.1f} ms, p99 {p99 * 1e3:.1f} ms ({n} points)")

@@ -26,6 +26,7 @@ zvshape_player:
     late_threshold: 0.0005      # [s]
     max_catch_up: 0.05          # [s]
     start_position: 0.0         # [m]
+    realtime_priority: 0        # SCHED_FIFO priority of the setpoint thread (needs root); 0 = off
 
 zvshape_rig_simulator:
   ros__parameters:

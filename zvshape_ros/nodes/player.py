@@ -94,7 +94,12 @@ class PlayerNode(Node):
         self._ids = itertools.count(1)
         self._busy = threading.Lock()
         self._modes = [shaping.Mode.from_damped(1.42, 0.15)]
-        self.stream = SetpointStream(self.setpoint_pub, rate, start, late, catch_up)
+        priority = common.int_param(
+            self, "realtime_priority", 0, 0, 99,
+            "SCHED_FIFO priority of the setpoint loop thread; 0 = normal scheduling "
+            "(needs root or CAP_SYS_NICE)")
+        self.stream = SetpointStream(self.setpoint_pub, rate, start, late, catch_up,
+                                     priority=priority, logger=self.get_logger())
         self.stream.start()
         self.action = ActionServer(self, ExecuteMove, common.EXECUTE_ACTION,
                                    execute_callback=self._execute,

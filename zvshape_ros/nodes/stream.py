@@ -9,6 +9,7 @@ deadline and spins the last fraction of a millisecond, as measured in
 missed (their seq numbers stay unused, so the rig sees the gap).
 """
 
+import os
 import threading
 import time
 from dataclasses import dataclass, field
@@ -61,8 +62,10 @@ class SetpointStream:
     """
 
     def __init__(self, publisher, rate=1000.0, position=0.0, late_threshold=0.5e-3,
-                 max_catch_up=0.05, spin_margin=0.25e-3):
+                 max_catch_up=0.05, spin_margin=0.25e-3, priority=0, logger=None):
         self._pub = publisher
+        self._priority = int(priority)
+        self._logger = logger
         self.period_ns = int(round(1e9 / rate))
         self.rate = rate
         self._late_ns = int(late_threshold * 1e9)
@@ -119,7 +122,19 @@ class SetpointStream:
             return True
 
     # --- the loop ---
+    def _set_priority(self):
+        """SCHED_FIFO for this thread (Linux: pid 0 is the calling thread); needs privileges."""
+        if self._priority <= 0:
+            return
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self._priority))
+        except (PermissionError, OSError) as err:
+            if self._logger is not None:
+                self._logger.warning(f"realtime_priority {self._priority} not granted ({err}); "
+                                     "streaming with normal scheduling")
+
     def _run(self):
+        self._set_priority()
         msg = Setpoint()
         period = self.period_ns
         t0 = time.perf_counter_ns()
