@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import spin_until, wait_for, wait_future
+from conftest import spin_until, wait_for, wait_future, warm_up_action
 
 pytestmark = pytest.mark.ros
 
@@ -49,6 +49,7 @@ def suite(start_node, ros_node, tmp_path):
         plan = ros_node.create_client(PlanMove, "/zvshape/plan_move")
         if "player" in nodes:
             assert spin_until(ros_node, client.server_is_ready, 30.0), procs["player"].output()
+            warm_up_action(ros_node, client)
         if "shaper" in nodes:
             assert spin_until(ros_node, plan.service_is_ready, 30.0), procs["shaper"].output()
         return procs, client, plan

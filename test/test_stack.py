@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import executable, spin_until, wait_future
+from conftest import executable, spin_until, wait_future, warm_up_action
 
 NODES = ("shaper", "player", "rig_simulator", "evaluator", "recorder")
 NODE_NAMES = {"shaper": "zvshape_shaper", "player": "zvshape_player",
@@ -96,6 +96,7 @@ def test_execute_move_goal_feedback_result_between_processes(start_node, ros_nod
     player = start_node("player")
     client = ActionClient(ros_node, ExecuteMove, "/zvshape/execute_move")
     assert spin_until(ros_node, client.server_is_ready, 30.0), player.output()
+    warm_up_action(ros_node, client)
     feedback = []
     goal = ExecuteMove.Goal()
     goal.move.distance = 0.16

@@ -85,8 +85,19 @@ class Demo:
         return done()
 
     def wait_ready(self, timeout):
-        return self._spin_until(
-            lambda: self.action.server_is_ready() and self.plan.service_is_ready(), timeout)
+        if not self._spin_until(
+                lambda: self.action.server_is_ready() and self.plan.service_is_ready(), timeout):
+            return False
+        # Right after discovery Fast DDS can drop a goal response while this client's
+        # reader is not matched on the server's side yet; a goal the player refuses at
+        # once (settle_time < 0) checks the path without moving anything.
+        for _ in range(3):
+            future = self.action.send_goal_async(self.ExecuteMove.Goal(settle_time=-1.0))
+            if self._spin_until(future.done, 5.0):
+                result = future.result().get_result_async()
+                if self._spin_until(result.done, 10.0):
+                    return True
+        return False
 
     def _wait(self, future, timeout, what):
         if not self._spin_until(future.done, timeout):
