@@ -45,11 +45,12 @@ def record(rig, method, distance, duration, settle, root, log_dir):
     from zvshape_interfaces.action import ExecuteMove
     from zvshape_interfaces.srv import PlanMove, Record
     from zvshape_ros import rosenv
-    from zvshape_ros.nodes.launcher import Suite
+    from zvshape_ros.nodes.launcher import Suite, rig_overrides
 
     domain = rosenv.claim_domain()
-    suite = Suite({"rig_simulator": {"config": rig}, "recorder": {"bag_root": str(root)}},
-                  log_dir=log_dir).start()
+    overrides = rig_overrides(rig, "lockstep", root)  # lockstep: the player never skips
+    overrides["rig_simulator"]["publish_truth"] = True
+    suite = Suite(overrides, log_dir=log_dir).start()
     try:
         rclpy.init()
         node = rclpy.create_node("zvshape_make_examples")

@@ -5,20 +5,20 @@ rosbag2_bagfile_information:
     move_id: '1'
     recorder: zvshape_ros
   duration:
-    nanoseconds: 5151034523
+    nanoseconds: 4375487347
   files:
   - duration:
-      nanoseconds: 5151034523
-    message_count: 14973
-    path: 20261213-184419_proposed.mcap
+      nanoseconds: 4375487347
+    message_count: 17549
+    path: 20261213-202501_proposed.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797187459732236405
-  message_count: 14973
+      nanoseconds_since_epoch: 1797193502039749552
+  message_count: 17549
   relative_file_paths:
-  - 20261213-184419_proposed.mcap
+  - 20261213-202501_proposed.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1797187459732236405
+    nanoseconds_since_epoch: 1797193502039749552
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 1
@@ -109,7 +109,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: zvshape_interfaces/msg/ResidualReport
       type_description_hash: RIHS01_ed10bcee232c11b43d54f41d954233e693ee7d920f8e7685e77d22e5ae4260c2
-  - message_count: 4988
+  - message_count: 4395
     topic_metadata:
       name: /zvshape/setpoint
       offered_qos_profiles:
@@ -131,7 +131,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: zvshape_interfaces/msg/Setpoint
       type_description_hash: RIHS01_42ca7045d33c8c3a1e80ecf1e0dd7febc254def13531a8111a26225ef82aff60
-  - message_count: 5019
+  - message_count: 4392
     topic_metadata:
       name: /zvshape/carriage/joint_states
       offered_qos_profiles:
@@ -153,7 +153,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: sensor_msgs/msg/JointState
       type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 4961
+  - message_count: 4380
     topic_metadata:
       name: /zvshape/gyro
       offered_qos_profiles:
@@ -175,7 +175,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: sensor_msgs/msg/Imu
       type_description_hash: RIHS01_7d9a00ff131080897a5ec7e26e315954b8eae3353c3f995c55faf71574000b5b
-  - message_count: 0
+  - message_count: 4377
     topic_metadata:
       name: /zvshape/rig/pendulum_truth
       offered_qos_profiles:
