@@ -14,7 +14,7 @@ import sys
 import time
 from pathlib import Path
 
-from zvshape_ros.rig.config import _config_dirs
+from zvshape_ros.rig.config import config_dirs
 
 NODES = ("shaper", "player", "rig_simulator", "evaluator", "recorder")
 MODULES = {name: f"zvshape_ros.nodes.{name}" for name in NODES}
@@ -23,10 +23,10 @@ _PR_SET_PDEATHSIG = 1
 
 def params_file(name="zvshape.yaml"):
     """The suite's parameters file: the repository's ``config/`` or the installed share."""
-    for folder in _config_dirs():
+    for folder in config_dirs():
         if (folder / name).is_file():
             return folder / name
-    raise FileNotFoundError(f"{name} not found in " + ", ".join(map(str, _config_dirs())))
+    raise FileNotFoundError(f"{name} not found in " + ", ".join(map(str, config_dirs())))
 
 
 def node_command(name):

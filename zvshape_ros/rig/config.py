@@ -383,7 +383,8 @@ def rig_config_from_dict(raw, name="custom"):
 
 
 # ----------------------------------------------------------------------------- files
-def _config_dirs():
+def config_dirs():
+    """Folders searched for config files: the source checkout's, then the installed share."""
     here = Path(__file__).resolve()
     yield here.parents[2] / "config"  # source checkout: <repo>/config
     yield Path(sys.prefix) / "share" / "zvshape_ros" / "config"  # installed (data_files)
@@ -406,7 +407,7 @@ def find_config(name):
             return p
         raise ShapingError("config", str(name), "an existing YAML file", "file not found")
     tried = []
-    for d in _config_dirs():
+    for d in config_dirs():
         cand = d / f"rig_{name}.yaml"
         if cand.is_file():
             return cand
