@@ -34,7 +34,7 @@ zvshape_rig_simulator:
     clock: lockstep             # lockstep (deterministic) | realtime
     seed: 0
     start_position: 0.0         # [m]
-    realtime_delay: 0.002       # [s]
+    realtime_delay: 0.05        # [s] realtime clock: latency budget; = the player's max_catch_up
     publish_truth: false        # true: the true pendulum angle on /zvshape/rig/pendulum_truth (tests)
 
 zvshape_evaluator:

@@ -315,13 +315,20 @@ def test_a_ready_trajectory_on_the_topic_is_streamed(suite, ros_node):
 
 
 def test_realtime_clock_rig_holds_setpoints_by_stamp(suite, ros_node):
-    _, client, _ = suite("ideal", rig_simulator={"clock": "realtime"},
-                         player={"max_catch_up": 0.05})
-    residual = {}
+    # The rig ticks on its own 1 kHz clock and applies setpoints by stamp, 0.25 s late: any
+    # setpoint the player publishes at most 0.2 s behind its deadline (beyond that it skips)
+    # is applied by exactly one tick, so scheduling stalls on a loaded machine do not change
+    # the physics (StampHold's own test checks this exactly, in simulated time). With a
+    # 2 ms budget (a first default) a loaded CI machine lost 17 % of the ticks.
+    _, client, _ = suite("ideal", rig_simulator={"clock": "realtime", "realtime_delay": 0.25},
+                         player={"max_catch_up": 0.2})
+    residual, stats = {}, {}
     for method, distance in (("proposed", 0.16), ("unshaped", -0.16)):
         _, result, _ = execute(ros_node, client, method=method, distance=distance, duration=0.76)
         assert result.success, result.message
         residual[method] = result.residual_amplitude
-    # sample-and-hold by stamp on the rig's own 1 kHz clock: jitter and late setpoints
-    # cost some of the zero (lockstep: < 1 %), but the shaped move still leaves < 10 %
-    assert residual["proposed"] < 0.1 * residual["unshaped"], residual
+        stats[method] = (result.setpoint_stats.sent, result.setpoint_stats.missed,
+                         round(result.setpoint_stats.max_lateness, 4))
+    assert residual["unshaped"] > 0.2, residual          # about 21 deg: the rig did move
+    # the same bound as lockstep (measured: 1.3e-7 rad against 0.37 rad)
+    assert residual["proposed"] < 0.01 * residual["unshaped"], (residual, stats)

@@ -13,8 +13,8 @@ from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 from scipy.special import ellipk
 
-from zvshape_ros.rig import (RIG_NAMES, RigSimulator, closed_loop_response, find_config, load_rig_config,
-                             rig_config_from_dict, simulate)
+from zvshape_ros.rig import (RIG_NAMES, RigSimulator, StampHold, closed_loop_response, find_config,
+                             load_rig_config, rig_config_from_dict, simulate)
 from zvshape_ros.rig import config as cfgmod
 from zvshape_ros.shaping.errors import ShapingError
 
@@ -271,6 +271,56 @@ def test_missing_setpoint_holds_previous():
     a, b = RigSimulator("measured", seed=0), RigSimulator("measured", seed=0)
     a.step((0.01, 0.0, 0.0)), b.step((0.01, 0.0, 0.0))
     assert a.step(None) == b.step((0.01, 0.0, 0.0))
+
+
+def run_on_own_clock(setpoints, arrival_ns, delay_ns, phase_ns, period_ns=1_000_000):
+    """Replay the realtime rig's loop in simulated time: setpoint k is stamped k periods,
+    arrives at arrival_ns[k], and the rig ticks at phase + j periods with a StampHold."""
+    hold, sim = StampHold(delay_ns), RigSimulator("measured", seed=3)
+    sim.reset(position=setpoints[0][0])
+    order = np.argsort(arrival_ns, kind="stable")
+    out, i, tick = [], 0, phase_ns
+    while i < len(order) or len(hold):
+        while i < len(order) and arrival_ns[order[i]] <= tick:
+            hold.push(order[i] * period_ns, tuple(setpoints[order[i]]))
+            i += 1
+        sp = hold.take(tick)
+        if sp is not None or hold.applied:
+            out.append(sim.step(sp))
+        tick += period_ns
+    return hold, out
+
+
+def test_own_clock_with_jitter_below_delay_is_the_lockstep_physics():
+    # the issue: "the physics must not depend on message arrival jitter"
+    rng = np.random.default_rng(5)
+    sp = pulse_setpoints(n=600)
+    delay = 20_000_000
+    lockstep = simulate("measured", sp, seed=3)
+    for phase in (0, 250_000, 999_999):
+        # bursts and stalls up to 19 ms, arrivals in stamp order (one DDS writer)
+        arrival = np.maximum.accumulate(np.arange(len(sp)) * 1_000_000
+                                        + rng.integers(0, delay - 1_000_000, len(sp)))
+        hold, out = run_on_own_clock(sp, arrival, delay, phase)
+        assert (hold.applied, hold.dropped) == (len(sp), 0)
+        assert np.array_equal([o.gyro_rate for o in out[:len(sp)]], lockstep["gyro_rate"])
+        assert np.array_equal([o.carriage_position for o in out[:len(sp)]], lockstep["carriage_position"])
+
+
+def test_own_clock_counts_late_setpoints_and_held_ticks():
+    sp = pulse_setpoints(n=200)
+    arrival = np.arange(len(sp)) * 1_000_000
+    arrival[100:113] = 112_500_000           # a stall: stamps 100 .. 112 ms arrive at 112.5 ms
+    hold, out = run_on_own_clock(sp, arrival, 2_000_000, 500_000)
+    # the ticks at 102.5 .. 111.5 ms find nothing due and hold; the tick at 112.5 ms finds
+    # stamps 100 .. 110 ms due and applies the newest, the other 10 are dropped as late
+    assert (hold.held, hold.dropped, hold.applied) == (10, 10, len(sp) - 10)
+    assert len(out) == len(sp)
+
+
+def test_stamp_hold_rejects_negative_delay():
+    with pytest.raises(ShapingError, match=r"realtime_delay = -1: must be >= 0"):
+        StampHold(-1)
 
 
 # ------------------------------------------------------------------------ bad input

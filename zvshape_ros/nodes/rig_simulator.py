@@ -9,12 +9,15 @@ Two clocks:
   order, and stamps its outputs with the setpoint's intended time. A gap in the sequence
   is stepped with the previous setpoint held and counted as missing. The physics does
   not depend on when messages arrive, so runs are deterministic.
-- ``realtime``: a 1 kHz loop on the steady clock uses, at each tick, the newest setpoint
-  whose stamp is not in the future (sample-and-hold by stamp); a tick without a new
-  setpoint holds the previous one and is counted as missing.
+- ``realtime``: a 1 kHz loop on the steady clock; the tick at time ``T`` applies the newest
+  setpoint stamped at or before ``T - realtime_delay`` (:class:`~zvshape_ros.rig.StampHold`)
+  and stamps its outputs ``T - realtime_delay + period``, on the setpoints' time line. A
+  setpoint that arrives within ``realtime_delay`` of its stamp is applied by exactly one
+  tick, so arrival jitter below the delay does not change the physics. A tick without a
+  new setpoint holds the previous one (held); a setpoint superseded before a tick applied
+  it is dropped. Both are counted and logged.
 """
 
-import collections
 import threading
 import time
 
@@ -23,7 +26,7 @@ from sensor_msgs.msg import Imu, JointState
 
 from zvshape_interfaces.msg import Setpoint
 from zvshape_ros.nodes import common
-from zvshape_ros.rig import RigSimulator, load_rig_config
+from zvshape_ros.rig import RigSimulator, StampHold, load_rig_config
 
 
 class RigSimulatorNode(Node):
@@ -35,10 +38,10 @@ class RigSimulatorNode(Node):
         seed = common.int_param(self, "seed", 0, 0, 2**31 - 1, "noise seed")
         start = common.float_param(self, "start_position", 0.0, -100.0, 100.0,
                                    "carriage position at start-up [m]")
-        self.delay_ns = int(1e9 * common.float_param(
-            self, "realtime_delay", 0.002, 0.0, 0.1,
+        delay = common.float_param(
+            self, "realtime_delay", 0.05, 0.0, 1.0,
             "realtime clock: a tick at time T uses setpoints stamped <= T - this delay, "
-            "the latency budget of the transport [s]"))
+            "the latency budget of the transport [s]")
         self.publish_truth = common.param(self, "publish_truth", False,
                                           f"publish the true pendulum angle on {common.TRUTH_TOPIC}")
         if self.clock_mode not in ("lockstep", "realtime"):
@@ -63,7 +66,7 @@ class RigSimulatorNode(Node):
         self.received = 0
         self.missing = 0
         self._lock = threading.Lock()
-        self._queue = collections.deque()
+        self._hold = StampHold(int(round(delay * 1e9)))
         self.create_subscription(Setpoint, common.SETPOINT_TOPIC, self._on_setpoint,
                                  common.STREAM_QOS)
         self._stop = threading.Event()
@@ -97,8 +100,8 @@ class RigSimulatorNode(Node):
         self.received += 1
         if self.clock_mode == "realtime":
             with self._lock:
-                self._queue.append((common.stamp_ns(msg.header.stamp),
-                                    (msg.position, msg.velocity, msg.acceleration)))
+                self._hold.push(common.stamp_ns(msg.header.stamp),
+                                (msg.position, msg.velocity, msg.acceleration))
             return
         if self.expected_seq is not None and msg.seq < self.expected_seq:
             if self.expected_seq - msg.seq > 1:
@@ -130,13 +133,9 @@ class RigSimulatorNode(Node):
             while time.perf_counter_ns() < deadline:
                 pass
             tick_wall = wall0 + k * period
-            setpoint = None
             with self._lock:
-                while self._queue and self._queue[0][0] <= tick_wall - self.delay_ns:
-                    setpoint = self._queue.popleft()[1]
-            if setpoint is None and self.received:
-                self.missing += 1
-            self._publish(self.sim.step(setpoint), tick_wall + period)
+                setpoint = self._hold.take(tick_wall)
+            self._publish(self.sim.step(setpoint), tick_wall - self._hold.delay_ns + period)
             k += 1
 
     def spin(self):
@@ -146,7 +145,13 @@ class RigSimulatorNode(Node):
         self._stop.set()
         if self._thread is not None:
             self._thread.join(2.0)
-        self.get_logger().info(f"setpoints received {self.received}, missing {self.missing}")
+        if self.clock_mode == "realtime":
+            hold = self._hold
+            self.get_logger().info(
+                f"setpoints received {self.received}, applied {hold.applied}, "
+                f"ticks held {hold.held}, dropped as late {hold.dropped}")
+        else:
+            self.get_logger().info(f"setpoints received {self.received}, missing {self.missing}")
 
 
 def main(args=None):

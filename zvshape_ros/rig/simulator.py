@@ -28,6 +28,7 @@ you need a measured one); ``carriage_position`` is the encoder reading.
 
 from __future__ import annotations
 
+import collections
 import math
 from dataclasses import dataclass
 
@@ -251,6 +252,66 @@ class RigSimulator:
             vmax = self._vmax
             volts = min(max(math.floor(volts / self._vstep + 0.5) * self._vstep, -vmax), vmax - self._vstep)
         return (volts - self._null) / self._scale * DEG
+
+
+class StampHold:
+    """Sample-and-hold by stamp, for a rig that ticks on its own clock.
+
+    A tick at time ``T`` applies the newest setpoint stamped at or before ``T - delay``;
+    ``delay`` is the latency budget of the transport. A setpoint that arrives within
+    ``delay`` of its stamp is applied by exactly one tick, whatever the arrival jitter, so
+    the physics is that of the lockstep clock, only ``delay`` later. A tick with no new
+    setpoint holds the previous one (counted in :attr:`held`); setpoints superseded before
+    any tick applied them, because they came too late or in a burst, are counted in
+    :attr:`dropped`.
+
+    Parameters
+    ----------
+    delay_ns : int
+        Latency budget [ns], >= 0.
+
+    Examples
+    --------
+    >>> hold = StampHold(delay_ns=2_000_000)
+    >>> hold.push(10_000_000, (0.0, 0.0, 0.0))
+    >>> hold.take(11_000_000) is None          # stamped 10 ms, due at 12 ms
+    True
+    >>> hold.take(12_000_000)
+    (0.0, 0.0, 0.0)
+    """
+
+    def __init__(self, delay_ns):
+        if not delay_ns >= 0:
+            raise ShapingError("realtime_delay", delay_ns, ">= 0")
+        self.delay_ns = int(delay_ns)
+        self.held = 0
+        self.dropped = 0
+        self.applied = 0
+        self._queue = collections.deque()
+
+    def __len__(self):
+        """The number of setpoints queued and not yet due."""
+        return len(self._queue)
+
+    def push(self, stamp_ns, setpoint):
+        """Queue a setpoint that arrived, stamped ``stamp_ns`` (its intended time) [ns].
+
+        Setpoints must arrive in stamp order, as the samples of one DDS writer do."""
+        self._queue.append((int(stamp_ns), setpoint))
+
+    def take(self, tick_ns):
+        """The setpoint for the tick at ``tick_ns``, or None to hold the previous one."""
+        due = tick_ns - self.delay_ns
+        queue, setpoint, n = self._queue, None, 0
+        while queue and queue[0][0] <= due:
+            setpoint = queue.popleft()[1]
+            n += 1
+        if n:
+            self.applied += 1
+            self.dropped += n - 1
+        elif self.applied:
+            self.held += 1
+        return setpoint
 
 
 def simulate(config, setpoints, seed=0, position=None):
