@@ -39,12 +39,8 @@ KEEP = ("/zvshape/gyro", "/zvshape/carriage/joint_states", "/zvshape/setpoint",
 
 def record(rig, method, distance, duration, settle, root, log_dir):
     """Run one move on the suite; return the bag folder the recorder wrote."""
-    import rclpy
-    from rclpy.action import ActionClient
-
-    from zvshape_interfaces.action import ExecuteMove
-    from zvshape_interfaces.srv import PlanMove, Record
     from zvshape_ros import rosenv
+    from zvshape_ros.nodes.client import MoveClient
     from zvshape_ros.nodes.launcher import Suite, rig_overrides
 
     domain = rosenv.claim_domain()
@@ -52,25 +48,12 @@ def record(rig, method, distance, duration, settle, root, log_dir):
     overrides["rig_simulator"]["publish_truth"] = True
     suite = Suite(overrides, log_dir=log_dir).start()
     try:
-        rclpy.init()
-        node = rclpy.create_node("zvshape_make_examples")
-        client = ActionClient(node, ExecuteMove, "/zvshape/execute_move")
-        if not client.wait_for_server(timeout_sec=60):
-            raise RuntimeError(f"no action server (logs in {log_dir})")
-        # the player's action server may be up before the shaper and recorder are
-        for srv, name in ((PlanMove, "/zvshape/plan_move"), (Record, "/zvshape/record")):
-            if not node.create_client(srv, name).wait_for_service(timeout_sec=60):
-                raise RuntimeError(f"no {name} service (logs in {log_dir})")
-        goal = ExecuteMove.Goal()
-        goal.move.method, goal.move.distance, goal.move.duration = method, distance, duration
-        goal.settle_time = settle
-        fut = client.send_goal_async(goal)
-        rclpy.spin_until_future_complete(node, fut, timeout_sec=30)
-        res = fut.result().get_result_async()
-        rclpy.spin_until_future_complete(node, res, timeout_sec=120)
-        result = res.result().result
-        node.destroy_node()
-        rclpy.try_shutdown()
+        with MoveClient("zvshape_make_examples") as client:
+            missing = client.wait_ready(60.0)
+            if missing:
+                raise RuntimeError(f"{missing} (logs in {log_dir})")
+            result = client.execute(method=method, distance=distance, duration=duration,
+                                    settle_time=settle)
     finally:
         suite.stop()
         rosenv.release_domain(domain)

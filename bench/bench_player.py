@@ -82,48 +82,33 @@ def plain_timer():
 
 
 def player_and_shaper(priority=0):
-    import rclpy
-    from rclpy.action import ActionClient
-
-    from zvshape_interfaces.action import ExecuteMove
-    from zvshape_interfaces.srv import PlanMove
+    from zvshape_interfaces.msg import MoveRequest
+    from zvshape_ros.nodes.client import MoveClient
     from zvshape_ros.nodes.launcher import Suite, rig_overrides
 
     overrides = rig_overrides("ideal", "lockstep")
     overrides["player"]["realtime_priority"] = priority
     suite = Suite(overrides, nodes=("shaper", "rig_simulator", "evaluator", "player")).start()
-    rclpy.init()
-    node = rclpy.create_node("bench_client")
     try:
-        action = ActionClient(node, ExecuteMove, "/zvshape/execute_move")
-        plan = node.create_client(PlanMove, "/zvshape/plan_move")
-        assert action.wait_for_server(timeout_sec=60) and plan.wait_for_service(timeout_sec=60)
-
-        def wait(future, timeout):
-            rclpy.spin_until_future_complete(node, future, timeout_sec=timeout)
-            return future.result()
-
-        trips = {}
-        for method in ("zv", "proposed"):
-            request = PlanMove.Request()
-            request.move.method, request.move.distance, request.move.duration = method, 0.3, 2.0
-            wait(plan.call_async(request), 30)  # warm-up
-            times = []
-            for _ in range(30):
-                t0 = time.perf_counter()
-                response = wait(plan.call_async(request), 30)
-                times.append(time.perf_counter() - t0)
-                assert response.success, response.message
-            trips[method] = (np.percentile(times, 50), np.percentile(times, 99),
-                             len(response.trajectory.points))
-        goal = ExecuteMove.Goal(skip_recording=True, settle_time=0.5)
-        goal.move.distance, goal.move.duration, goal.move.method = 0.3, SECONDS, "zv"
-        handle = wait(action.send_goal_async(goal), 30)
-        result = wait(handle.get_result_async(), SECONDS + 60).result
-        return result.setpoint_stats, trips
+        with MoveClient("bench_client") as client:
+            missing = client.wait_ready(60.0, record=False)
+            assert not missing, missing
+            trips = {}
+            for method in ("zv", "proposed"):
+                move = MoveRequest(method=method, distance=0.3, duration=2.0)
+                client.plan(move)  # warm-up
+                times = []
+                for _ in range(30):
+                    t0 = time.perf_counter()
+                    response = client.plan(move)
+                    times.append(time.perf_counter() - t0)
+                    assert response.success, response.message
+                trips[method] = (np.percentile(times, 50), np.percentile(times, 99),
+                                 len(response.trajectory.points))
+            result = client.execute(skip_recording=True, settle_time=0.5, distance=0.3,
+                                    duration=SECONDS, method="zv")
+            return result.setpoint_stats, trips
     finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
         suite.stop()
 
 

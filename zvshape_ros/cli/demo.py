@@ -16,9 +16,7 @@ results.json (the table's rows) into ``--out`` (default ``bags/demo/<date-time>`
 
 import json
 import math
-import signal
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -53,73 +51,6 @@ def add_arguments(parser):
                         help="run only experiment 1 or 2")
 
 
-class Demo:
-    """The ROS side of the demo: an action client and a plan client in one node."""
-
-    def __init__(self):
-        import rclpy
-        import rclpy.signals
-        from rclpy.action import ActionClient
-
-        from zvshape_interfaces.action import ExecuteMove
-        from zvshape_interfaces.srv import PlanMove
-        from zvshape_ros.nodes import common
-
-        self.rclpy = rclpy
-        self.ExecuteMove, self.PlanMove = ExecuteMove, PlanMove
-        # Ctrl-C sets a flag that _wait turns into KeyboardInterrupt between spins: raised
-        # by Python's default handler it can land inside a callback called from C.
-        self.interrupted = threading.Event()
-        rclpy.init(signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-        signal.signal(signal.SIGINT, lambda *_: self.interrupted.set())
-        self.node = rclpy.create_node("zvshape_demo")
-        self.action = ActionClient(self.node, ExecuteMove, common.EXECUTE_ACTION)
-        self.plan = self.node.create_client(PlanMove, common.PLAN_SERVICE)
-
-    def _spin_until(self, done, timeout):
-        deadline = time.monotonic() + timeout
-        while not done() and time.monotonic() < deadline:
-            if self.interrupted.is_set():
-                raise KeyboardInterrupt
-            self.rclpy.spin_once(self.node, timeout_sec=0.05)
-        return done()
-
-    def wait_ready(self, timeout):
-        if not self._spin_until(
-                lambda: self.action.server_is_ready() and self.plan.service_is_ready(), timeout):
-            return False
-        # Right after discovery Fast DDS can drop a goal response while this client's
-        # reader is not matched on the server's side yet; a goal the player refuses at
-        # once (settle_time < 0) checks the path without moving anything.
-        for _ in range(3):
-            future = self.action.send_goal_async(self.ExecuteMove.Goal(settle_time=-1.0))
-            if self._spin_until(future.done, 5.0):
-                result = future.result().get_result_async()
-                if self._spin_until(result.done, 10.0):
-                    return True
-        return False
-
-    def _wait(self, future, timeout, what):
-        if not self._spin_until(future.done, timeout):
-            raise RuntimeError(f"{what}: no answer within {timeout} s")
-        return future.result()
-
-    def predict(self, move):
-        request = self.PlanMove.Request(move=move)
-        return self._wait(self.plan.call_async(request), 30.0, "plan_move")
-
-    def execute(self, move, label, settle):
-        goal = self.ExecuteMove.Goal(move=move, bag_name=label, settle_time=settle)
-        handle = self._wait(self.action.send_goal_async(goal), 30.0, "execute_move goal")
-        if not handle.accepted:
-            raise RuntimeError("execute_move goal rejected")
-        return self._wait(handle.get_result_async(), 60.0 + settle, "execute_move result").result
-
-    def close(self):
-        self.node.destroy_node()
-        self.rclpy.try_shutdown()
-
-
 def _move(method, unshaped, duration, distance):
     from zvshape_interfaces.msg import MoveRequest
 
@@ -135,6 +66,7 @@ def run(args):
     from zvshape_ros.analysis import plots
     from zvshape_ros.analysis.bags import load_run
     from zvshape_ros.analysis.report import moves_from_run
+    from zvshape_ros.nodes.client import MoveClient
     from zvshape_ros.nodes.common import trajectory_from_msg
     from zvshape_ros.nodes.launcher import Suite, rig_overrides
 
@@ -150,21 +82,23 @@ def run(args):
     demo = None
     try:
         suite.start()
-        demo = Demo()
-        if not demo.wait_ready(60.0):
-            print(f"zvshape demo: the node suite did not come up in 60 s; logs in {out / 'logs'}",
-                  file=sys.stderr)
+        demo = MoveClient("zvshape_demo", handle_sigint=True)
+        missing = demo.wait_ready(60.0)
+        if missing:
+            print(f"zvshape demo: the node suite did not come up: {missing}; logs in "
+                  f"{out / 'logs'}", file=sys.stderr)
             return 1
         sign = 1.0
         for exp, label, method, unshaped, duration, distance, _ in experiments:
             move = _move(method, unshaped, duration, sign * distance)
-            plan = demo.predict(_move(method, unshaped, duration, distance))
+            plan = demo.plan(_move(method, unshaped, duration, distance))
             if not plan.success:
                 print(f"  {label}: shaper refused: {plan.message}", file=sys.stderr)
                 return 1
             print(f"  exp {exp}: {label} ({method}, {unshaped}, t_f {duration} s, "
                   f"{sign * distance * 1e3:+.0f} mm) ...", flush=True)
-            result = demo.execute(move, method, args.settle)
+            result = demo.execute(demo.ExecuteMove.Goal(move=move, bag_name=method,
+                                                         settle_time=args.settle))
             if not result.success:
                 print(f"    failed: {result.message}", file=sys.stderr)
             results.append((exp, label, method, plan, result))
