@@ -167,6 +167,28 @@ def test_identification_accuracy_on_simulated_rigs(name, seed):
     assert 0 < idn.fd_std < 0.01 * idn.fd and 0 < idn.zeta_std < 0.05 * idn.zeta
 
 
+@pytest.mark.parametrize("zeta", [0.05, 0.2, 0.4])
+def test_a_swing_is_clear_and_integrated_noise_is_not(zeta):
+    t = np.arange(0, 5, 1e-3)
+    walk = np.cumsum(math.radians(0.1) * np.random.default_rng(0).standard_normal(t.size)) * 1e-3
+    idn = identify_free_oscillation(t, damped(t, 0, 0.05, 1.42, zeta) + walk)
+    assert idn.clear and idn.warnings == () and abs(idn.zeta / zeta - 1) < 0.05
+
+@pytest.mark.parametrize("seed", range(6))
+def test_integrated_gyro_noise_is_never_a_clear_oscillation(seed):
+    # the gyro noise alone, integrated: a random walk, which the fit takes for a slow swing;
+    # the answer is either "not clear" or, for a swing too slow for the span, an error
+    t = np.arange(0, 4, 1e-3)
+    walk = np.cumsum(math.radians(0.1) * np.random.default_rng(seed).standard_normal(t.size)) * 1e-3
+    try:
+        noise = identify_free_oscillation(t, walk)
+    except ShapingError as err:
+        assert "no clear oscillation" in str(err)
+    else:
+        assert not noise.clear
+        assert noise.warnings[0].startswith("no clear oscillation"), noise.warnings
+
+
 def test_table4_and_measured_are_told_apart():
     fds = [identify_free_oscillation(o["t"], o["theta"], t_start=te).fd
            for _, o, te in (excited_run("measured"), excited_run("table4"))]

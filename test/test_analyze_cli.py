@@ -32,24 +32,25 @@ def theta_true(t):
     return np.where(t > START + TF, AMP * np.exp(-s * tau) * np.sin(w * tau), 0.0)
 
 
-def rate_true(t):
+def rate_true(t, amp=AMP):
     w = 2 * math.pi * FD
     s = w * ZETA / math.sqrt(1 - ZETA ** 2)
     tau = np.clip(t - START - TF, 0.0, None)
-    return np.where(t > START + TF, AMP * np.exp(-s * tau) * (w * np.cos(w * tau) - s * np.sin(w * tau)), 0.0)
+    return np.where(t > START + TF, amp * np.exp(-s * tau) * (w * np.cos(w * tau) - s * np.sin(w * tau)), 0.0)
 
 
 def make_bag(root, *, seconds=6.0, events=True, drop=(), gyro_type=bags.IMU, name="synthetic",
-             gyro_topic="/zvshape/gyro", bias=0.01):
+             gyro_topic="/zvshape/gyro", bias=0.01, amp=AMP, noise=0.0):
     """A bag with a 1 kHz gyro (Imu, rate on z), carriage JointState, setpoints and events.
 
-    ``drop`` is a (t_lo, t_hi) span [s] with no gyro message (a gap).
+    ``drop`` is a (t_lo, t_hi) span [s] with no gyro message (a gap); ``amp`` the swing
+    [rad]; ``noise`` the std of white gyro noise [rad/s] (seeded).
     """
     store = bags.typestore()
     T = store.types
     n = int(seconds * 1000)
     t = np.arange(n) * 1e-3
-    rate = rate_true(t) + bias
+    rate = rate_true(t, amp) + bias + noise * np.random.default_rng(1).standard_normal(n)
 
     def hdr(i):
         return T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](

@@ -6,6 +6,7 @@ written here. The example bags were recorded with the real suite on those rigs; 
 """
 
 import json
+import math
 
 import pytest
 import yaml
@@ -27,6 +28,7 @@ def check(doc, rig):
     assert abs(dec["fd"] - truth.fd) <= max(0.01 * truth.fd, 5 * dec["fd_std"])
     assert abs(dec["zeta"] - truth.zeta) <= max(0.05 * truth.zeta, 5 * dec["zeta_std"])
     assert 0 < ident["fd_std"] < 0.01 * truth.fd and 0 < ident["zeta_std"] < 0.05 * truth.zeta
+    assert ident["clear"] is True and ident["warnings"] == []
 
 
 @pytest.mark.parametrize("bag", [p for p in EXAMPLES if p.name in RIGS], ids=lambda p: p.name)
@@ -44,6 +46,32 @@ def test_identify_free_oscillation_of_a_foreign_bag(tmp_path, capsys):
     bag = make_bag(tmp_path, events=False)
     assert main(["identify", str(bag), "--json", "-"]) == 0
     ident = json.loads(capsys.readouterr().out)["identification"]
+    assert ident["fd"] == pytest.approx(FD, rel=0.01) and ident["zeta"] == pytest.approx(ZETA, rel=0.05)
+
+
+def test_identify_refuses_a_record_without_oscillation(tmp_path, capsys):
+    # a pendulum at rest: the gyro shows white noise only (0.1 deg/s per sample)
+    bag = make_bag(tmp_path, events=False, amp=0.0, noise=math.radians(0.1))
+    out = tmp_path / "modes.yaml"
+    assert main(["identify", str(bag), "--write", str(out), "--json", "-"]) == 1
+    captured = capsys.readouterr()
+    doc = json.loads(captured.out)
+    assert doc["identification"]["clear"] is False and doc["written"] is None
+    assert any(w.startswith("no clear oscillation") for w in doc["warnings"]), doc["warnings"]
+    assert "not writing" in captured.err and "--force" in captured.err
+    assert not out.exists()
+    # --force writes the values anyway, and the exit code still says they are not trusted
+    assert main(["identify", str(bag), "--write", str(out), "--force"]) == 1
+    assert "no clear oscillation" in capsys.readouterr().err
+    assert out.is_file()
+
+
+def test_a_small_clear_swing_is_identified(tmp_path, capsys):
+    # 0.5 deg swing in the same noise: still 5x clear
+    bag = make_bag(tmp_path, events=False, amp=math.radians(0.5), noise=math.radians(0.1))
+    assert main(["identify", str(bag), "--json", "-"]) == 0
+    ident = json.loads(capsys.readouterr().out)["identification"]
+    assert ident["clear"] is True
     assert ident["fd"] == pytest.approx(FD, rel=0.01) and ident["zeta"] == pytest.approx(ZETA, rel=0.05)
 
 

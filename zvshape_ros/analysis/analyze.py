@@ -372,6 +372,7 @@ def identify_bag(path, *, gyro_topic="/zvshape/gyro", gyro_axis="z",
     else:
         t, theta, ident = free_oscillation(run, t_start, t_end, rest_window, max_modes)
         span = f"{ident.t_start:.3f}..{ident.t_end:.3f} s after the first gyro sample"
+    notes += list(ident.warnings)
     return {"identification": ident, "span": span, "warnings": notes, "t": t, "theta": theta}
 
 
@@ -468,6 +469,7 @@ def analyze_bag(path, *, gyro_topic="/zvshape/gyro", carriage_topic="/zvshape/ca
             moves.append(MoveSummary(str(path), None, "", "free", int(run.gyro_stamp_ns[0]), 0.0,
                                      float(t[-1]), fields, setpoint_statistics(run), [],
                                      identification=ident))
+            notes += [f"{path}: {w}" for w in ident.warnings]
     for m in moves:
         if m.gaps:
             notes.append(f"{path}: topic {gyro_topic}: move {m.move_id}: {len(m.gaps)} gap(s) in the "
@@ -602,7 +604,8 @@ def identification_to_dict(ident):
                    "zeta_std": ident.zeta_std, "modes": [mode(m) for m in ident.modes],
                    "log_decrement": mode(ident.log_decrement), "n_extrema": ident.n_extrema,
                    "t_start": ident.t_start, "t_end": ident.t_end, "n_samples": ident.n_samples,
-                   "rms_residual": ident.rms_residual})
+                   "rms_residual": ident.rms_residual, "clear": ident.clear,
+                   "warnings": list(ident.warnings)})
 
 
 def to_json(analyses):

@@ -95,6 +95,9 @@ class Identification:
     ``fd``, ``zeta`` (and ``_std``) are the least-squares values of the largest mode;
     ``modes`` all fitted modes; ``log_decrement`` the decrement estimate of the largest mode
     (``None`` when fewer than 4 clear extrema); ``n_extrema`` the extrema it used.
+    ``clear`` is False when the record shows no clear oscillation (the fitted swing is
+    under ``MIN_SNR`` times the fit residual); ``fd`` and ``zeta`` then describe noise.
+    ``warnings`` says why, and notes poorly determined values.
     """
 
     fd: float
@@ -108,6 +111,56 @@ class Identification:
     t_end: float
     n_samples: int
     rms_residual: float
+    clear: bool = True
+    warnings: tuple = ()
+
+
+MIN_SNR = 5.0  # a swing under 5x the fit residual rms is not a clear oscillation
+
+
+def is_clear_oscillation(mode, rms, min_snr=MIN_SNR):
+    """Whether a fitted mode is a real oscillation: amplitude >= ``min_snr`` x the fit
+    residual rms and > 5 standard uncertainties (the evaluator's test, too)."""
+    return bool(mode.amplitude >= min_snr * rms and mode.amplitude > 5 * mode.amplitude_std)
+
+
+def quality_warnings(mode, rms, n_extrema, min_snr=MIN_SNR):
+    """``(clear, warnings)`` for a fitted mode: is it a real oscillation, is it well determined?
+
+    Parameters
+    ----------
+    mode : Mode
+        The largest fitted mode.
+    rms : float
+        Root mean square of the fit residual [rad].
+    n_extrema : int
+        Alternating extrema that :func:`log_decrement` found above the noise; a swing shows
+        at least 3 (one period). Integrated gyro noise alone is a random walk, which a
+        damped sinusoid plus baseline can fit at 4-5 times its residual: the extrema tell
+        it apart (it shows one or two).
+    min_snr : float
+        The swing amplitude must exceed this many times ``rms``.
+
+    Returns
+    -------
+    (bool, tuple of str)
+    """
+    notes = []
+    clear = is_clear_oscillation(mode, rms, min_snr) and n_extrema >= 3
+    if n_extrema < 3:
+        notes.append(f"no clear oscillation: {n_extrema} alternating extrema above the noise "
+                     f"(a swing shows 3 or more); f_d and zeta describe noise, not the pendulum")
+    elif not clear:
+        snr = mode.amplitude / rms if rms > 0 else math.inf
+        notes.append(f"no clear oscillation: the fitted swing ({math.degrees(mode.amplitude):.3g} "
+                     f"+- {math.degrees(mode.amplitude_std):.2g} deg) is {snr:.2g} times the fit "
+                     f"residual (rms {math.degrees(rms):.3g} deg; needs {min_snr:g} and 5 std); "
+                     f"f_d and zeta describe noise, not the pendulum")
+    if not mode.fd_std <= 0.01 * mode.fd:
+        notes.append(f"f_d is poorly determined: {mode.fd:.4g} +- {mode.fd_std:.2g} Hz (over 1 %)")
+    if not mode.zeta_std <= max(0.1 * mode.zeta, 1e-3):
+        notes.append(f"zeta is poorly determined: {mode.zeta:.4g} +- {mode.zeta_std:.2g} (over 10 %)")
+    return clear, tuple(notes)
 
 
 def _uniform(t, x):
@@ -355,7 +408,9 @@ def identify_free_oscillation(t, theta, t_start=None, t_end=None, max_modes=2, f
     fit = best_single_fit(t, x, f_range, baseline)
     m1 = fit.modes[0]
     if span < 1.5 / m1.fd:
-        raise ShapingError("t_end - t_start", span, f">= 1.5 periods ({1.5 / m1.fd:.3g} s)")
+        raise ShapingError("t_end - t_start", span, f">= 1.5 periods ({1.5 / m1.fd:.3g} s)",
+                           f"the best fit is a {m1.fd:.3g} Hz swing; a record with no clear "
+                           f"oscillation gives such a slow one")
     if max_modes == 2:
         f2, ratio = spectral_peak(t, x - fit.evaluate(t), (max(f_range[0], 3.0 / span), f_range[1]),
                                   [(m1.fd / 1.25, m1.fd * 1.25)])
@@ -370,8 +425,9 @@ def identify_free_oscillation(t, theta, t_start=None, t_end=None, max_modes=2, f
     # log decrement on the signal with the fitted baseline and other modes removed
     clean = x - fit.evaluate(t, modes=fit.modes[1:])
     dec, n_ext = log_decrement(t, clean, main.fd)
+    clear, notes = quality_warnings(main, fit.rms, n_ext)
     return Identification(main.fd, main.fd_std, main.zeta, main.zeta_std, fit.modes, dec, n_ext,
-                          float(t[0]), float(t[-1]), int(t.size), fit.rms)
+                          float(t[0]), float(t[-1]), int(t.size), fit.rms, clear, notes)
 
 
 def write_modes_yaml(path, identification, source="", node="zvshape_shaper", all_modes=True):

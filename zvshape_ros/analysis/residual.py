@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from zvshape_ros.analysis.identify import SinusoidFit, best_single_fit
+from zvshape_ros.analysis.identify import SinusoidFit, best_single_fit, is_clear_oscillation
 from zvshape_ros.analysis.theta import check_series
 from zvshape_ros.shaping.errors import ShapingError
 
@@ -138,8 +138,7 @@ def evaluate_move(t, theta, move_start, duration, window=(0.0, 3.0), settle_thre
 
     fit = best_single_fit(tw, xw, f_range, baseline, t0=t_end)
     m = fit.modes[0]
-    identifiable = (m.amplitude >= min_snr * fit.rms and m.amplitude > 5 * m.amplitude_std
-                    and m.fd_std < 0.05 * m.fd)
+    identifiable = is_clear_oscillation(m, fit.rms, min_snr) and m.fd_std < 0.05 * m.fd
 
     thr = float(settle_threshold) if settle_threshold is not None else settle_fraction * max(peak_transient, residual_peak)
     if not thr > 0:

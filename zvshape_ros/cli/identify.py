@@ -5,7 +5,8 @@ the (last) move is fitted -- log decrement and a damped-sinusoid least-squares f
 their standard uncertainties. With --excite: a short unshaped move is commanded on the
 rig (by default a simulated suite started here, on a domain of its own; --live uses the
 running graph), recorded, and identified. --write FILE writes the modes as a ROS 2
-parameters file that the shaper node loads:
+parameters file that the shaper node loads (not when the record shows no clear
+oscillation, unless --force; the exit code is then 1):
 
   zvshape_shaper:
     ros__parameters: {mode_frequencies: [...], damping_ratios: [...]}
@@ -40,6 +41,8 @@ def add_arguments(parser):
     parser.add_argument("--write", metavar="FILE", default=None,
                         help="write the modes as a shaper parameters file (YAML)")
     parser.add_argument("--json", metavar="FILE", default=None, help="results as JSON; - for stdout")
+    parser.add_argument("--force", action="store_true",
+                        help="--write even when the record shows no clear oscillation")
     ex = parser.add_argument_group("excitation (--excite)")
     ex.add_argument("--excite", action="store_true",
                     help="command a short move on the rig, record it and identify")
@@ -64,64 +67,31 @@ def execute_move(*, method, distance, duration, settle, timeout=90.0, attempts=3
     """Send one ``ExecuteMove`` goal to the running graph; return the action result.
 
     Waits for the player's action server and the shaper/recorder services first (a just
-    started suite offers the action before the services are discovered) and retries a
-    goal that failed because a service did not answer.
+    started suite offers the action before the services are discovered), warms the goal
+    path up, and retries a goal that failed because a service did not answer.
 
     Raises
     ------
     RuntimeError
         No action server, or the move failed ``attempts`` times (the message says why).
     """
-    import rclpy
-    from rclpy.action import ActionClient
+    from zvshape_ros.nodes.client import MoveClient
 
-    from zvshape_interfaces.action import ExecuteMove
-    from zvshape_interfaces.srv import PlanMove, Record
-
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    node = rclpy.create_node(f"zvshape_identify_{int(time.time() * 1e3) % 10**8}", context=context)
-    from rclpy.executors import SingleThreadedExecutor
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-
-    def wait(future, seconds):
-        deadline = time.monotonic() + seconds
-        while not future.done() and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
-        return future.result() if future.done() else None
-
-    try:
-        client = ActionClient(node, ExecuteMove, "/zvshape/execute_move")
-        if not client.wait_for_server(timeout_sec=timeout):
-            raise RuntimeError("no /zvshape/execute_move action server (is the player running?)")
-        for srv, name in ((PlanMove, "/zvshape/plan_move"), (Record, "/zvshape/record")):
-            if not node.create_client(srv, name).wait_for_service(timeout_sec=timeout):
-                raise RuntimeError(f"no {name} service (is the suite running?)")
+    with MoveClient(f"zvshape_identify_{int(time.time() * 1e3) % 10**8}") as client:
+        missing = client.wait_ready(timeout)
+        if missing:
+            raise RuntimeError(missing)
         why = ""
         for attempt in range(attempts):
-            goal = ExecuteMove.Goal()
-            goal.move.method, goal.move.distance, goal.move.duration = method, distance, duration
-            goal.settle_time = settle
             # alternate the direction so repeated attempts stay inside the stroke
-            goal.move.distance = distance if attempt % 2 == 0 else -distance
-            handle = wait(client.send_goal_async(goal), timeout)
-            if handle is None or not handle.accepted:
-                why = "goal not accepted"
-                continue
-            res = wait(handle.get_result_async(), timeout + settle + duration)
-            if res is None:
-                why = f"no result within {timeout + settle + duration:.0f} s"
-                continue
-            if res.result.success:
-                return res.result
-            why = res.result.message
+            result = client.execute(method=method, duration=duration, settle_time=settle,
+                                    distance=distance if attempt % 2 == 0 else -distance,
+                                    timeout=timeout + settle + duration)
+            if result.success:
+                return result
+            why = result.message
             log(f"zvshape identify: move attempt {attempt + 1} failed: {why}")
         raise RuntimeError(f"the move failed {attempts} times, last: {why}")
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        context.try_shutdown()
 
 
 def excite(args):
@@ -186,16 +156,21 @@ def run(args):
     if args.json != "-":
         print(f"{path}: {res['span']}")
         print(A.format_identification(ident))
-    if args.write:
+    written = None
+    if args.write and (ident.clear or args.force):
         written = write_modes_yaml(args.write, ident, source=str(path))
         if args.json != "-":
             print(f"wrote {written} (zvshape_shaper mode_frequencies / damping_ratios)")
+    elif args.write:
+        print(f"zvshape identify: error: not writing {args.write}: no clear oscillation to "
+              f"identify (excite the pendulum, choose the span with --start/--end, or --force)",
+              file=sys.stderr)
     doc = {"schema": "zvshape.identify/1", "bag": str(path), "span": res["span"],
            "warnings": res["warnings"], "identification": A.identification_to_dict(ident),
-           "written": args.write}
+           "written": None if written is None else str(written)}
     if args.json == "-":
         print(json.dumps(doc, indent=2))
     elif args.json:
         Path(args.json).write_text(json.dumps(doc, indent=2) + "\n")
-    return 0
+    return 0 if ident.clear else 1
 
