@@ -98,6 +98,8 @@ def test_ideal_rig_proposed_residual_below_one_percent_of_unshaped(suite, ros_no
         results[method] = result
     prop, base = results["proposed"], results["unshaped"]
     assert prop.setpoint_stats.missed == 0 and prop.setpoint_stats.sent == 761
+    # the rig's side of the count (RigMoveStats, through the evaluator's report)
+    assert (prop.setpoint_stats.received, prop.setpoint_stats.missing) == (761, 0)
     assert prop.residual_amplitude < 0.01 * base.residual_amplitude, (
         prop.residual_amplitude, base.residual_amplitude)
     assert math.radians(1.0) < base.residual_amplitude
@@ -327,8 +329,9 @@ def test_realtime_clock_rig_holds_setpoints_by_stamp(suite, ros_node):
         _, result, _ = execute(ros_node, client, method=method, distance=distance, duration=0.76)
         assert result.success, result.message
         residual[method] = result.residual_amplitude
-        stats[method] = (result.setpoint_stats.sent, result.setpoint_stats.missed,
-                         round(result.setpoint_stats.max_lateness, 4))
+        st = result.setpoint_stats
+        stats[method] = (st.sent, st.missed, st.received, st.missing, round(st.max_lateness, 4))
+        assert st.received == st.sent > 0 and st.missing == st.missed, stats
     assert residual["unshaped"] > 0.2, residual          # about 21 deg: the rig did move
     # the same bound as lockstep (measured: 1.3e-7 rad against 0.37 rad)
     assert residual["proposed"] < 0.01 * residual["unshaped"], (residual, stats)

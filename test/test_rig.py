@@ -13,7 +13,7 @@ from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 from scipy.special import ellipk
 
-from zvshape_ros.rig import (RIG_NAMES, RigSimulator, StampHold, closed_loop_response, find_config,
+from zvshape_ros.rig import (RIG_NAMES, MoveTally, RigSimulator, StampHold, closed_loop_response, find_config,
                              load_rig_config, rig_config_from_dict, simulate)
 from zvshape_ros.rig import config as cfgmod
 from zvshape_ros.shaping.errors import ShapingError
@@ -316,6 +316,27 @@ def test_own_clock_counts_late_setpoints_and_held_ticks():
     # stamps 100 .. 110 ms due and applies the newest, the other 10 are dropped as late
     assert (hold.held, hold.dropped, hold.applied) == (10, 10, len(sp) - 10)
     assert len(out) == len(sp)
+
+
+def test_move_tally_counts_what_the_rig_got_of_each_move():
+    tally = MoveTally()
+    done = []
+
+    def stream(move_id, samples, lost=()):
+        for k in range(samples):
+            if k not in lost:
+                tally.received(move_id)
+                done.append(tally.applied(move_id, last=k == samples - 1))
+        for _ in range(3):
+            done.append(tally.applied(0, last=False))      # holds between moves
+
+    stream(1, 10)
+    stream(2, 10, lost=(3, 4))
+    stream(3, 10, lost=(9,))          # the last sample lost: the next hold finishes the move
+    assert [d for d in done if d] == [(1, 10, 10), (2, 8, 8), (3, 9, 9)]
+    tally.received(4)                 # arrived but superseded before any tick applied it
+    tally.received(4)
+    assert tally.applied(4, last=True) == (4, 2, 1)
 
 
 def test_stamp_hold_rejects_negative_delay():

@@ -10,6 +10,7 @@ find_package(action_msgs REQUIRED)
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/MoveRequest.msg"
   "msg/SetpointStats.msg"
+  "msg/RigMoveStats.msg"
   "msg/Setpoint.msg"
   "msg/MoveEvent.msg"
   "msg/PendulumAngle.msg"

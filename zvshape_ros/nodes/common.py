@@ -21,6 +21,7 @@ from zvshape_ros import rosenv
 PLAN_SERVICE = "/zvshape/plan_move"
 EXECUTE_ACTION = "/zvshape/execute_move"
 RECORD_SERVICE = "/zvshape/record"
+RIG_STATS_TOPIC = "/zvshape/rig/move_stats"
 SETPOINT_TOPIC = "/zvshape/setpoint"
 TRAJECTORY_IN_TOPIC = "/zvshape/joint_trajectory"
 PLANNED_TOPIC = "/zvshape/planned_trajectory"

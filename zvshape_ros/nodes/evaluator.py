@@ -15,7 +15,7 @@ import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import Imu
 
-from zvshape_interfaces.msg import MoveEvent, PendulumAngle, ResidualReport
+from zvshape_interfaces.msg import MoveEvent, PendulumAngle, ResidualReport, RigMoveStats
 from zvshape_ros.analysis.report import (evaluate_run, report_to_msg_fields, select_samples,
                                           window_for)
 from zvshape_ros.analysis.theta import GyroIntegrator
@@ -41,6 +41,10 @@ class EvaluatorNode(Node):
                                                 common.LATCHED_QOS)
         self.create_subscription(Imu, common.GYRO_TOPIC, self._on_gyro, common.STREAM_QOS)
         self.create_subscription(MoveEvent, common.EVENT_TOPIC, self._on_event, common.LATCHED_QOS)
+        # what the rig got of each move (a rig driver without this topic leaves them 0)
+        self.rig_stats = collections.OrderedDict()
+        self.create_subscription(RigMoveStats, common.RIG_STATS_TOPIC, self._on_rig_stats,
+                                 common.LATCHED_QOS)
         self._angle = PendulumAngle()
         self.get_logger().info(f"integrating {common.GYRO_TOPIC} into {common.THETA_TOPIC}")
 
@@ -53,6 +57,11 @@ class EvaluatorNode(Node):
             window = window_for(msg.settle_time, self.residual_window)
             self.get_logger().info(f"move {msg.move_id} ended (event {msg.event}); report "
                                    f"after {msg.duration + window:.2f} s of gyro data")
+
+    def _on_rig_stats(self, msg):
+        self.rig_stats[msg.move_id] = msg
+        while len(self.rig_stats) > 64:
+            self.rig_stats.popitem(last=False)
 
     def _on_gyro(self, msg):
         stamp_ns = common.stamp_ns(msg.header.stamp)
@@ -107,7 +116,11 @@ class EvaluatorNode(Node):
                 if report.gaps:
                     msg.message = (f"{len(report.gaps)} gap(s) in {common.GYRO_TOPIC}, the "
                                    f"longest {max(g.duration for g in report.gaps) * 1e3:.1f} ms")
-            msg.setpoint_stats = end.setpoint_stats  # the player's; received/missing unknown here
+            msg.setpoint_stats = end.setpoint_stats  # the player's, plus what the rig got:
+            rig = self.rig_stats.pop(move_id, None)
+            if rig is not None:
+                msg.setpoint_stats.received = rig.received
+                msg.setpoint_stats.missing = max(int(end.setpoint_stats.planned) - int(rig.applied), 0)
             self.report_pub.publish(msg)
             self.get_logger().info(
                 f"move {move_id} ({end.method}): residual {math.degrees(msg.residual_amplitude):.3f} "

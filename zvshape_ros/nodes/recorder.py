@@ -17,7 +17,8 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu, JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from zvshape_interfaces.msg import MoveEvent, MoveRequest, PendulumAngle, ResidualReport, Setpoint
+from zvshape_interfaces.msg import (MoveEvent, MoveRequest, PendulumAngle, ResidualReport, RigMoveStats,
+                                    Setpoint)
 from zvshape_interfaces.srv import Record
 from zvshape_ros.analysis.bags import BagRecorder, qos_profile
 from zvshape_ros.nodes import common
@@ -35,6 +36,7 @@ TOPICS = {
     common.GYRO_TOPIC: (Imu, "sensor_msgs/msg/Imu", common.STREAM_QOS),
     common.THETA_TOPIC: (PendulumAngle, "zvshape_interfaces/msg/PendulumAngle", common.STREAM_QOS),
     common.TRUTH_TOPIC: (JointState, "sensor_msgs/msg/JointState", common.STREAM_QOS),
+    common.RIG_STATS_TOPIC: (RigMoveStats, "zvshape_interfaces/msg/RigMoveStats", common.LATCHED_QOS),
 }
 
 

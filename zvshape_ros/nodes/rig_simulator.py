@@ -24,9 +24,9 @@ import time
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState
 
-from zvshape_interfaces.msg import Setpoint
+from zvshape_interfaces.msg import RigMoveStats, Setpoint
 from zvshape_ros.nodes import common
-from zvshape_ros.rig import RigSimulator, StampHold, load_rig_config
+from zvshape_ros.rig import MoveTally, RigSimulator, StampHold, load_rig_config
 
 
 class RigSimulatorNode(Node):
@@ -54,6 +54,9 @@ class RigSimulatorNode(Node):
         self.carriage_pub = self.create_publisher(JointState, common.CARRIAGE_TOPIC,
                                                   common.STREAM_QOS)
         self.truth_pub = self.create_publisher(JointState, common.TRUTH_TOPIC, common.STREAM_QOS)
+        self.stats_pub = self.create_publisher(RigMoveStats, common.RIG_STATS_TOPIC,
+                                               common.LATCHED_QOS)
+        self._tally = MoveTally()
         self._imu = Imu()
         self._imu.header.frame_id = "pendulum_gyro"
         self._imu.orientation_covariance[0] = -1.0          # no orientation estimate
@@ -96,12 +99,21 @@ class RigSimulatorNode(Node):
             tr.velocity = [sample.theta_dot]
             self.truth_pub.publish(tr)
 
+    def _applied(self, move_id, last):
+        done = self._tally.applied(move_id, last)
+        if done is not None:
+            stats = RigMoveStats(move_id=done[0], received=done[1], applied=done[2])
+            stats.header.stamp = self.get_clock().now().to_msg()
+            self.stats_pub.publish(stats)
+
     def _on_setpoint(self, msg):
         self.received += 1
         if self.clock_mode == "realtime":
             with self._lock:
+                self._tally.received(msg.move_id)
                 self._hold.push(common.stamp_ns(msg.header.stamp),
-                                (msg.position, msg.velocity, msg.acceleration))
+                                ((msg.position, msg.velocity, msg.acceleration),
+                                 msg.move_id, msg.last))
             return
         if self.expected_seq is not None and msg.seq < self.expected_seq:
             if self.expected_seq - msg.seq > 1:
@@ -116,8 +128,10 @@ class RigSimulatorNode(Node):
             stamp = common.stamp_ns(msg.header.stamp) - gap * self.period_ns
             for k in range(gap):
                 self._publish(self.sim.step(None), stamp + (k + 1) * self.period_ns)
+        self._tally.received(msg.move_id)
         sample = self.sim.step((msg.position, msg.velocity, msg.acceleration))
         self._publish(sample, common.stamp_ns(msg.header.stamp) + self.period_ns)
+        self._applied(msg.move_id, msg.last)
         self.expected_seq = msg.seq + 1
 
     def _realtime_loop(self):
@@ -134,8 +148,12 @@ class RigSimulatorNode(Node):
                 pass
             tick_wall = wall0 + k * period
             with self._lock:
-                setpoint = self._hold.take(tick_wall)
-            self._publish(self.sim.step(setpoint), tick_wall - self._hold.delay_ns + period)
+                item = self._hold.take(tick_wall)
+            self._publish(self.sim.step(None if item is None else item[0]),
+                          tick_wall - self._hold.delay_ns + period)
+            if item is not None:
+                with self._lock:
+                    self._applied(item[1], item[2])
             k += 1
 
     def spin(self):

@@ -314,6 +314,54 @@ class StampHold:
         return setpoint
 
 
+class MoveTally:
+    """Per-move counts of the setpoints a rig received and stepped with.
+
+    Call :meth:`received` as each setpoint arrives and :meth:`applied` for each one the
+    rig steps with, in order. A move is finished when its last sample is applied or, if
+    that one was lost, when a setpoint of another move is; :meth:`applied` then returns
+    ``(move_id, received, applied)``. Move id 0 (hold setpoints between moves) is not
+    counted.
+
+    Examples
+    --------
+    >>> tally = MoveTally()
+    >>> for k in range(3):
+    ...     tally.received(7)
+    >>> [tally.applied(7, last=False), tally.applied(7, last=True)]
+    [None, (7, 3, 2)]
+    """
+
+    def __init__(self, keep=64):
+        self._received = collections.OrderedDict()
+        self._applied = {}
+        self._current = 0
+        self._keep = keep
+
+    def received(self, move_id):
+        """Count one arrived setpoint of ``move_id``."""
+        if move_id:
+            self._received[move_id] = self._received.get(move_id, 0) + 1
+            while len(self._received) > self._keep:  # moves never applied (a stopped rig)
+                self._received.popitem(last=False)
+
+    def applied(self, move_id, last):
+        """Count one setpoint stepped with; return a finished move's counts or None."""
+        done = None
+        if self._current and move_id != self._current:
+            done = self._finish(self._current)
+        if move_id:
+            self._current = move_id
+            self._applied[move_id] = self._applied.get(move_id, 0) + 1
+            if last:
+                done = self._finish(move_id)
+        return done
+
+    def _finish(self, move_id):
+        self._current = 0
+        return (move_id, self._received.pop(move_id, 0), self._applied.pop(move_id, 0))
+
+
 def simulate(config, setpoints, seed=0, position=None):
     """Run :class:`RigSimulator` over a whole setpoint table (loops :meth:`RigSimulator.step`).
 
