@@ -133,6 +133,20 @@ class PlayerNode(Node):
         return math.inf if seen is None else time.monotonic() - seen
 
     # --- helpers ---
+    def _wait_for_rig(self):
+        """Wait up to ``rig_wait`` for a fresh carriage state, else raise MoveFailed.
+
+        A suite that is just starting needs a moment: the rig may be up while this node's
+        subscription is not matched with its publisher yet.
+        """
+        deadline = time.monotonic() + self.rig_wait
+        while self.rig_age() > self.rig_timeout and time.monotonic() < deadline:
+            time.sleep(0.05)
+        if self.rig_age() > self.rig_timeout:
+            raise MoveFailed(f"no rig: no {common.CARRIAGE_TOPIC} received for "
+                             f"{self.rig_age():.1f} s; start the rig simulator (or the "
+                             "rig driver) first")
+
     def _call(self, client, request, what):
         if not client.wait_for_service(timeout_sec=self.service_timeout):
             raise MoveFailed(f"{what} is not available ({client.srv_name}): is the node running?")
@@ -251,13 +265,7 @@ class PlayerNode(Node):
                 raise MoveFailed(f"settle_time = {settle!r}: must be in [0, 60] s "
                                  "(0 = the player's default)")
             settle = settle or self.settle_default
-            deadline = time.monotonic() + self.rig_wait
-            while self.rig_age() > self.rig_timeout and time.monotonic() < deadline:
-                time.sleep(0.05)  # a suite that is just starting: give the rig a moment
-            if self.rig_age() > self.rig_timeout:
-                raise MoveFailed(f"no rig: no {common.CARRIAGE_TOPIC} received for "
-                                 f"{self.rig_age():.1f} s; start the rig simulator (or the "
-                                 "rig driver) first")
+            self._wait_for_rig()
             request = PlanMove.Request()
             request.move = goal.move
             request.move.start_position = self.stream.hold_position
@@ -345,6 +353,11 @@ class PlayerNode(Node):
             self.get_logger().error("trajectory refused: a move is executing")
             return
         try:
+            try:
+                self._wait_for_rig()
+            except MoveFailed as err:
+                self.get_logger().error(f"trajectory on {common.TRAJECTORY_IN_TOPIC} refused: {err}")
+                return
             prog = MoveProgram(next(self._ids), pos, vel, acc)
             kind, message = self._stream_and_watch(
                 prog, lambda: self._event(MoveEvent.STARTED, prog, None, self.settle_default))
