@@ -34,7 +34,7 @@ EXAMPLES = (
 # /zvshape/theta and the simulator's truth are left out to keep a clone small
 KEEP = ("/zvshape/gyro", "/zvshape/carriage/joint_states", "/zvshape/setpoint",
         "/zvshape/move_event", "/zvshape/report", "/zvshape/request",
-        "/zvshape/planned_trajectory", "/zvshape/rig/pendulum_truth")
+        "/zvshape/planned_trajectory", "/zvshape/rig/pendulum_truth", "/zvshape/rig/move_stats")
 
 
 def record(rig, method, distance, duration, settle, root, log_dir):
