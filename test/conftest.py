@@ -5,8 +5,6 @@ this process or as a child process) inherits the confinement from ``zvshape_ros.
 """
 
 import os
-import signal
-import subprocess
 import sys
 import tempfile
 import time
@@ -15,6 +13,7 @@ from pathlib import Path
 import pytest
 
 from zvshape_ros import rosenv
+from zvshape_ros.nodes.launcher import spawn, stop_processes
 
 REPO = Path(__file__).resolve().parent.parent
 _MODE, DOMAIN_ID = rosenv.apply_for_run(network="loopback")
@@ -51,11 +50,7 @@ class NodeProcess:
         self.name = name
         self.log_path = Path(log_dir) / f"{name}-{time.monotonic_ns()}.log"
         self._log = open(self.log_path, "w")
-        env = dict(os.environ)
-        env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
-        self.proc = subprocess.Popen([str(executable(name)), *map(str, args)], env=env,
-                                     stdout=self._log, stderr=subprocess.STDOUT,
-                                     start_new_session=True)
+        self.proc = spawn([str(executable(name)), *map(str, args)], self._log)
 
     def output(self):
         if not self._log.closed:
@@ -64,18 +59,9 @@ class NodeProcess:
 
     def stop(self, timeout=10.0):
         """SIGINT the process group; return the exit code (SIGKILL after ``timeout``)."""
-        if self.proc.poll() is None:
-            try:
-                os.killpg(self.proc.pid, signal.SIGINT)
-            except ProcessLookupError:
-                pass
-            try:
-                self.proc.wait(timeout)
-            except subprocess.TimeoutExpired:
-                os.killpg(self.proc.pid, signal.SIGKILL)
-                self.proc.wait(5)
+        code, = stop_processes([self.proc], timeout)
         self._log.close()
-        return self.proc.returncode
+        return code
 
 
 @pytest.fixture

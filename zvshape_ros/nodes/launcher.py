@@ -42,6 +42,42 @@ def _die_with_parent():
     libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
+def spawn(cmd, log=None):
+    """Start ``cmd`` in a session of its own that dies with this process.
+
+    ``log`` is an open file for its stdout and stderr (default: inherit the terminal).
+    The wheels' bootstrap marker is removed from the environment, so the child sets its
+    own library paths up.
+    """
+    env = dict(os.environ)
+    env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
+    return subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT if log else None,
+                            start_new_session=True, preexec_fn=_die_with_parent)
+
+
+def stop_processes(procs, timeout=8.0):
+    """SIGINT each process group (as Ctrl-C would), then SIGKILL after ``timeout`` [s].
+
+    Returns the exit codes, in the order of ``procs``.
+    """
+    for proc in procs:
+        if proc.poll() is None:
+            try:
+                os.killpg(proc.pid, signal.SIGINT)
+            except ProcessLookupError:
+                pass
+    deadline = time.monotonic() + timeout
+    codes = []
+    for proc in procs:
+        try:
+            proc.wait(max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(5)
+        codes.append(proc.returncode)
+    return codes
+
+
 def rig_overrides(rig="measured", clock="lockstep", bag_root="bags/runs"):
     """Per-node parameter overrides for a simulated rig run.
 
@@ -86,15 +122,11 @@ class Suite:
 
     def start(self, name=None):
         for n in ([name] if name else self.names):
-            env = dict(os.environ)
-            env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
             out = None
             if self.log_dir is not None:
                 self.log_dir.mkdir(parents=True, exist_ok=True)
                 out = open(self.log_dir / f"{n}.log", "a")
-            self.procs[n] = subprocess.Popen(
-                self.command(n), env=env, stdout=out, stderr=subprocess.STDOUT if out else None,
-                start_new_session=True, preexec_fn=_die_with_parent)
+            self.procs[n] = spawn(self.command(n), out)
             if out is not None:
                 out.close()
         return self
@@ -106,24 +138,7 @@ class Suite:
     def stop(self, name=None, timeout=8.0):
         """SIGINT (as Ctrl-C would), then SIGKILL after ``timeout``; returns exit codes."""
         names = [name] if name else list(self.procs)
-        for n in names:
-            proc = self.procs[n]
-            if proc.poll() is None:
-                try:
-                    os.killpg(proc.pid, signal.SIGINT)
-                except ProcessLookupError:
-                    pass
-        deadline = time.monotonic() + timeout
-        codes = {}
-        for n in names:
-            proc = self.procs[n]
-            try:
-                proc.wait(max(0.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                os.killpg(proc.pid, signal.SIGKILL)
-                proc.wait(5)
-            codes[n] = proc.returncode
-        return codes
+        return dict(zip(names, stop_processes([self.procs[n] for n in names], timeout)))
 
     def __enter__(self):
         return self.start()
