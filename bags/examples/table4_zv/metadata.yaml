@@ -2,23 +2,23 @@ rosbag2_bagfile_information:
   compression_format: ''
   compression_mode: ''
   custom_data:
-    move_id: '1'
+    move_id: '2'
     recorder: zvshape_ros
   duration:
-    nanoseconds: 4562456267
+    nanoseconds: 4436661215
   files:
   - duration:
-      nanoseconds: 4562456267
-    message_count: 18318
-    path: 20261213-202523_zv.mcap
+      nanoseconds: 4436661215
+    message_count: 17809
+    path: 20261213-211745_zv.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797193523215680195
-  message_count: 18318
+      nanoseconds_since_epoch: 1797196665112141754
+  message_count: 17809
   relative_file_paths:
-  - 20261213-202523_zv.mcap
+  - 20261213-211745_zv.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1797193523215680195
+    nanoseconds_since_epoch: 1797196665112141754
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 1
@@ -109,7 +109,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: zvshape_interfaces/msg/ResidualReport
       type_description_hash: RIHS01_ed10bcee232c11b43d54f41d954233e693ee7d920f8e7685e77d22e5ae4260c2
-  - message_count: 4576
+  - message_count: 4464
     topic_metadata:
       name: /zvshape/setpoint
       offered_qos_profiles:
@@ -131,7 +131,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: zvshape_interfaces/msg/Setpoint
       type_description_hash: RIHS01_42ca7045d33c8c3a1e80ecf1e0dd7febc254def13531a8111a26225ef82aff60
-  - message_count: 4579
+  - message_count: 4459
     topic_metadata:
       name: /zvshape/carriage/joint_states
       offered_qos_profiles:
@@ -153,7 +153,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: sensor_msgs/msg/JointState
       type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 4579
+  - message_count: 4442
     topic_metadata:
       name: /zvshape/gyro
       offered_qos_profiles:
@@ -175,7 +175,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: sensor_msgs/msg/Imu
       type_description_hash: RIHS01_7d9a00ff131080897a5ec7e26e315954b8eae3353c3f995c55faf71574000b5b
-  - message_count: 4579
+  - message_count: 4438
     topic_metadata:
       name: /zvshape/rig/pendulum_truth
       offered_qos_profiles:
@@ -197,4 +197,26 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: sensor_msgs/msg/JointState
       type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
+  - message_count: 1
+    topic_metadata:
+      name: /zvshape/rig/move_stats
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 0
+          sec: 0
+        depth: 20
+        durability: transient_local
+        history: keep_last
+        lifespan:
+          nsec: 0
+          sec: 0
+        liveliness: system_default
+        liveliness_lease_duration:
+          nsec: 0
+          sec: 0
+        reliability: reliable
+      serialization_format: cdr
+      type: zvshape_interfaces/msg/RigMoveStats
+      type_description_hash: RIHS01_88bdc1527cf3270309caaf1db3f7243cc3426bad373c8fda17bf439cb3cf1b42
   version: 9
