@@ -47,3 +47,5 @@ zvshape_evaluator:
 zvshape_recorder:
   ros__parameters:
     bag_root: bags/runs         # one rosbag2 directory per run
+    match_wait: 3.0             # [s] START answers once every topic is matched (or after this)
+    report_wait: 2.0            # [s] STOP waits this long for the move's report

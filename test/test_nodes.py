@@ -134,6 +134,12 @@ def test_bags_open_with_rosbags_and_the_mcap_reader(suite, ros_node):
     # the bag alone must hold the bias window (0.5 s), the move (0.8 s) and the residual
     # window (1.5 s): the gyro at 1 kHz
     assert counts["/zvshape/gyro"] >= 500 + 800 + 1500
+    # the recorder answered START once every topic was matched: the bag alone gives the
+    # live report, from the same gyro samples (bias window included)
+    from zvshape_ros.analysis.analyze import analyze_bag
+    move, = analyze_bag(bag).moves
+    assert move.fields["gyro_samples"] == result.report.gyro_samples
+    assert move.fields["residual_amplitude"] == pytest.approx(result.residual_amplitude, abs=1e-9)
     assert counts["/zvshape/request"] == 1 and counts["/zvshape/planned_trajectory"] == 1
     mcap_file = next(bag.glob("*.mcap"))
     seen = {}

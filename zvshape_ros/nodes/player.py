@@ -286,8 +286,10 @@ class PlayerNode(Node):
                 if not rec.success:
                     raise MoveFailed(f"recorder refused to start: {rec.message}")
                 bag_path = rec.bag_path
-                # The recorder subscribes when it starts; the pre-roll (the evaluator's
-                # bias window, needed to analyse the bag alone) counts from the match.
+                # The recorder subscribes when it starts and answers once its topics are
+                # matched; the pre-roll (the evaluator's bias window, needed to analyse
+                # the bag alone) counts from the match. A recorder of another make may
+                # answer at once: wait for its setpoint match at least.
                 deadline = time.monotonic() + self.service_timeout
                 while (self.setpoint_pub.get_subscription_count() <= readers
                        and time.monotonic() < deadline):

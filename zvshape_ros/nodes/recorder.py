@@ -56,6 +56,10 @@ class RecorderNode(Node):
         self.report_wait = common.float_param(
             self, "report_wait", 2.0, 0.0, 60.0,
             "on STOP, wait this long for the move's report to be recorded [s]")
+        self.match_wait = common.float_param(
+            self, "match_wait", 3.0, 0.0, 60.0,
+            "on START, wait this long for every subscription to match the publishers the "
+            "graph knows, so the bag holds the whole pre-roll [s]")
         self._cv = threading.Condition()
         self.bag = None             # open bag (written by the writer thread)
         self.move_id = 0
@@ -114,6 +118,27 @@ class RecorderNode(Node):
             self._cv.notify_all()
 
     # --- service (main thread) ---
+    def _unmatched(self):
+        """Topics whose subscription has not matched every publisher in the graph yet."""
+        return [sub.topic_name for sub in list(self._subs)
+                if sub.get_publisher_count() < self.count_publishers(sub.topic_name)]
+
+    def _wait_for_match(self):
+        """Wait for the subscriptions (made by the writer thread) and their matches.
+
+        Each topic matches its publishers on its own; the player's pre-roll, the
+        evaluator's bias window, must be in the bag on every topic, not only on the
+        setpoint topic the player can see the match of.
+        """
+        deadline = time.monotonic() + self.match_wait
+        with self._cv:
+            self._wait(lambda: bool(self._subs), self.match_wait)
+        while time.monotonic() < deadline and not common.stop_requested():
+            if self._subs and not self._unmatched():
+                return []
+            time.sleep(0.005)
+        return self._unmatched() if self._subs else sorted(TOPICS)
+
     def _wait(self, predicate, timeout):
         """Wait (holding ``_cv``) until ``predicate()``, a stop request or ``timeout``."""
         deadline = time.monotonic() + timeout
@@ -140,8 +165,13 @@ class RecorderNode(Node):
             with self._cv:
                 self.bag, self.move_id, self._reported = bag, request.move_id, False
                 self._want = "subscribe"
+            late = self._wait_for_match()
             response.success, response.bag_path = True, str(bag.path)
             self.get_logger().info(f"recording move {request.move_id} to {bag.path}")
+            if late:
+                response.message = (f"not matched within {self.match_wait:g} s (their first "
+                                    f"samples may be missing): {', '.join(late)}")
+                self.get_logger().warning(response.message)
         elif request.command == Record.Request.STOP:
             with self._cv:
                 bag = self.bag
