@@ -36,7 +36,7 @@ EXPERIMENTS = (
 #: Sec. 5: peak |theta| of the others relative to the proposed method, measured on the rig
 PAPER_RATIOS = {"zv": 1.38, "zv_negative": 1.29, "oat": 1.43}
 COLUMNS = ("exp", "method", "residual [deg]", "peak |theta| [deg]", "ratio to proposed",
-           "paper ratio", "predicted ratio", "acc. sign changes", "late/missed", "bag")
+           "paper ratio", "predicted ratio", "acc. sign changes", "late/missed/rig missing", "bag")
 
 
 def add_arguments(parser):
@@ -126,14 +126,14 @@ def run(args):
         stats = result.setpoint_stats
         if not result.success:
             rows.append((exp, label, "failed", "", "", "", _fmt(predicted, 2),
-                         plan.acceleration_sign_changes, f"{stats.late}/{stats.missed}",
+                         plan.acceleration_sign_changes, f"{stats.late}/{stats.missed}/{stats.missing}",
                          result.message))
             continue
         rows.append((exp, label, _fmt(math.degrees(result.residual_amplitude), 4),
                      _fmt(math.degrees(result.peak_transient), 3), _fmt(ratio, 2),
                      _fmt(PAPER_RATIOS.get(method), 2) if method in PAPER_RATIOS else "",
                      _fmt(predicted, 2), plan.acceleration_sign_changes,
-                     f"{stats.late}/{stats.missed}", result.bag_path or result.message))
+                     f"{stats.late}/{stats.missed}/{stats.missing}", result.bag_path or result.message))
         t, pos, vel, _ = trajectory_from_msg(plan.trajectory)
         commands[exp].append((label, t, vel, pos))
         if result.bag_path:
