@@ -1,8 +1,11 @@
 """Benchmark: the player's 1 kHz setpoint stream beside a plain rclpy 1 ms timer, and the
 shaper service round trip. Prints figures; asserts nothing.
 
-1. Baseline, measured in this run: a plain rclpy 1 ms timer publishing
-   ``sensor_msgs/JointState`` for 10 s to a subscriber in another process.
+1. Baselines, measured in this run: a plain rclpy 1 ms timer publishing
+   ``sensor_msgs/JointState`` for 10 s to a subscriber in another process, alone and
+   beside the running suite (the player streams its hold setpoints to the rig at 1 kHz
+   between moves, so the suite loads the 2 cores as much as during a move): the second
+   is the fair comparison for the player.
 2. The player streaming a 10 s move (``ExecuteMove``, not recorded) to the lockstep rig,
    with its own statistics (periods measured at publication).
 3. ``PlanMove`` round trip for a 2 s, 1 kHz trajectory (proposed and ZV), p50/p99.
@@ -81,6 +84,19 @@ def plain_timer():
     return stats
 
 
+def plain_timer_beside_suite():
+    """The plain timer while shaper, player, rig and evaluator run (idle, streaming holds)."""
+    from zvshape_ros.nodes.launcher import Suite, rig_overrides
+
+    suite = Suite(rig_overrides("ideal", "lockstep"),
+                  nodes=("shaper", "rig_simulator", "evaluator", "player")).start()
+    try:
+        time.sleep(4.0)  # up and streaming
+        return plain_timer()
+    finally:
+        suite.stop()
+
+
 def player_and_shaper(priority=0):
     from zvshape_interfaces.msg import MoveRequest
     from zvshape_ros.nodes.client import MoveClient
@@ -115,12 +131,14 @@ def player_and_shaper(priority=0):
 def main():
     _, domain = rosenv.apply_for_run()
     print(f"bench_player: ROS_DOMAIN_ID={domain}, loopback; {SECONDS:g} s each")
-    base = plain_timer()
-    print("\nplain rclpy 1 ms timer (baseline, this run):")
-    print(f"  rate {base['rate']:.2f} Hz, mean period {base['mean'] * 1e3:.4f} ms, "
-          f"p99 |period error| {base['p99'] * 1e3:.3f} ms, max {base['max'] * 1e3:.2f} ms, "
-          f"{base['over_1.5ms'] * 100:.1f} % of periods > 1.5 ms, "
-          f"sent {base['sent']}, received {base['received']}")
+    alone = plain_timer()
+    base = plain_timer_beside_suite()
+    for label, b in (("alone", alone), ("beside the running suite", base)):
+        print(f"\nplain rclpy 1 ms timer, {label} (baseline, this run):")
+        print(f"  rate {b['rate']:.2f} Hz, mean period {b['mean'] * 1e3:.4f} ms, "
+              f"p99 |period error| {b['p99'] * 1e3:.3f} ms, max {b['max'] * 1e3:.2f} ms, "
+              f"{b['over_1.5ms'] * 100:.1f} % of periods > 1.5 ms, "
+              f"sent {b['sent']}, received {b['received']}")
     runs = [(0, *player_and_shaper(0))]
     if os.geteuid() == 0:
         runs.append((50, *player_and_shaper(50)))
@@ -132,7 +150,9 @@ def main():
               f"{stats.mean_period * 1e3:.5f} ms, p99 |period error| "
               f"{stats.p99_period_error * 1e3:.3f} ms, max lateness {stats.max_lateness * 1e3:.2f} ms, "
               f"sent {stats.sent}/{stats.planned}, late {stats.late}, missed {stats.missed}")
-        print(f"  p99 period error vs plain timer: {stats.p99_period_error / base['p99']:.2f}x")
+        print(f"  p99 period error vs plain timer beside the suite: "
+              f"{stats.p99_period_error / base['p99']:.2f}x (alone: "
+              f"{stats.p99_period_error / alone['p99']:.2f}x)")
     trips = runs[0][2]
     print("\nshaper PlanMove round trip, 2 s trajectory at 1 kHz (30 calls):")
     for method, (p50, p99, n) in trips.items():
