@@ -128,6 +128,18 @@ def test_residual_noise_only_is_small_and_not_identified():
     assert not ev.identifiable and math.isnan(ev.fd) and math.isnan(ev.zeta)
 
 
+@pytest.mark.parametrize("amp", [1e-9, 1e-3, 1.0])
+def test_fit_is_scale_free(amp):
+    # a noise-free rig after a zero-vibration move leaves a clean swing of ~1e-9 rad; the
+    # solver once stopped at its first guess there (zeta 0.2 exactly) and called it a fit
+    t = np.arange(0, 5, 1e-3)
+    swing = np.where(t < 1.0, 0.2 * amp * np.sin(np.pi * t) ** 2, 0.0)
+    ev = evaluate_move(t, swing + damped(t, 1.0, amp, 1.42, 0.15), 0.0, 1.0)
+    assert ev.identifiable
+    assert ev.fd == pytest.approx(1.42, rel=1e-6) and ev.zeta == pytest.approx(0.15, rel=1e-6)
+    assert ev.residual_amplitude == pytest.approx(amp, rel=1e-6)
+
+
 def test_settling_time_of_exponential_decay():
     t = np.arange(0, 6, 1e-3)
     sigma, A = 1.3, 0.1

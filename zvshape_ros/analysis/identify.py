@@ -241,6 +241,10 @@ def fit_damped_sinusoids(t, x, guesses, t0=None, baseline=1, f_range=(0.1, 50.0)
     tau = t - t0
     span = max(float(tau[-1]), 1e-9)
     nm, deg = len(guesses), int(baseline)
+    # fit x / scale: the solver's tolerances are absolute in places, and a residual of
+    # 1e-9 rad (a noise-free simulated rig) would otherwise stop it at the first guess
+    scale = float(np.max(np.abs(x - np.mean(x)))) or 1.0
+    x = x / scale
     nl = [(TWO_PI * f, TWO_PI * f * z / math.sqrt(1 - z ** 2)) for f, z in guesses]
     cols = []
     for w, s in nl:  # linear parameters for the guessed (w, sigma): a good start
@@ -259,9 +263,13 @@ def fit_damped_sinusoids(t, x, guesses, t0=None, baseline=1, f_range=(0.1, 50.0)
     res = least_squares(lambda p: _model(p, tau, nm, deg, span) - x, np.clip(p0, lo, hi),
                         jac=lambda p: _jac(p, tau, nm, deg, span),
                         bounds=(lo, hi), x_scale="jac", method="trf", max_nfev=200)
-    p, J = res.x, res.jac
-    ssr = float(res.fun @ res.fun)
-    cov = np.linalg.pinv(J.T @ J) * (ssr / max(x.size - p.size, 1))
+    J = res.jac
+    S = np.full(res.x.size, scale)  # the linear parameters scale with x, w and sigma do not
+    for k in range(nm):
+        S[4 * k:4 * k + 2] = 1.0
+    p = res.x * S
+    ssr = float(res.fun @ res.fun) * scale ** 2
+    cov = np.linalg.pinv(J.T @ J) * (float(res.fun @ res.fun) / max(x.size - p.size, 1)) * np.outer(S, S)
     modes = []
     for k in range(nm):
         w, s, a, b = p[4 * k:4 * k + 4]
