@@ -5,20 +5,20 @@ rosbag2_bagfile_information:
     move_id: '2'
     recorder: zvshape_ros
   duration:
-    nanoseconds: 4374093720
+    nanoseconds: 4488794134
   files:
   - duration:
-      nanoseconds: 4374093720
-    message_count: 17569
-    path: 20261213-211712_proposed.mcap
+      nanoseconds: 4488794134
+    message_count: 18003
+    path: 20261213-214334_proposed.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797196632231324508
-  message_count: 17569
+      nanoseconds_since_epoch: 1797198214834804481
+  message_count: 18003
   relative_file_paths:
-  - 20261213-211712_proposed.mcap
+  - 20261213-214334_proposed.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1797196632231324508
+    nanoseconds_since_epoch: 1797198214834804481
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 1
@@ -109,7 +109,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: zvshape_interfaces/msg/ResidualReport
       type_description_hash: RIHS01_ed10bcee232c11b43d54f41d954233e693ee7d920f8e7685e77d22e5ae4260c2
-  - message_count: 4404
+  - message_count: 4531
     topic_metadata:
       name: /zvshape/setpoint
       offered_qos_profiles:
@@ -131,7 +131,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: zvshape_interfaces/msg/Setpoint
       type_description_hash: RIHS01_42ca7045d33c8c3a1e80ecf1e0dd7febc254def13531a8111a26225ef82aff60
-  - message_count: 4400
+  - message_count: 4505
     topic_metadata:
       name: /zvshape/carriage/joint_states
       offered_qos_profiles:
@@ -153,7 +153,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: sensor_msgs/msg/JointState
       type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 4380
+  - message_count: 4483
     topic_metadata:
       name: /zvshape/gyro
       offered_qos_profiles:
@@ -175,7 +175,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: sensor_msgs/msg/Imu
       type_description_hash: RIHS01_7d9a00ff131080897a5ec7e26e315954b8eae3353c3f995c55faf71574000b5b
-  - message_count: 4379
+  - message_count: 4478
     topic_metadata:
       name: /zvshape/rig/pendulum_truth
       offered_qos_profiles:

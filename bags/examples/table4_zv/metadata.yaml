@@ -5,20 +5,20 @@ rosbag2_bagfile_information:
     move_id: '2'
     recorder: zvshape_ros
   duration:
-    nanoseconds: 4436661215
+    nanoseconds: 4708282817
   files:
   - duration:
-      nanoseconds: 4436661215
-    message_count: 17809
-    path: 20261213-211745_zv.mcap
+      nanoseconds: 4708282817
+    message_count: 18905
+    path: 20261213-214358_zv.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797196665112141754
-  message_count: 17809
+      nanoseconds_since_epoch: 1797198238570059160
+  message_count: 18905
   relative_file_paths:
-  - 20261213-211745_zv.mcap
+  - 20261213-214358_zv.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1797196665112141754
+    nanoseconds_since_epoch: 1797198238570059160
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 1
@@ -109,7 +109,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: zvshape_interfaces/msg/ResidualReport
       type_description_hash: RIHS01_ed10bcee232c11b43d54f41d954233e693ee7d920f8e7685e77d22e5ae4260c2
-  - message_count: 4464
+  - message_count: 4739
     topic_metadata:
       name: /zvshape/setpoint
       offered_qos_profiles:
@@ -131,7 +131,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: zvshape_interfaces/msg/Setpoint
       type_description_hash: RIHS01_42ca7045d33c8c3a1e80ecf1e0dd7febc254def13531a8111a26225ef82aff60
-  - message_count: 4459
+  - message_count: 4732
     topic_metadata:
       name: /zvshape/carriage/joint_states
       offered_qos_profiles:
@@ -153,7 +153,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: sensor_msgs/msg/JointState
       type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 4442
+  - message_count: 4716
     topic_metadata:
       name: /zvshape/gyro
       offered_qos_profiles:
@@ -175,7 +175,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: sensor_msgs/msg/Imu
       type_description_hash: RIHS01_7d9a00ff131080897a5ec7e26e315954b8eae3353c3f995c55faf71574000b5b
-  - message_count: 4438
+  - message_count: 4712
     topic_metadata:
       name: /zvshape/rig/pendulum_truth
       offered_qos_profiles:
