@@ -125,3 +125,68 @@ def test_integral_refuses_rates_near_zero():
     sh = _Shape(build_kernel("proposed_i", (m,)), core.make_unshaped("versine", 1.0), m.decay)
     assert sh.form(0) is not None and sh.form(0).integral() is None
     assert sh.running_integrals(np.linspace(0, 1.5, 11)) is None
+
+
+
+# The 2 s designs at f_d = 1.42 Hz that the one-sided form rejects (amplification 3e3 - 6e6:
+# partial fractions of the slow decay against rate 0, one-sided trapezium copies cancelling
+# over the support) and that used to take the per-sample quadrature.
+LOCAL_CASES = ([("proposed", "trapezium", z) for z in (0.01, 0.05)]
+               + [("proposed_robust", "trapezium", z) for z in (0.01, 0.05, 0.1, 0.2)]
+               + [("proposed_robust", u, 0.01) for u in ("versine", "double_harmonic")])
+
+
+@pytest.mark.parametrize("method, unshaped, zeta", LOCAL_CASES)
+def test_formerly_ill_conditioned_cases_get_a_closed_form(monkeypatch, method, unshaped, zeta):
+    K = build_kernel(method, (Mode.from_damped(1.42, zeta),))
+    ua = core.make_unshaped(unshaped, 2.2 - K.length)
+    t = np.linspace(-0.05, K.length + ua.ta + 0.1, 301)
+    for k in range(3):
+        form = core.closed_form(K, ua, k)
+        assert form is not None, k
+        fast = core.shape_derivative(K, ua, k, t, form=form)
+        slow = core.shape_derivative_quadrature(K, ua, k, t, sub=8)
+        assert np.max(np.abs(fast - slow)) <= ORACLE_TOL[k] * np.max(np.abs(slow)), (k, form.amplification)
+    # k = 0 is one the one-sided form alone rejects: the local pieces are what is used
+    monkeypatch.setattr(core, "_closed_form_local", lambda *a: None)
+    assert core.closed_form(K, ua, 0) is None
+
+
+@pytest.mark.parametrize("method, unshaped, zeta", LOCAL_CASES)
+def test_formerly_ill_conditioned_design_move_same_as_quadrature(monkeypatch, method, unshaped, zeta):
+    kw = dict(unshaped=unshaped, modes=Mode.from_damped(1.42, zeta), distance=0.3, duration=2.2)
+    fast = design_move(method, **kw)
+    monkeypatch.setattr(core, "closed_form", lambda *a: None)
+    slow = design_move(method, **kw)
+    for name in ("position", "velocity", "acceleration"):
+        a, b = getattr(fast, name), getattr(slow, name)
+        assert np.max(np.abs(a - b)) <= 1e-11 * np.max(np.abs(b)), name
+    assert fast.amplitude == pytest.approx(slow.amplitude, rel=1e-13)
+
+
+# The local-piece form on its own (not only where it is the fallback), against the oracle.
+LOCAL_DIRECT = [pytest.param(method, modes, base, unshaped,
+                             id=f"{method}-{'+'.join(f'{x.f0}/{x.zeta}' for x in modes)}-{base}-{unshaped}")
+                for method in ("proposed", "proposed_undamped", "proposed_robust")
+                for modes in MODESETS + [(Mode(1.0, 0.01),), (Mode(1.42, 0.6),)]
+                for base in core.BASES for unshaped in core.UNSHAPED
+                if not (method == "proposed_robust" and len(modes) > 1 and base != "pulse")]
+
+
+@pytest.mark.parametrize("method, modes, base, unshaped", LOCAL_DIRECT)
+def test_local_form_matches_quadrature(method, modes, base, unshaped):
+    K = build_kernel(method, modes, base)
+    for ta in (0.05, 0.98):
+        ua = core.make_unshaped(unshaped, ta)
+        t = np.linspace(-0.05, K.length + ta + 0.1, 301)
+        for k in range(3):
+            try:
+                ua.impulses(k)
+            except core.ShapingError:
+                continue
+            form = core._closed_form_local(K, ua, k)
+            if form is None:
+                continue
+            fast = core.shape_derivative(K, ua, k, t, form=form)
+            slow = core.shape_derivative_quadrature(K, ua, k, t, sub=8)
+            assert np.max(np.abs(fast - slow)) <= ORACLE_TOL[k] * np.max(np.abs(slow)), (ta, k, form.amplification)
