@@ -24,19 +24,25 @@ def main():
     ap.add_argument("--repeat", type=int, default=7)
     ap.add_argument("--no-compare", action="store_true")
     a = ap.parse_args()
-    mode = Mode(1.0, 0.2)
-    times = {}
-    for name in METHODS:
-        # 2 s total; proposed_robust needs 2/f_d = 2.04 s, so it gets t_a = 0.5 s instead
-        kw = {"unshaped_duration": 0.5} if name == "proposed_robust" else {"duration": 2.0}
-        fn = lambda: design_move(name, unshaped="versine", use="velocity", modes=mode, rate=1000.0, **kw)
-        fn()  # warm caches (EI / negative-ZV solutions)
-        times[name] = statistics.median(timeit.repeat(fn, number=1, repeat=a.repeat))
-    ref = times["zv"]
-    print(f"design of a 2 s, 1 kHz velocity command, versine, f0 = 1 Hz, zeta = 0.2 "
-          f"(median of {a.repeat})")
-    for name, t in times.items():
-        print(f"  {name:<18} {1e3 * t:8.2f} ms   {t / ref:6.2f} x zv")
+    cases = [("versine", 0.2, METHODS),
+             # a crane's light damping with the fast trapezium: the closed form needs its
+             # local-piece variant here (the one-sided one cancels)
+             ("trapezium", 0.01, ("zv", "proposed", "proposed_robust"))]
+    for unshaped, zeta, names in cases:
+        mode = Mode(1.0, zeta)
+        times = {}
+        for name in names:
+            # 2 s total; proposed_robust needs 2/f_d >= 2 s, so it gets t_a = 0.5 s instead
+            kw = {"unshaped_duration": 0.5} if name == "proposed_robust" else {"duration": 2.0}
+            fn = lambda: design_move(name, unshaped=unshaped, use="velocity", modes=mode,
+                                     rate=1000.0, **kw)
+            fn()  # warm caches (EI / negative-ZV solutions)
+            times[name] = statistics.median(timeit.repeat(fn, number=1, repeat=a.repeat))
+        ref = times["zv"]
+        print(f"design of a 2 s, 1 kHz velocity command, {unshaped}, f0 = 1 Hz, zeta = {zeta:g} "
+              f"(median of {a.repeat})")
+        for name, t in times.items():
+            print(f"  {name:<18} {1e3 * t:8.2f} ms   {t / ref:6.2f} x zv")
     if not a.no_compare:
         from zvshape_ros.cli import compare
 
