@@ -23,10 +23,10 @@ CASES = [pytest.param(method, modes, base, unshaped,
          if not (method == "proposed_robust" and len(modes) > 1 and base != "pulse")]
 
 
-@pytest.mark.parametrize("method, modes, base, unshaped", CASES)
-def test_closed_form_matches_quadrature(method, modes, base, unshaped):
-    K = build_kernel(method, modes, base)
-    for ta in (0.3, 0.98, 2.5):
+def checked_against_oracle(K, unshaped, tas, make_form):
+    """For each t_a and derivative order k with a form, assert ``make_form(K, ua, k)``
+    against the quadrature oracle; yield (ua, k, t, closed-form values)."""
+    for ta in tas:
         ua = core.make_unshaped(unshaped, ta)
         t = np.linspace(-0.05, K.length + ta + 0.1, 301)
         for k in range(3):
@@ -34,14 +34,21 @@ def test_closed_form_matches_quadrature(method, modes, base, unshaped):
                 ua.impulses(k)
             except core.ShapingError:
                 continue
-            form = core.closed_form(K, ua, k)
+            form = make_form(K, ua, k)
             if form is None:  # ill-conditioned for the closed form: quadrature is used
                 continue
             fast = core.shape_derivative(K, ua, k, t, form=form)
             slow = core.shape_derivative_quadrature(K, ua, k, t, sub=8)
             scale = np.max(np.abs(slow))
             assert np.max(np.abs(fast - slow)) <= ORACLE_TOL[k] * scale, (ta, k, form.amplification)
-            assert np.array_equal(core.shape_derivative(K, ua, k, t), fast)
+            yield ua, k, t, fast
+
+
+@pytest.mark.parametrize("method, modes, base, unshaped", CASES)
+def test_closed_form_matches_quadrature(method, modes, base, unshaped):
+    K = build_kernel(method, modes, base)
+    for ua, k, t, fast in checked_against_oracle(K, unshaped, (0.3, 0.98, 2.5), core.closed_form):
+        assert np.array_equal(core.shape_derivative(K, ua, k, t), fast)
 
 
 def test_closed_form_used_for_the_benchmark_case():
@@ -176,17 +183,5 @@ LOCAL_DIRECT = [pytest.param(method, modes, base, unshaped,
 @pytest.mark.parametrize("method, modes, base, unshaped", LOCAL_DIRECT)
 def test_local_form_matches_quadrature(method, modes, base, unshaped):
     K = build_kernel(method, modes, base)
-    for ta in (0.05, 0.98):
-        ua = core.make_unshaped(unshaped, ta)
-        t = np.linspace(-0.05, K.length + ta + 0.1, 301)
-        for k in range(3):
-            try:
-                ua.impulses(k)
-            except core.ShapingError:
-                continue
-            form = core._closed_form_local(K, ua, k)
-            if form is None:
-                continue
-            fast = core.shape_derivative(K, ua, k, t, form=form)
-            slow = core.shape_derivative_quadrature(K, ua, k, t, sub=8)
-            assert np.max(np.abs(fast - slow)) <= ORACLE_TOL[k] * np.max(np.abs(slow)), (ta, k, form.amplification)
+    for _ in checked_against_oracle(K, unshaped, (0.05, 0.98), core._closed_form_local):
+        pass
