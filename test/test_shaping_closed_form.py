@@ -80,7 +80,12 @@ def test_design_move_same_as_quadrature(monkeypatch, method, use, unshaped):
     if use == "displacement" and unshaped == "pulse":
         return
     modes = Mode(1.0, 0.2) if method in ("proposed_i", "proposed_robust") else (Mode(1.0, 0.2), Mode(2.3, 0.1))
-    kw = dict(unshaped=unshaped, use=use, modes=modes, duration=3.0)
+    assert_same_as_quadrature(monkeypatch, method, unshaped=unshaped, use=use, modes=modes,
+                              duration=3.0)
+
+
+def assert_same_as_quadrature(monkeypatch, method, **kw):
+    """design_move with the closed form equals the one with the quadrature only."""
     fast = design_move(method, **kw)
     monkeypatch.setattr(core, "closed_form", lambda *a: None)
     slow = design_move(method, **kw)
@@ -161,14 +166,8 @@ def test_formerly_ill_conditioned_cases_get_a_closed_form(monkeypatch, method, u
 
 @pytest.mark.parametrize("method, unshaped, zeta", LOCAL_CASES)
 def test_formerly_ill_conditioned_design_move_same_as_quadrature(monkeypatch, method, unshaped, zeta):
-    kw = dict(unshaped=unshaped, modes=Mode.from_damped(1.42, zeta), distance=0.3, duration=2.2)
-    fast = design_move(method, **kw)
-    monkeypatch.setattr(core, "closed_form", lambda *a: None)
-    slow = design_move(method, **kw)
-    for name in ("position", "velocity", "acceleration"):
-        a, b = getattr(fast, name), getattr(slow, name)
-        assert np.max(np.abs(a - b)) <= 1e-11 * np.max(np.abs(b)), name
-    assert fast.amplitude == pytest.approx(slow.amplitude, rel=1e-13)
+    assert_same_as_quadrature(monkeypatch, method, unshaped=unshaped, distance=0.3, duration=2.2,
+                              modes=Mode.from_damped(1.42, zeta))
 
 
 # The local-piece form on its own (not only where it is the fallback), against the oracle.
