@@ -39,12 +39,6 @@ print(count[0], flush=True)
 """
 
 
-def _env():
-    env = dict(os.environ)
-    env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
-    return env
-
-
 def period_stats(stamps_ns, nominal=1e-3):
     periods = np.diff(np.asarray(stamps_ns, dtype=np.int64)) * 1e-9
     err = np.abs(periods - nominal)
@@ -58,7 +52,7 @@ def plain_timer():
 
     from zvshape_ros.nodes.common import STREAM_QOS
 
-    sub = subprocess.Popen([sys.executable, "-c", SUBSCRIBER, str(SECONDS + 3)], env=_env(),
+    sub = subprocess.Popen([sys.executable, "-c", SUBSCRIBER, str(SECONDS + 3)], env=rosenv.child_env(),
                            stdout=subprocess.PIPE, text=True)
     assert sub.stdout.readline().strip() == "ready"
     rclpy.init()

@@ -4,7 +4,6 @@ Benchmarks report figures and ratios against baselines measured in the same run;
 assert nothing (tests never assert timings). DDS stays on loopback (zvshape_ros.rosenv).
 """
 
-import os
 import subprocess
 import sys
 import time
@@ -19,8 +18,7 @@ def main():
     from zvshape_ros import rosenv
 
     rosenv.apply()
-    env = dict(os.environ)
-    env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
+    env = rosenv.child_env()
     failed = []
     for name in BENCHES:
         print(f"\n===== {name} =====", flush=True)

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from conftest import spin_until, wait_for, wait_future, warm_up_action
+from zvshape_ros import rosenv
 
 pytestmark = pytest.mark.ros
 
@@ -259,10 +260,8 @@ def test_ctrl_c_of_the_demo_leaves_no_process_and_readable_bags(tmp_path, ros_do
     from zvshape_ros.analysis.bags import list_topics
 
     out = tmp_path / "demo"
-    env = dict(os.environ)
-    env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
     demo = subprocess.Popen([sys.executable, "-m", "zvshape_ros.cli", "demo", "--out", str(out),
-                             "--rig", "ideal"], env=env, stdout=subprocess.PIPE,
+                             "--rig", "ideal"], env=rosenv.child_env(), stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True, start_new_session=True)
     bags = out / "bags"
     assert wait_for(lambda: bags.is_dir() and any(bags.iterdir()), 90.0), "no bag started"
@@ -280,10 +279,8 @@ def test_ctrl_c_of_the_demo_leaves_no_process_and_readable_bags(tmp_path, ros_do
 
 def test_demo_runs_end_to_end_with_table_plots_and_report(tmp_path, ros_domain):
     out = tmp_path / "demo"
-    env = dict(os.environ)
-    env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
     proc = subprocess.run([sys.executable, "-m", "zvshape_ros.cli", "demo", "--out", str(out),
-                           "--rig", "ideal", "--only", "1"], env=env,
+                           "--rig", "ideal", "--only", "1"], env=rosenv.child_env(),
                           capture_output=True, text=True, timeout=240)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "damped design (eq. 39)" in proc.stdout

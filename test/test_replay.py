@@ -6,7 +6,6 @@ replayed gyro and publishes a ResidualReport, which must equal what ``zvshape an
 computes from the same bag (same samples, same functions) within 1e-9 rad.
 """
 
-import os
 import subprocess
 import sys
 
@@ -14,6 +13,7 @@ import pytest
 
 from conftest import spin_until
 from test_analyze_cli import make_bag
+from zvshape_ros import rosenv
 from zvshape_ros.analysis import analyze as A
 from zvshape_ros.cli.replay import load_messages
 
@@ -49,11 +49,9 @@ def test_replay_feeds_a_live_evaluator(tmp_path, start_node, ros_node):
     ros_node.create_subscription(ResidualReport, common.REPORT_TOPIC, reports.append,
                                  common.LATCHED_QOS)
     start_node("evaluator")
-    env = dict(os.environ)
-    env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
     # rate 2: 6 s of bag in about 3 s; the evaluator works on header stamps, not arrival
     replay = subprocess.Popen([sys.executable, "-m", "zvshape_ros.cli", "replay", str(bag),
-                               "--rate", "2", "--start-delay", "3"], env=env,
+                               "--rate", "2", "--start-delay", "3"], env=rosenv.child_env(),
                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         assert spin_until(ros_node, lambda: reports, 60), "no report from the evaluator"

@@ -90,3 +90,11 @@ def apply_for_run(environ=None, network=None):
     """:func:`apply` plus a fresh per-run domain id (demos, tests, benchmarks)."""
     mode = apply(environ, network)
     return mode, claim_domain(environ)
+
+
+def child_env(environ=None):
+    """The environment for a child process of ours: this one's (loopback, domain id), minus
+    the ROS wheels' bootstrap marker, so the child sets its own library paths up."""
+    env = dict(os.environ if environ is None else environ)
+    env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
+    return env

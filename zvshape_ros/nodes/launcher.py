@@ -14,6 +14,7 @@ import sys
 import time
 from pathlib import Path
 
+from zvshape_ros import rosenv
 from zvshape_ros.rig.config import config_dirs
 
 NODES = ("shaper", "player", "rig_simulator", "evaluator", "recorder")
@@ -49,9 +50,7 @@ def spawn(cmd, log=None):
     The wheels' bootstrap marker is removed from the environment, so the child sets its
     own library paths up.
     """
-    env = dict(os.environ)
-    env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
-    return subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT if log else None,
+    return subprocess.Popen(cmd, env=rosenv.child_env(), stdout=log, stderr=subprocess.STDOUT if log else None,
                             start_new_session=True, preexec_fn=_die_with_parent)
 
 
