@@ -149,20 +149,9 @@ def wait_future(node, future, timeout):
     return future.result()
 
 
-def warm_up_action(node, client, attempts=3):
-    """Make sure goal responses reach this client before the real goals are sent.
+def warm_up_action(node, client):
+    """The test node's action client warmed up (``nodes.client.warm_up_goal_path``)."""
+    from zvshape_ros.nodes.client import WARM_UP_GOALS, warm_up_goal_path
 
-    Right after discovery Fast DDS can drop the server's response ("failed to send
-    response (timeout)") while the client's response reader is not matched on the
-    server's side yet. A goal the player refuses at once (settle_time < 0) exercises the
-    goal and result paths without moving anything; it is repeated until answered.
-    """
-    from zvshape_interfaces.action import ExecuteMove
-
-    for _ in range(attempts):
-        future = client.send_goal_async(ExecuteMove.Goal(settle_time=-1.0))
-        if spin_until(node, future.done, 5.0):
-            result = future.result().get_result_async()
-            if spin_until(node, result.done, 10.0):
-                return
-    pytest.fail(f"the action server never answered {attempts} warm-up goals")
+    if not warm_up_goal_path(client, lambda done, timeout: spin_until(node, done, timeout)):
+        pytest.fail(f"the action server never answered {WARM_UP_GOALS} warm-up goals")

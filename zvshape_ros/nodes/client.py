@@ -15,6 +15,43 @@ import time
 
 from zvshape_ros.nodes import common
 
+WARM_UP_GOALS = 3
+
+
+def warm_up_goal_path(action, spin_until, attempts=WARM_UP_GOALS):
+    """Make sure goal responses reach this action client before real goals are sent.
+
+    Right after discovery Fast DDS can drop the server's goal response ("failed to send
+    response (timeout)") while the client's reader is not matched on the server's side
+    yet; the player would then execute a real goal whose handle never arrives. A goal the
+    player refuses at once (``settle_time < 0``) exercises the goal and result paths
+    without moving anything; it is repeated until answered.
+
+    Parameters
+    ----------
+    action : rclpy.action.ActionClient
+        Of ``ExecuteMove``.
+    spin_until : callable
+        ``spin_until(done, timeout)``: spins the client's node until ``done()`` or the
+        timeout [s], returns ``done()``.
+    attempts : int
+        Goals sent at most.
+
+    Returns
+    -------
+    bool
+        True once a warm-up goal was answered.
+    """
+    from zvshape_interfaces.action import ExecuteMove
+
+    for _ in range(attempts):
+        future = action.send_goal_async(ExecuteMove.Goal(settle_time=-1.0))
+        if spin_until(future.done, 5.0):
+            result = future.result().get_result_async()
+            if spin_until(result.done, 10.0):
+                return True
+    return False
+
 
 class MoveClient:
     """Action client of ``/zvshape/execute_move`` and client of ``/zvshape/plan_move``.
@@ -75,11 +112,7 @@ class MoveClient:
     def wait_ready(self, timeout, record=True, warm_up=True):
         """Wait for the action server, the plan service (and the record service).
 
-        Then, with ``warm_up``, send goals the player refuses at once (``settle_time < 0``)
-        until one is answered: right after discovery Fast DDS can drop the server's goal
-        response ("failed to send response (timeout)") while this client's reader is not
-        matched on the server's side yet, and the player would then execute a real goal
-        whose handle never arrives.
+        Then, with ``warm_up``, :func:`warm_up_goal_path`.
 
         Returns
         -------
@@ -97,15 +130,9 @@ class MoveClient:
         for what, ready in needs:
             if not self.spin_until(ready, max(deadline - time.monotonic(), 0.0)):
                 return f"no {what} within {timeout:g} s"
-        if not warm_up:
+        if not warm_up or warm_up_goal_path(self.action, self.spin_until):
             return ""
-        for _ in range(3):
-            future = self.action.send_goal_async(self.ExecuteMove.Goal(settle_time=-1.0))
-            if self.spin_until(future.done, 5.0):
-                result = future.result().get_result_async()
-                if self.spin_until(result.done, 10.0):
-                    return ""
-        return "the action server never answered 3 warm-up goals"
+        return f"the action server never answered {WARM_UP_GOALS} warm-up goals"
 
     def plan(self, move, timeout=30.0):
         """``PlanMove`` response for a ``MoveRequest``."""
