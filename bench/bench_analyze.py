@@ -9,7 +9,6 @@ zvshape Setpoint; 180 000 messages) and times, on the same bag,
 Aim: (b) within 1.5x of (a), and under 10 s.
 """
 
-import argparse
 import json
 import sys
 import tempfile
@@ -17,7 +16,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_bags import best, build, plain  # noqa: E402
+from bench_bags import best, build, parse_args, plain  # noqa: E402
 
 from zvshape_ros.analysis import analyze as A  # noqa: E402
 
@@ -30,10 +29,7 @@ def analysis(path):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seconds", type=float, default=60.0, help="bag length [s] (default 60)")
-    ap.add_argument("--repeat", type=int, default=3, help="timing repeats, best taken (default 3)")
-    args = ap.parse_args(argv)
+    args = parse_args(__doc__, argv)
     with tempfile.TemporaryDirectory() as tmp:
         path, _, _ = build(tmp, args.seconds)
         t_plain, n = best(lambda: plain(path), args.repeat)

@@ -76,11 +76,16 @@ def best(fn, repeat):
     return min(times), out
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def parse_args(doc, argv):
+    """--seconds and --repeat, the options of both bag benchmarks."""
+    ap = argparse.ArgumentParser(description=doc.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=60.0, help="bag length [s] (default 60)")
     ap.add_argument("--repeat", type=int, default=3, help="timing repeats, best taken (default 3)")
-    args = ap.parse_args(argv)
+    return ap.parse_args(argv)
+
+
+def main(argv=None):
+    args = parse_args(__doc__, argv)
     with tempfile.TemporaryDirectory() as tmp:
         path, t_write, writes = build(tmp, args.seconds)
         size = sum(f.stat().st_size for f in path.iterdir())
