@@ -286,10 +286,11 @@ class PlayerNode(Node):
                 if not rec.success:
                     raise MoveFailed(f"recorder refused to start: {rec.message}")
                 bag_path = rec.bag_path
-                # The recorder subscribes when it starts and answers once its topics are
+                # The recorder subscribes when it starts and answers once its readers have
                 # matched; the pre-roll (the evaluator's bias window, needed to analyse
-                # the bag alone) counts from the match. A recorder of another make may
-                # answer at once: wait for its setpoint match at least.
+                # the bag alone) counts from the match. A writer sees a reader a moment
+                # after the reader sees it, and a setpoint published before that is not
+                # delivered: wait for this writer's side of the match too.
                 deadline = time.monotonic() + self.service_timeout
                 while (self.setpoint_pub.get_subscription_count() <= readers
                        and time.monotonic() < deadline):

@@ -149,11 +149,10 @@ class RigSimulatorNode(Node):
             tick_wall = wall0 + k * period
             with self._lock:
                 item = self._hold.take(tick_wall)
+                if item is not None:
+                    self._applied(item[1], item[2])
             self._publish(self.sim.step(None if item is None else item[0]),
                           tick_wall - self._hold.delay_ns + period)
-            if item is not None:
-                with self._lock:
-                    self._applied(item[1], item[2])
             k += 1
 
     def spin(self):
