@@ -9,7 +9,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from . import core
-from .core import Mode, as_modes, make_unshaped
+from .core import Mode, as_modes, make_unshaped  # noqa: F401 - Mode: the doctests
 from .errors import ShapingError
 from .shapers import METHODS
 

@@ -33,7 +33,7 @@ from typing import Callable
 import numpy as np
 from scipy.optimize import fsolve
 
-from .core import Kernel, Mode, base_duration, base_kernel, impulse_kernel
+from .core import Mode, base_duration, base_kernel, impulse_kernel
 from .errors import ShapingError
 
 EI_TOLERANCE = 0.05
