@@ -6,6 +6,7 @@ find_package(rosidl_default_generators REQUIRED)
 find_package(std_msgs REQUIRED)
 find_package(trajectory_msgs REQUIRED)
 find_package(action_msgs REQUIRED)
+find_package(builtin_interfaces REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/MoveRequest.msg"
@@ -15,10 +16,12 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/MoveEvent.msg"
   "msg/PendulumAngle.msg"
   "msg/ResidualReport.msg"
+  "msg/MovePlan.msg"
+  "msg/RecorderStatus.msg"
   "srv/PlanMove.srv"
   "srv/Record.srv"
   "action/ExecuteMove.action"
-  DEPENDENCIES std_msgs trajectory_msgs action_msgs
+  DEPENDENCIES builtin_interfaces std_msgs trajectory_msgs action_msgs
 )
 
 ament_export_dependencies(rosidl_default_runtime)

@@ -8,7 +8,8 @@ string METHOD_PROPOSED_I=proposed_i          # input i, eq. (11)
 string METHOD_PROPOSED_ROBUST=proposed_robust  # single-mode design convolved with itself
 string METHOD_PROPOSED_UNDAMPED=proposed_undamped  # damping ignored (zeta=0), eq. (38)
 string METHOD_ZV=zv                          # positive ZV shaper (Singer & Seering)
-string METHOD_ZV_NEGATIVE=zv_negative        # negative ZV shaper, P = 1 (Singhose et al. 1997)
+string METHOD_ZV_NEGATIVE=zv_negative        # negative ZV shaper, P = 1 (Singhose et al. 1997), amplitudes 1, -2, 2 (Table 1)
+string METHOD_ZV_NEGATIVE_UNITY=zv_negative_unity  # unity-magnitude negative ZV (UM-ZV), amplitudes 1, -1, 1
 string METHOD_ZVD=zvd
 string METHOD_EI=ei                          # extra-insensitive, 5 % tolerance
 string METHOD_OAT=oat                        # OAT filter (Magee & Book)

@@ -1,6 +1,7 @@
 # What the evaluator found after one move (also in the ExecuteMove result).
+# Latched with depth 1: a late joiner gets the newest report.
 std_msgs/Header header     # stamp: when the report was made
-uint32 move_id             # [-]
+uint64 move_id             # [-] the move (MoveEvent.move_id)
 string method              # shaping method of the move
 string message             # empty if the evaluation succeeded, else why it could not be made (values are then NaN)
 float64 duration           # [s] t_f of the move
