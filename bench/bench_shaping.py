@@ -1,9 +1,12 @@
 #!/usr/bin/env python3
-"""Benchmark (not a test): design time of a 2 s, 1 kHz trajectory per method, and a compare run.
+"""Benchmark (not a test): design time of a 2 s, 1 kHz trajectory per method, the request
+fuzz throughput, the slowest requests the limits allow, and a compare run.
 
 Each design is repeated (timeit-style) and the median is reported with its ratio to the
-positive ZV shaper measured in the same run.  Then one full ``zvshape compare`` (tables,
-scans, plots) is timed.
+positive ZV shaper measured in the same run.  The fuzz pushes ``--fuzz`` seeded requests
+(``shaping.fuzz``: 30 % valid, 70 % invalid or extreme) through ``plan_request`` and
+reports requests per second and the slowest request; the budget is 2 s per request.  Then
+one full ``zvshape compare`` (tables, scans, plots) is timed.
 """
 
 import argparse
@@ -23,6 +26,8 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--repeat", type=int, default=7)
     ap.add_argument("--no-compare", action="store_true")
+    ap.add_argument("--fuzz", type=int, default=2000, metavar="N",
+                    help="fuzz requests through plan_request (0: skip)")
     a = ap.parse_args()
     cases = [("versine", 0.2, METHODS),
              # a crane's light damping with the fast trapezium: the closed form needs its
@@ -43,6 +48,9 @@ def main():
               f"(median of {a.repeat})")
         for name, t in times.items():
             print(f"  {name:<18} {1e3 * t:8.2f} ms   {t / ref:6.2f} x zv")
+    if a.fuzz:
+        fuzz_figures(a.fuzz)
+        slowest_requests()
     if not a.no_compare:
         from zvshape_ros.cli import compare
 
@@ -58,6 +66,56 @@ def main():
                 finally:
                     sys.stdout = old
             print(f"full compare run: {time.perf_counter() - t0:.1f} s wall")
+
+
+def fuzz_figures(n, seed=0):
+    """Fuzz throughput: requests per second and the slowest request (wall and CPU)."""
+    from zvshape_ros.shaping import fuzz
+
+    reqs = list(fuzz.requests(seed, n))
+    slowest = (0.0, "", 0.0)
+    problems = designed = 0
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    for fields, expected in reqs:
+        c = time.process_time()
+        outcome = fuzz.run(fields)
+        slowest = max(slowest, (outcome.elapsed, expected.category, time.process_time() - c))
+        problems += len(fuzz.check(fields, expected, outcome))
+        designed += outcome.success
+    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+    print(f"fuzz: {n} requests (seed {seed}; {designed} designed, {n - designed} refused) in "
+          f"{wall:.1f} s wall, {cpu:.1f} s CPU: {n / wall:.0f} requests/s; problems {problems}")
+    print(f"  slowest request: {1e3 * slowest[0]:.1f} ms wall ({1e3 * slowest[2]:.1f} ms CPU), "
+          f"{slowest[1]}; budget 2000 ms")
+
+
+def slowest_requests():
+    """The heaviest requests the default limits allow, and the formerly slow robust ones."""
+    from zvshape_ros.shaping.request import plan_request
+
+    four = dict(mode_frequencies=[1.42, 3.1, 5.3, 7.3], damping_ratios=[0.15, 0.05, 0.02, 0.3])
+    cases = [
+        ("proposed_robust, 2 modes, 1 kHz, 4 s (was 3.3 s)",
+         dict(method="proposed_robust", mode_frequencies=[1.42, 3.1], damping_ratios=[0.15, 0.05],
+              distance=0.1, duration=4.0)),
+        ("proposed_robust, 3 modes, 1 kHz, 8 s (was ~22-31 s)",
+         dict(method="proposed_robust", mode_frequencies=[1.42, 3.1, 5.3],
+              damping_ratios=[0.15, 0.05, 0.02], distance=0.1, duration=8.0)),
+        ("proposed_robust, 4 modes, 10 kHz, 10 s, displacement (100,001 samples)",
+         dict(method="proposed_robust", use="displacement", unshaped="double_harmonic",
+              distance=0.1, duration=10.0, sample_rate=10000.0, **four)),
+        ("zv_negative, 4 modes, 10 kHz, 10 s, trapezium velocity (81 impulses)",
+         dict(method="zv_negative", unshaped="trapezium", distance=0.1, duration=10.0,
+              sample_rate=10000.0, **four)),
+    ]
+    for label, fields in cases:
+        runs = []
+        for _ in range(3):
+            w, c = time.perf_counter(), time.process_time()
+            plan_request(fields)
+            runs.append((time.perf_counter() - w, time.process_time() - c))
+        w, c = min(runs)
+        print(f"  {label}: {1e3 * w:.0f} ms wall, {1e3 * c:.0f} ms CPU (best of 3)")
 
 
 if __name__ == "__main__":

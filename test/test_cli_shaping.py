@@ -2,11 +2,13 @@
 
 import argparse
 import json
+import re
 
 import numpy as np
 import pytest
 
 from zvshape_ros.cli import compare, plan
+from zvshape_ros.shaping import paper
 
 
 def _args(module, argv):
@@ -23,14 +25,27 @@ def test_compare_writes_tables_plots_json(tmp_path, capsys):
     assert "Table 1" in text and "rel diff" in text
     assert (out / "fig10_xmax_vs_ta.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert (out / "fig12_xmax_vs_duration.png").stat().st_size > 1000
-    data = json.loads(js.read_text())
-    assert data["schema_version"] == 1
-    keys = {"zeta", "use", "unshaped", "method", "metric", "value", "paper", "rel_diff"}
+    data = json.loads(js.read_text(), parse_constant=_no_constant)  # strict JSON
+    assert data["schema_version"] == 2
+    keys = {"zeta", "use", "unshaped", "method", "metric", "value", "paper", "rel_diff",
+            "known_difference", "known_tolerance", "known_reason"}
     assert all(set(r) == keys for r in data["records"])
     assert len(data["records"]) == 72 + 144 + 18
     cell = [r for r in data["records"] if (r["zeta"], r["use"], r["unshaped"], r["method"], r["metric"])
             == (0.2, "velocity", "versine", "proposed", "xmax_table1")][0]
     assert cell["paper"] == 0.17 and abs(cell["rel_diff"]) < 0.05
+    assert cell["known_difference"] is False and cell["known_reason"] is None
+    # every cell the project lists as a known difference is flagged, with its reason
+    flagged = {(r["zeta"], r["use"], r["unshaped"], r["method"], r["metric"]): r
+               for r in data["records"] if r["known_difference"]}
+    assert set(flagged) == set(paper.KNOWN_DIFFERENCES)
+    for key, (wide, reason) in paper.KNOWN_DIFFERENCES.items():
+        assert flagged[key]["known_reason"] == reason and flagged[key]["known_tolerance"] == wide
+    assert "(known, see paper.KNOWN_DIFFERENCES)" in text
+
+
+def _no_constant(name):
+    raise ValueError(f"non-standard JSON constant {name}")
 
 
 def test_plan_json_roundtrip(tmp_path, capsys):
@@ -39,7 +54,7 @@ def test_plan_json_roundtrip(tmp_path, capsys):
             "--freq-kind", "damped", "--json", str(js)]
     assert plan.run(_args(plan, argv)) == 0
     assert "acceleration_sign_changes" in capsys.readouterr().out
-    d = json.loads(js.read_text())
+    d = json.loads(js.read_text(), parse_constant=_no_constant)
     t, pos = np.array(d["t"]), np.array(d["position"])
     assert t[-1] == pytest.approx(0.76) and pos[-1] == pytest.approx(0.16)
     assert d["modes"][0]["f0"] == pytest.approx(1.42 / np.sqrt(1 - 0.15 ** 2))
@@ -55,3 +70,27 @@ def test_plan_error_exit_code(capsys):
 def test_plan_rejects_nonpositive_rate():
     with pytest.raises(SystemExit):
         _args(plan, ["--mode", "1", "0", "--rate", "0"])
+
+
+@pytest.mark.parametrize("distance, match", [
+    ("0", r"^zvshape plan: error: distance = 0.0: must be non-zero and within \+-1e\+06 m "),
+    ("1e308", r"^zvshape plan: error: distance = 1e\+308: must be non-zero and within \+-1e\+06 m "),
+])
+def test_plan_refuses_no_move_and_overflow(tmp_path, capsys, distance, match):
+    # both exited 0 with an empty or NaN trajectory and NaN/-Infinity in the JSON
+    js = tmp_path / "move.json"
+    argv = ["--distance", distance, "--duration", "2", "--mode", "1", "0.1", "--json", str(js)]
+    assert plan.run(_args(plan, argv)) == 2
+    err = capsys.readouterr().err
+    assert re.search(match, err) and err.count("\n") == 1  # one line
+    assert not js.exists()
+
+
+def test_plan_json_is_strict_with_null_for_non_finite():
+    assert plan.strict({"a": [1.0, float("nan")], "b": {"c": float("-inf")}, "d": 2}) == \
+        {"a": [1.0, None], "b": {"c": None}, "d": 2}
+
+
+def test_plan_rejects_infinite_options():
+    with pytest.raises(SystemExit):
+        _args(plan, ["--mode", "1", "0", "--duration", "inf"])

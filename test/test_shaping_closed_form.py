@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from zvshape_ros.shaping import Mode, build_kernel, design_move
-from zvshape_ros.shaping import core
+from zvshape_ros.shaping import core, design, statespace
 
 MODESETS = [(Mode(1.0, 0.2),), (Mode(1.3, 0.0),), (Mode(1.0, 0.1), Mode(2.7, 0.05))]
 # The quadrature oracle (8 x 12 nodes per piece) is itself at rounding level for k = 0 only:
@@ -85,14 +85,18 @@ def test_design_move_same_as_quadrature(monkeypatch, method, use, unshaped):
 
 
 def assert_same_as_quadrature(monkeypatch, method, **kw):
-    """design_move with the closed form equals the one with the quadrature only."""
+    """design_move with the closed form equals the one with the quadrature only, and the
+    one with the state-space sampler (the fallback where the closed form declines)."""
     fast = design_move(method, **kw)
     monkeypatch.setattr(core, "closed_form", lambda *a: None)
+    cascade = design_move(method, **kw)
+    monkeypatch.setattr(design, "USE_STATE_SPACE", False)
     slow = design_move(method, **kw)
-    for name in ("position", "velocity", "acceleration"):
-        a, b = getattr(fast, name), getattr(slow, name)
-        assert np.max(np.abs(a - b)) <= 1e-11 * np.max(np.abs(b)), name
-    assert fast.amplitude == pytest.approx(slow.amplitude, rel=1e-13)
+    for other in (slow, cascade):
+        for name in ("position", "velocity", "acceleration"):
+            a, b = getattr(fast, name), getattr(other, name)
+            assert np.max(np.abs(a - b)) <= 1e-11 * np.max(np.abs(b)), name
+        assert fast.amplitude == pytest.approx(other.amplitude, rel=1e-13)
 
 
 @pytest.mark.parametrize("method", ["proposed", "proposed_i", "proposed_robust"])
@@ -184,3 +188,79 @@ def test_local_form_matches_quadrature(method, modes, base, unshaped):
     K = build_kernel(method, modes, base)
     for _ in checked_against_oracle(K, unshaped, (0.05, 0.98), core._closed_form_local):
         pass
+
+
+# The state-space sampler (``statespace``): the cascade of the kernel's factors, exact on the
+# sample grid, against the quadrature oracle where partial fractions are well conditioned,
+# and against itself across equal / near-equal rates where they are not.
+CASCADE_CASES = [pytest.param(method, modes, base, unshaped,
+                              id=f"{method}-{len(modes)}-{base}-{unshaped}")
+                 for method, modes in (("proposed", (Mode(1.0, 0.2),)),
+                                       ("proposed", (Mode(1.0, 0.1), Mode(2.7, 0.05))),
+                                       ("proposed_undamped", (Mode(1.0, 0.1), Mode(2.7, 0.05))),
+                                       ("proposed_robust", (Mode.from_damped(1.42, 0.15),
+                                                            Mode.from_damped(3.1, 0.05))),
+                                       ("zvd", (Mode(1.0, 0.1), Mode(2.7, 0.05), Mode(4.1, 0.0))))
+                 for base in (("pulse", "trapezium") if method == "proposed" else ("pulse",))
+                 for unshaped in core.UNSHAPED]
+
+
+@pytest.mark.parametrize("method, modes, base, unshaped", CASCADE_CASES)
+def test_state_space_matches_quadrature(method, modes, base, unshaped):
+    K = build_kernel(method, modes, base)
+    # t_a off the grid: where a sample falls on a jump of u_a^(k) exactly, the cascade takes
+    # the right limit and the impulse shapers' sum the window closed at both ends
+    ua = core.make_unshaped(unshaped, 0.7305)
+    rate = 200.0  # (the quadrature oracle is slow; the grid's spacing does not matter)
+    n = int(np.ceil((K.length + ua.ta) * rate)) + 5
+    t = np.arange(n + 1) / rate
+    def oracle(k, x):  # impulse shapers: the sum of shifted copies of u_a^(k)
+        if K.is_impulsive:
+            return core.shape_derivative(K, ua, k, x)
+        return core.shape_derivative_quadrature(K, ua, k, x, sub=8)
+
+    for k in range(3):
+        try:
+            ua.impulses(k)
+        except core.ShapingError:
+            continue
+        ref = oracle(k, t)
+        scale = np.max(np.abs(ref))
+        if k == 0:
+            y, j1, j2 = statespace.sample(K, ua, 0, rate, n, integrals=True)
+            v, p = core.cumulative_integrals(lambda x: oracle(0, x), core.shape_breakpoints(K, ua), t)
+            assert np.max(np.abs(j1 - v)) <= 1e-12 * np.max(np.abs(v))
+            assert np.max(np.abs(j2 - p)) <= 1e-12 * np.max(np.abs(p))
+            i0, i1 = statespace.shape_moments(statespace.kernel_moments(K), K.length, ua)
+            m0, m1 = core.moments(lambda x: oracle(0, x), core.shape_breakpoints(K, ua),
+                                  K.length + ua.ta)
+            assert i0 == pytest.approx(m0, rel=1e-12) and i1 == pytest.approx(m1, rel=1e-12)
+        else:
+            y = statespace.sample(K, ua, k, rate, n)
+        assert np.max(np.abs(y - ref)) <= 10 * ORACLE_TOL[k] * scale, k
+
+
+@pytest.mark.parametrize("base", ["pulse", "versine", "trapezium"])
+def test_state_space_is_continuous_across_equal_rates(base):
+    # the quadrature's partial fractions divide by the rate difference (1e-7 here) and lose
+    # ~9 digits (the trapezium base: all of them); the cascade does not
+    ua = core.make_unshaped("versine", 0.73)
+    equal = build_kernel("proposed", (Mode(1.0, 0.1), Mode(1.0, 0.1)), base)
+    near = build_kernel("proposed", (Mode(1.0, 0.1), Mode(1.0 + 1e-7, 0.1)), base)
+    n = 2000
+    t = np.arange(n + 1) / 1000.0
+    ye = statespace.sample(equal, ua, 0, 1000.0, n)
+    yn = statespace.sample(near, ua, 0, 1000.0, n)
+    ref = core.shape_derivative_quadrature(equal, ua, 0, t, sub=8)  # equal rates: exact terms
+    assert np.max(np.abs(ye - ref)) <= 1e-12 * np.max(np.abs(ref))
+    assert 1e-9 < np.max(np.abs(yn - ye)) / np.max(np.abs(ye)) < 1e-6
+
+
+def test_design_uses_the_cascade_where_the_closed_form_declines():
+    from zvshape_ros.shaping.design import _Shape
+
+    modes = (Mode.from_damped(1.42, 0.15), Mode.from_damped(3.1, 0.05), Mode.from_damped(5.3, 0.02))
+    K = build_kernel("proposed_robust", modes)
+    sh = _Shape(K, core.make_unshaped("versine", 2.0))
+    assert all(sh.state_space(k) for k in range(3))  # (6 factors: no closed form is tried)
+    assert not _Shape(build_kernel("proposed", modes[:1]), sh.ua).state_space(0)

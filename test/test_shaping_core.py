@@ -116,6 +116,21 @@ def test_feasible_region_closed_forms():
         design_move("proposed", use="acceleration", modes=m, velocity_change=1.0, distance=0.99 * limit)
 
 
+@pytest.mark.parametrize("zeta", [0.05, 0.1, 0.2, 0.5])
+def test_feasible_slope_input_i_is_eq35(zeta):
+    """Input i multiplies by e^(-zeta w0 t) after the convolution (eq. 11): its boundary is
+    the damped pulse's, eq. (35), not 2 f_d (5-21 % above it for zeta = 0.05-0.2)."""
+    m = Mode(1.3, zeta)
+    assert feasible_slope("proposed_i", m) == pytest.approx(proposed_slope_eq35(m), rel=1e-9)
+    assert feasible_slope("proposed_i", m) < 2 * m.fd * (1 - 0.04)
+    # the design's own feasible region agrees: just above the boundary is designable
+    limit = 1 / proposed_slope_eq35(m)
+    design_move("proposed_i", use="acceleration", modes=m, velocity_change=1.0, distance=1.01 * limit)
+    with pytest.raises(ShapingError, match="feasible region"):
+        design_move("proposed_i", use="acceleration", modes=m, velocity_change=1.0,
+                    distance=0.99 * limit)
+
+
 def _oracle(tr, mode):
     """Independent oracle: absolute-coordinate ODE z'' + 2 zw z' + w^2 z = 2 zw y' + w^2 y."""
     w, z = mode.w0, mode.zeta

@@ -3,7 +3,10 @@
 Prints every cell with the paper's value and the relative difference, writes PNG plots
 in the manner of Figs. 10 and 12 (velocity use, versine, zeta = 0.2, four methods) into
 --out, and with --json FILE every cell as records {"zeta", "use", "unshaped", "method",
-"metric", "value", "paper", "rel_diff"} under {"schema_version": 1, "records": [...]}.
+"metric", "value", "paper", "rel_diff", "known_difference", "known_tolerance",
+"known_reason"} under {"schema_version": 2, "records": [...]} (strict JSON; see
+``shaping.paper``): a cell the project lists as a known difference
+(``paper.KNOWN_DIFFERENCES``) has known_difference true and says why.
 """
 
 import json
@@ -70,7 +73,6 @@ def run(args):
     records, extras = paper.reproduce(scan=not args.no_scan)
     title = {"xmax_table1": "Table 1 x_max [m] (t_a = 0.2 s)", "sign_changes": "Tables 2-4 acceleration sign changes (t_f = 1.1 s)",
              "xmax": "Tables 2-4 x_max [m] (t_f = 1.1 s)", "lower_up_to": "Tables 2-4 proposed lower x_max up to [s]"}
-    known = paper.KNOWN_DIFFERENCES
     for metric in ("xmax_table1", "xmax", "sign_changes", "lower_up_to"):
         rows = [r for r in records if r["metric"] == metric]
         if not rows:
@@ -79,8 +81,7 @@ def run(args):
         print(f"{'zeta':>4} {'use':<12} {'unshaped':<16} {'method':<12} {'ours':>9} {'paper':>9} {'rel diff':>9}")
         for r in rows:
             rel = "" if r["rel_diff"] is None else f"{100 * r['rel_diff']:+.1f}%"
-            key = (r["zeta"], r["use"], r["unshaped"], r["method"], r["metric"])
-            note = "  (known, see paper.KNOWN_DIFFERENCES)" if key in known else ""
+            note = "  (known, see paper.KNOWN_DIFFERENCES)" if r["known_difference"] else ""
             print(f"{r['zeta']:>4} {r['use']:<12} {r['unshaped']:<16} {r['method']:<12} "
                   f"{_fmt(r['value']):>9} {_fmt(r['paper']):>9} {rel:>9}{note}")
     if extras:
@@ -90,7 +91,8 @@ def run(args):
     files = _plots(args.out, not args.no_scan)
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump({"schema_version": paper.SCHEMA_VERSION, "records": records}, fh, indent=1)
+            json.dump({"schema_version": paper.SCHEMA_VERSION, "records": records}, fh, indent=1,
+                      allow_nan=False)
         files.append(args.json)
     print(f"\nwrote {', '.join(files)} in {time.perf_counter() - t0:.1f} s")
     return 0

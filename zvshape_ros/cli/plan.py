@@ -2,10 +2,15 @@
 
 Example: zvshape plan --method proposed --use velocity --distance 0.16 --duration 0.76
          --mode 1.42 0.15 --freq-kind damped --json move.json
+
+A request the library refuses (a zero or huge amount, a duration below the method's
+minimum, ...) exits with status 2 and one line naming the field and its limit.  --json
+writes strict JSON (RFC 8259: no NaN or Infinity); a metric that is not finite is null.
 """
 
 import argparse
 import json
+import math
 import sys
 
 
@@ -14,9 +19,26 @@ def _positive(text):
         v = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not v > 0:
-        raise argparse.ArgumentTypeError(f"{text!r} must be > 0")
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"{text!r} must be a finite number > 0")
     return v
+
+
+def strict(value):
+    """``value`` with every non-finite float replaced by None (JSON null), recursively.
+
+    Examples
+    --------
+    >>> strict({"a": [1.0, float("nan")], "b": float("-inf")})
+    {'a': [1.0, None], 'b': None}
+    """
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: strict(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [strict(v) for v in value]
+    return value
 
 
 def add_arguments(parser):
@@ -60,11 +82,13 @@ def run(args):
     for k, v in metrics.items():
         print(f"{k:>26}: {v}")
     if args.json:
+        doc = strict({"method": tr.method, "unshaped": tr.unshaped, "use": tr.use, "rate": tr.rate,
+                      "modes": [{"f0": m.f0, "zeta": m.zeta} for m in tr.modes],
+                      "t": tr.t.tolist(), "position": tr.position.tolist(),
+                      "velocity": tr.velocity.tolist(), "acceleration": tr.acceleration.tolist(),
+                      "acceleration_impulses": [list(p) for p in tr.acceleration_impulses],
+                      "metrics": {k: (float(v) if isinstance(v, float) else v)
+                                  for k, v in metrics.items()}})
         with open(args.json, "w") as fh:
-            json.dump({"method": tr.method, "unshaped": tr.unshaped, "use": tr.use, "rate": tr.rate,
-                       "modes": [{"f0": m.f0, "zeta": m.zeta} for m in tr.modes],
-                       "t": tr.t.tolist(), "position": tr.position.tolist(), "velocity": tr.velocity.tolist(),
-                       "acceleration": tr.acceleration.tolist(),
-                       "acceleration_impulses": [list(p) for p in tr.acceleration_impulses],
-                       "metrics": metrics}, fh)
+            json.dump(doc, fh, allow_nan=False)
     return 0

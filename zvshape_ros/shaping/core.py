@@ -276,16 +276,29 @@ class Kernel:
         R(t) = Re sum c t^q e^(lam t) / q! for t >= 0.
     length : float
         Support [0, length] of K (s).
+    factors : tuple of terms tuples, optional
+        R as the convolution of these factors, each ``Re sum c t^q e^(lam t) / q!`` like
+        ``terms`` (``convolve`` keeps them): ``statespace`` realises R as their cascade,
+        which needs no partial fractions, so near-equal rates cost nothing there.  Empty
+        means the single factor ``terms``.
     """
 
     times: np.ndarray
     weights: np.ndarray
     terms: tuple = ()
     length: float = 0.0
+    factors: tuple = ()
 
     @property
     def is_impulsive(self):
         return not self.terms
+
+    @property
+    def cascade(self):
+        """The factors of R (``(terms,)`` when none were recorded); () for impulse shapers."""
+        if self.is_impulsive:
+            return ()
+        return self.factors or (self.terms,)
 
     def R(self, tau):
         """R(tau) for tau >= 0 (regular kernels only)."""
@@ -375,6 +388,7 @@ def convolve(k1, k2):
     """Kernel of k1 ⊗ k2 (eq. 23)."""
     times = (k1.times[:, None] + k2.times[None, :]).ravel()
     weights = (k1.weights[:, None] * k2.weights[None, :]).ravel()
+    factors = k1.cascade + k2.cascade
     if k1.is_impulsive or k2.is_impulsive:
         terms = k1.terms or k2.terms
     else:
@@ -384,7 +398,7 @@ def convolve(k1, k2):
         # full1 = 2 Re R1, full2 = 2 Re R2, so Re R1 ⊗ Re R2 is a quarter of their product.
         terms = tuple((0.25 * c, q, l) for c, q, l in _conv_terms(full1, full2))
     order = np.argsort(times, kind="stable")
-    return Kernel(times[order], weights[order], terms, k1.length + k2.length)
+    return Kernel(times[order], weights[order], terms, k1.length + k2.length, factors)
 
 
 def impulse_kernel(times, weights):

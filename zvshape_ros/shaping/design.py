@@ -8,7 +8,7 @@ import math
 import numpy as np
 from scipy.optimize import brentq
 
-from . import core
+from . import core, statespace
 from .core import Mode, as_modes, make_unshaped  # noqa: F401 - Mode: the doctests
 from .errors import ShapingError
 from .shapers import METHODS
@@ -16,6 +16,27 @@ from .shapers import METHODS
 USES = ("velocity", "acceleration", "displacement")
 RATE_FACTOR = 20.0  # the sample rate must be >= 20 x the highest f_d (>= 20 samples per period)
 SIGN_TOL = 1e-4  # acceleration values below 1e-4 x its scale count as zero for sign changes
+#: Largest |amount| (distance m, m s, or velocity_change m/s) design_move takes: the command
+#: is linear in it, and far larger ones overflow the arrays of short designs (1e308 -> inf).
+AMOUNT_LIMIT = 1e6
+#: Hard cap on the samples of one design, before anything is allocated (a request layer
+#: such as ``request.plan_request`` sets a tighter one).
+MAX_SAMPLES = 10_000_001
+#: Hard cap on the impulses of a multi-mode kernel (their number is the product over the
+#: modes, eq. 23: 50 ZV modes would be 2^50), checked before it is built.
+MAX_KERNEL_IMPULSES = 4096
+#: Kernels of more factors than this (three or more modes, two or more for the robust
+#: design) skip the closed form: it declines most of them after a costly attempt (about a
+#: second for four robust modes), and ``statespace`` samples them exactly in O(N).
+CLOSED_FORM_MAX_FACTORS = 2
+#: Impulse shapers with more impulses than this (multi-mode kernels, eq. 23) are sampled
+#: through ``statespace`` (one pass over the samples, whatever the impulses) instead of one
+#: pass per impulse; single-mode ones keep the per-impulse sum (the paper's tables).
+IMPULSE_LOOP_MAX = 8
+#: Poles closer than this (relative) are one constraint of the sampled-zero correction: the
+#: kernel has a (near) double zero there already, and two near-equal constraints would make
+#: its small linear system singular ("Singular matrix" for equal modes).
+POLE_MERGE = 1e-5
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,7 +80,32 @@ class Trajectory:
 
     @property
     def peak_acceleration(self):
-        return float(np.max(np.abs(self.acceleration)))
+        """Peak |acceleration| (m/s^2), a velocity jump counted as jump x rate.
+
+        A Dirac impulse J (m/s) of the acceleration -- a velocity step, as a pulse used as
+        velocity or a trapezium used as displacement makes -- is streamed as a step of J in
+        one sample, i.e. J x rate for one sample: impulses in one sample interval add, and
+        the larger neighbouring regular value is added to that.
+        """
+        regular = np.abs(self.acceleration)
+        jump = np.abs(self._jumps())
+        hit = np.nonzero(jump)[0]
+        near = np.maximum(regular[hit], regular[np.maximum(hit - 1, 0)])
+        return max(float(np.max(regular)), float(np.max(jump[hit] * self.rate + near, initial=0.0)))
+
+    @property
+    def peak_jump(self):
+        """Largest velocity step in one sample interval from acceleration impulses (m/s)."""
+        return float(np.max(np.abs(self._jumps()), initial=0.0))
+
+    def _jumps(self):
+        """Sum of the acceleration impulses (m/s) in each interval (t_{k-1}, t_k], at k."""
+        jump = np.zeros(len(self.t))
+        imp = np.array(self.acceleration_impulses, dtype=float).reshape(-1, 2)
+        if len(imp):
+            k = np.clip(np.searchsorted(self.t, imp[:, 0], side="left"), 0, len(self.t) - 1)
+            np.add.at(jump, k, imp[:, 1])
+        return jump
 
     @property
     def acceleration_sign_changes(self):
@@ -102,8 +148,19 @@ def _finite(field, value):
 
 
 def build_kernel(method, modes, base="pulse", oat_delay=None):
-    """The multi-mode kernel of ``method``: the single-mode kernels convolved (eq. 23)."""
+    """The multi-mode kernel of ``method``: the single-mode kernels convolved (eq. 23).
+
+    Raises
+    ------
+    ShapingError
+        If the kernel would have more than MAX_KERNEL_IMPULSES impulses (checked first).
+    """
     rec = METHODS[method]
+    count = rec.impulses_per_mode(base) ** len(modes)
+    if count > MAX_KERNEL_IMPULSES:
+        raise ShapingError("modes", len(modes), f"at most {rec.max_modes_for(MAX_KERNEL_IMPULSES, base)} "
+                           f"modes for {method}", f"its kernel would have {count:.3g} impulses "
+                           f"(the product over the modes, eq. 23) > {MAX_KERNEL_IMPULSES}")
     k = None
     for m in modes:
         km = rec.kernel(m, base=base, oat_delay=oat_delay)
@@ -111,16 +168,55 @@ def build_kernel(method, modes, base="pulse", oat_delay=None):
     return k
 
 
+#: Sample shapes the closed form declines through ``statespace`` (False: the per-sample
+#: quadrature, as before; for tests that compare the two).
+USE_STATE_SPACE = True
+
+
 class _Shape:
     """Evaluator of d^k/dt^k of the (unit-amplitude) designed shape, k = 0, 1, 2."""
 
-    def __init__(self, kernel, ua, post_decay=0.0):
+    def __init__(self, kernel, ua, post_decay=0.0, cache=None):
         self.kernel, self.ua, self.a = kernel, ua, post_decay
         self.length = kernel.length + ua.ta
         bps = core.shape_breakpoints(kernel, ua)
         self.breakpoints = bps
         self._forms = {}  # closed forms of d^k/dt^k [K ⊗ u_a] (Dirac part excluded)
         self._full = {}  # closed forms of d^k/dt^k of the whole shape, or None
+        self._cache = {} if cache is None else cache  # kernel moments, shared by Fig. 6
+        self._closed = (not kernel.is_impulsive
+                        and len(kernel.cascade) <= CLOSED_FORM_MAX_FACTORS)
+
+    def state_space(self, k):
+        """True where order k is sampled by ``statespace``: where ``__call__`` would have
+        no closed form and fall back to the per-sample quadrature."""
+        if not USE_STATE_SPACE or self.kernel.is_impulsive or self.a != 0.0:
+            return False
+        if self.form(k) is not None:
+            return False
+        if k not in self._forms:
+            self._forms[k] = core.closed_form(self.kernel, self.ua, k) if self._closed else None
+        return self._forms[k] is None
+
+    def sample(self, k, rate, n):
+        """d^k/dt^k of the unit shape at t_j = j / rate, j = 0..n."""
+        if USE_STATE_SPACE and self.kernel.is_impulsive and len(self.kernel.times) > IMPULSE_LOOP_MAX:
+            return statespace.sample(self.kernel, self.ua, k, rate, n)
+        if not self.state_space(k):
+            out = self(np.arange(n + 1) / rate, k)
+            if np.all(np.isfinite(out)) or not USE_STATE_SPACE or self.a != 0.0 \
+                    or self.kernel.is_impulsive:
+                return out
+            # a closed form can overflow where the cascade does not (fast decays)
+        return statespace.sample(self.kernel, self.ua, k, rate, n)
+
+    def moments(self):
+        """(int s, int (T - t) s) of the unit shape over [0, T], T = its length."""
+        if self.state_space(0):
+            if "kernel" not in self._cache:
+                self._cache["kernel"] = statespace.kernel_moments(self.kernel)
+            return statespace.shape_moments(self._cache["kernel"], self.kernel.length, self.ua)
+        return core.moments(self, self.breakpoints, self.length)
 
     def form(self, k):
         """Closed form of d^k/dt^k of the shape (post-decay included), or None.
@@ -131,7 +227,7 @@ class _Shape:
         """
         if k not in self._full:
             f = None
-            if not self.kernel.is_impulsive:
+            if self._closed:
                 if k == 0:
                     f = core.closed_form(self.kernel, self.ua, 0)
                     self._forms[0] = f
@@ -145,7 +241,7 @@ class _Shape:
 
     def running_integrals(self, t, scale=1.0):
         """(int_0^t s, int_0^t int_0 s) at ``t`` for s = scale x shape, closed form, or None."""
-        f = self.form(0)
+        f = self.form(0) if self._closed else None
         j1 = None if f is None else f.integral()
         j1 = None if j1 is None else j1.checked()
         j2 = None if j1 is None else j1.integral()
@@ -159,7 +255,7 @@ class _Shape:
         if self.kernel.is_impulsive:
             return core.shape_derivative(self.kernel, self.ua, k, t)
         if k not in self._forms:
-            self._forms[k] = core.closed_form(self.kernel, self.ua, k)
+            self._forms[k] = core.closed_form(self.kernel, self.ua, k) if self._closed else None
         return core.shape_derivative(self.kernel, self.ua, k, t, form=self._forms[k])
 
     def __call__(self, t, k=0):
@@ -196,12 +292,17 @@ def _sampled_zero_correction(g, t, modes, rows_extra):
     T = t[-1]
     win = np.sin(np.pi * t / T) ** 2
     cols, rows, rhs = [], [], []
+    distinct = []
     for m in modes:
+        if any(abs(m.pole - p) <= POLE_MERGE * abs(p) for p in distinct):
+            continue  # an equal (or near-equal) mode: its zero is the same constraint
+        distinct.append(m.pole)
         c = foh_row(len(t), h, m.pole)
         val = c @ g
         rows += [c.real, c.imag]
         rhs += [-val.real, -val.imag]
-        env = np.exp(m.decay * t)
+        # the column's scale is immaterial; shift the growing envelope where it would overflow
+        env = np.exp(m.decay * (t - (T if m.decay * T > 300.0 else 0.0)))
         cols += [win * env * np.cos(m.wd * t), win * env * np.sin(m.wd * t)]
     for r, basis in rows_extra:
         rows.append(r)
@@ -210,13 +311,17 @@ def _sampled_zero_correction(g, t, modes, rows_extra):
     R = np.array(rows)
     Phi = np.array(cols).T
     M = R @ Phi
-    coef = np.linalg.solve(M, np.array(rhs))
+    if np.linalg.cond(M) < 1e12:
+        coef = np.linalg.solve(M, np.array(rhs))
+    else:  # poles just beyond POLE_MERGE: least squares keeps the correction small
+        coef = np.linalg.lstsq(M, np.array(rhs), rcond=1e-13)[0]
     return Phi @ coef
 
 
 def design_move(method="proposed", *, unshaped="versine", use="velocity", modes, distance=None,
                 velocity_change=None, duration=None, unshaped_duration=None, rate=1000.0,
-                oat_delay=None, base="pulse", exact_sampled_zero=True, command_only=False):
+                oat_delay=None, base="pulse", exact_sampled_zero=True, command_only=False,
+                max_duration=None, max_samples=MAX_SAMPLES):
     """Design one residual-vibration-free command (Secs. 2-3).
 
     Parameters
@@ -255,6 +360,11 @@ def design_move(method="proposed", *, unshaped="versine", use="velocity", modes,
         linearly interpolated samples cancel every mode exactly.
     command_only : bool
         Compute only the designed array (the others are left as NaN) - for fast scans.
+    max_duration : float, optional
+        Longest t_f (s) accepted, checked as soon as t_f is known (a t_f derived from
+        ``unshaped_duration`` or the Fig. 6 design included), before any sampling.
+    max_samples : int
+        Most samples accepted (checked before any array is allocated).
 
     The amount (``distance``/``velocity_change``) defaults to 1.
 
@@ -266,8 +376,9 @@ def design_move(method="proposed", *, unshaped="versine", use="velocity", modes,
     ------
     ShapingError
         Unknown names, bad modes, rate too low, duration below the method minimum,
-        non-finite amounts, or a velocity/distance pair outside the feasible region
-        (eqs. 31, 35).
+        zero, non-finite or huge (> AMOUNT_LIMIT) amounts, a velocity/distance pair outside
+        the feasible region (eqs. 31, 35), a t_f beyond ``max_duration``, more samples than
+        ``max_samples``, or a kernel beyond MAX_KERNEL_IMPULSES.
 
     Examples
     --------
@@ -288,22 +399,28 @@ def design_move(method="proposed", *, unshaped="versine", use="velocity", modes,
     if rec.input_i and len(modes) > 1:
         raise ShapingError("modes", len(modes), "1 for proposed_i",
                            "input i multiplies by one exponential; use 'proposed' for several modes")
+    if rec.max_modes is not None and len(modes) > rec.max_modes:
+        raise ShapingError("modes", len(modes), f"at most {rec.max_modes} for {method}")
+    for m in modes:  # the method's damping limit, before any solver runs
+        rec.check_mode(m)
     if use == "displacement" and unshaped == "pulse":
         raise ShapingError("unshaped", unshaped, "continuous for use='displacement'",
                            "a position pulse jumps; choose versine, double_harmonic or trapezium")
+    if velocity_change is not None:
+        velocity_change = _amount("velocity_change", velocity_change, " m/s")
+    if distance is not None:
+        distance = _amount("distance", distance, " m" if use == "velocity" else "")
     kernel = build_kernel(method, modes, base, oat_delay)
     L = kernel.length
     min_ta = max(core.UNSHAPED_CLASSES[unshaped].min_duration, 2.0 / rate)
     post = modes[0].decay if rec.input_i else 0.0
-    if velocity_change is not None:
-        velocity_change = _finite("velocity_change", velocity_change)
-    if distance is not None:
-        distance = _finite("distance", distance)
 
     fig6 = (use == "acceleration" and velocity_change is not None and distance is not None
             and duration is None and unshaped_duration is None)
     if fig6:
-        ta = _fig6_ta(kernel, unshaped, post, velocity_change, distance, min_ta, method)
+        max_ta = None if max_duration is None else max_duration - L
+        ta = _fig6_ta(kernel, unshaped, post, velocity_change, distance, min_ta, method, max_ta)
+        source = "distance"
     elif duration is not None:
         duration = core._finite_positive("duration", duration, " (s)")
         ta = duration - L
@@ -314,43 +431,61 @@ def design_move(method="proposed", *, unshaped="versine", use="velocity", modes,
         if unshaped_duration is not None and abs(unshaped_duration - ta) > 1e-9:
             raise ShapingError("unshaped_duration", unshaped_duration, f"= duration - {L:.6g} s = {ta:.6g} s",
                                "give duration or unshaped_duration, not both")
+        source = "duration"
     elif unshaped_duration is not None:
         ta = core._finite_positive("unshaped_duration", unshaped_duration, " (s)")
         if ta < min_ta:
             raise ShapingError("unshaped_duration", ta, f">= {min_ta:g} s")
+        source = "unshaped_duration"
     else:
         raise ShapingError("duration", None, "given (or unshaped_duration, or for use='acceleration' "
                            "both velocity_change and distance)")
+    tf = L + ta
+    # Bounds on the work, before anything is allocated.
+    if max_duration is not None and tf > max_duration + 1e-9:
+        value = {"distance": distance, "duration": duration, "unshaped_duration": ta}[source]
+        raise ShapingError(source, value, f"a move of at most {max_duration:g} s",
+                           f"{method} lasts {L:.6g} s + t_a {ta:.6g} s = {tf:.6g} s")
+    n = int(math.ceil(tf * rate - 1e-9))
+    if n + 1 > max_samples:
+        raise ShapingError("rate", rate, f"<= {(max_samples - 1) / tf:.6g} Hz for a {tf:.6g} s move",
+                           f"{n + 1} samples > the {max_samples} allowed")
     ua = make_unshaped(unshaped, ta)
     shape = _Shape(kernel, ua, post)
-    tf = shape.length
 
     # amplitude A from the integral constraint (eqs. 15, 19)
     if use == "acceleration":
         amount = velocity_change if velocity_change is not None else 1.0
     else:
         amount = distance if distance is not None else 1.0
-    i0, _ = core.moments(shape, shape.breakpoints, tf)
+    i0, _ = shape.moments()
     A = amount / i0
 
-    n = int(math.ceil(tf * rate - 1e-9))
     t = np.arange(n + 1) / rate
     orders = {"displacement": (0, 1, 2), "velocity": (None, 0, 1), "acceleration": (None, None, 0)}[use]
     arrays = [None, None, None]
     if command_only:
         nan = np.full(len(t), np.nan)
         arrays = [nan, nan, nan]
-        arrays[{"displacement": 0, "velocity": 1, "acceleration": 2}[use]] = A * shape(t, 0)
+        arrays[{"displacement": 0, "velocity": 1, "acceleration": 2}[use]] = A * shape.sample(0, rate, n)
         return Trajectory(t, *arrays, float(tf), float(ta), rate, method, unshaped, use, modes,
                           float(A), (), base)
+    running = None
     for slot, k in enumerate(orders):
-        if k is not None:
-            arrays[slot] = A * shape(t, k)
+        if k is None:
+            continue
+        if k == 0 and use != "displacement" and (shape.state_space(0) or (
+                USE_STATE_SPACE and kernel.is_impulsive and len(kernel.times) > IMPULSE_LOOP_MAX)):
+            # one pass of the cascade gives the shape and its running integrals
+            y, j1, j2 = statespace.sample(kernel, ua, 0, rate, n, integrals=True)
+            arrays[slot], running = A * y, (A * j1, A * j2)
+        else:
+            arrays[slot] = A * shape.sample(k, rate, n)
     imp_t, imp_w = shape.impulses(orders[2])
     if use == "velocity" and len(shape.impulses(0)[0]):
         raise ShapingError("unshaped", unshaped, "regular as a velocity")
     if use != "displacement":
-        vp = shape.running_integrals(t, A)
+        vp = running if running is not None else shape.running_integrals(t, A)
         if vp is None:
             vp = core.cumulative_integrals(lambda x: A * shape(x, 0), shape.breakpoints, t)
         v, p = vp
@@ -383,20 +518,40 @@ def design_move(method="proposed", *, unshaped="versine", use="velocity", modes,
             arrays[0] = arrays[0] + np.concatenate(
                 [[0.0], np.cumsum(h * dv[:-1] + h * h * (2 * d[:-1] + d[1:]) / 6)])
     impulses = tuple((float(a), float(b)) for a, b in zip(imp_t, A * imp_w))
+    if not (all(np.all(np.isfinite(x)) for x in arrays) and math.isfinite(A)
+            and all(math.isfinite(b) for _, b in impulses)):
+        # every bound above keeps the numbers finite; this is the last line of defence
+        zmax = max(modes, key=lambda m: m.zeta)
+        raise ShapingError("zeta", zmax.zeta, f"a damping ratio {method} stays finite for",
+                           "the sampled command over- or underflows")
     return Trajectory(t, arrays[0], arrays[1], arrays[2], float(tf), float(ta), rate, method,
                       unshaped, use, modes, float(A), impulses, base)
 
 
-def _fig6_ta(kernel, unshaped, post, dv, dy, min_ta, method):
-    """Fig. 6: t_a such that Delta y / Delta v (eqs. 15-17) equals the request."""
+def _amount(field, value, unit):
+    """A finite, non-zero amount within +-AMOUNT_LIMIT."""
+    v = _finite(field, value)
+    if v == 0.0 or abs(v) > AMOUNT_LIMIT:
+        raise ShapingError(field, value, f"non-zero and within +-{AMOUNT_LIMIT:g}{unit}",
+                           "a zero amount designs no move; larger ones overflow the arrays")
+    return v
+
+
+def _fig6_ta(kernel, unshaped, post, dv, dy, min_ta, method, max_ta=None):
+    """Fig. 6: t_a such that Delta y / Delta v (eqs. 15-17) equals the request.
+
+    ``max_ta`` (s) bounds the search: a request that would need a longer t_a is refused
+    before the root is sought (Delta y / Delta v grows with t_a).
+    """
     if dv == 0 or dy / dv <= 0:
         raise ShapingError("distance", dy, "of the same sign as velocity_change and non-zero",
                            f"velocity_change = {dv!r}")
     target = dy / dv
+    cache = {}  # the kernel's moments, the same for every t_a
 
     def ratio(ta):
-        sh = _Shape(kernel, make_unshaped(unshaped, ta), post)
-        i0, i1 = core.moments(sh, sh.breakpoints, sh.length)
+        sh = _Shape(kernel, make_unshaped(unshaped, ta), post, cache=cache)
+        i0, i1 = sh.moments()
         return i1 / i0
 
     lo = min_ta
@@ -405,9 +560,13 @@ def _fig6_ta(kernel, unshaped, post, dv, dy, min_ta, method):
         raise ShapingError("distance", dy, f"> {rmin * dv:.6g} m for velocity_change = {dv:g} m/s",
                            f"distance/velocity_change = {target:.6g} s is below {rmin:.6g} s, the "
                            f"shortest {method} with a {unshaped} reaches (feasible region, Sec. 4.3)")
-    hi = max(2 * lo, 1.0)
+    top = 1e4 if max_ta is None else max_ta
+    if top <= lo or ratio(top) < target:
+        rmax = ratio(top) if top > lo else rmin
+        raise ShapingError("distance", dy, f"<= {rmax * dv:.6g} m for velocity_change = {dv:g} m/s",
+                           f"a longer Fig. 6 design would need t_a > {top:.6g} s"
+                           + ("" if max_ta is None else ", beyond max_duration"))
+    hi = min(max(2 * lo, 1.0), top)
     while ratio(hi) < target:
-        hi *= 2
-        if hi > 1e4:
-            raise ShapingError("distance", dy, "reachable")
+        hi = min(2 * hi, top)
     return brentq(lambda x: ratio(x) - target, lo, hi, xtol=1e-13, rtol=1e-14)

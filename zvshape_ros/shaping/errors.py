@@ -1,8 +1,54 @@
 """The library's own exception, shared by every floor of the package."""
 
+#: Longest echo of a refused value in a message (characters of its repr); the rest is
+#: dropped and counted, so a 1 MB string sent by a client never grows a log by 1 MB.
+ECHO_LIMIT = 80
+#: Sequences longer than this are not repr'd in full just to count what is dropped.
+_ECHO_ITEMS = 64
+
+
+def echo(value, limit=ECHO_LIMIT):
+    """``repr(value)`` cut to ``limit`` characters, saying how many were dropped.
+
+    Parameters
+    ----------
+    value : object
+        What a client sent.
+    limit : int
+        Characters of the repr kept.
+
+    Returns
+    -------
+    str
+
+    Examples
+    --------
+    >>> echo("x" * 100)
+    "'xxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxx... (22 characters dropped)"
+    >>> echo(1.5)
+    '1.5'
+    """
+    try:
+        n = len(value) if isinstance(value, (list, tuple)) or hasattr(value, "tolist") else None
+    except TypeError:  # a 0-d array
+        n = None
+    if n is not None and n > _ECHO_ITEMS:
+        # a long list: repr the head only (its full repr could be megabytes)
+        head = repr(list(value[:_ECHO_ITEMS // 8]))[:limit]
+        return f"{head}... ({n} values in all)"
+    try:
+        text = repr(value)
+    except Exception:  # noqa: BLE001 - a client object with a broken __repr__
+        text = f"<{type(value).__name__}>"
+    if len(text) <= limit:
+        return text
+    return f"{text[:limit]}... ({len(text) - limit} characters dropped)"
+
 
 class ShapingError(ValueError):
     """A request the library cannot honour, naming the field, its value and the limit.
+
+    The value is echoed through :func:`echo` (at most 80 characters of its repr).
 
     Parameters
     ----------
@@ -27,7 +73,7 @@ class ShapingError(ValueError):
         self.value = value
         self.limit = limit
         self.detail = detail
-        message = f"{field} = {value!r}: must be {limit}"
+        message = f"{field} = {echo(value)}: must be {limit}"
         if detail:
             message += f" ({detail})"
         super().__init__(message)

@@ -7,10 +7,13 @@ units of 1, 0.1 and 0.01 m; the values below are in metres).  "Proposed method h
 lower x_max up to # s": the smallest t_f in [1.1, 2.0] s where any compared method's
 x_max drops below the proposed one ("-" in the paper: never lowest; stored as None).
 
-Record schema written by ``reproduce`` (``schema_version`` 1): one dict per cell,
-{"zeta", "use", "unshaped", "method", "metric", "value", "paper", "rel_diff"} with
-metric in {"xmax_table1", "xmax", "sign_changes", "lower_up_to"}; value/paper may be
-None ("-").
+Record schema written by ``reproduce`` (``schema_version`` 2): one dict per cell,
+{"zeta", "use", "unshaped", "method", "metric", "value", "paper", "rel_diff",
+"known_difference", "known_tolerance", "known_reason"} with metric in {"xmax_table1",
+"xmax", "sign_changes", "lower_up_to"}; value/paper may be None ("-").  known_difference
+is true for the cells in KNOWN_DIFFERENCES, whose known_tolerance (the wider tolerance
+they are tested at, relative for x_max, in s for crossings, None for counts) and
+known_reason say why; both are None elsewhere.  (Version 1 had no known_* keys.)
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ from .core import Mode
 from .design import design_move
 from .response import predict
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 COMPARED = ("zv", "zv_negative", "oat", "proposed")
 UNSHAPED_ORDER = ("versine", "double_harmonic", "trapezium")
 USE_ORDER = ("displacement", "velocity", "acceleration")
@@ -185,7 +188,10 @@ def reproduce(scan=True):
         v = val[key]
         rel = None if (v is None or p is None or p == 0) else (v - p) / p
         z, use, ua, m, metric = key
+        wide, reason = KNOWN_DIFFERENCES.get(key, (None, None))
         records.append({"zeta": z, "use": use, "unshaped": ua, "method": m, "metric": metric,
                         "value": None if v is None else float(v), "paper": p,
-                        "rel_diff": None if rel is None else float(rel)})
+                        "rel_diff": None if rel is None else float(rel),
+                        "known_difference": key in KNOWN_DIFFERENCES,
+                        "known_tolerance": wide, "known_reason": reason})
     return records, extras

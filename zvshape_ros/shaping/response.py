@@ -34,11 +34,13 @@ def _foh_coeffs(p, h):
 def foh_row(n, h, p):
     """Coefficients c_j with eta_N = sum_j c_j u_j for linearly interpolated samples u_j."""
     lam, alpha, beta = _foh_coeffs(p, h)
-    j = np.arange(n)
     N = n - 1
+    # c_j = alpha lam^(N-1-j) (j < N) + beta lam^(N-j) (j > 0): both use lam^(N-1), ..., lam^0,
+    # computed as e^(p h k) (one exp per sample; a complex power is several times slower)
+    back = np.exp(np.arange(N - 1, -1, -1) * (p * h))
     c = np.zeros(n, dtype=complex)
-    c[:-1] += alpha * lam ** (N - 1 - j[:-1])
-    c[1:] += beta * lam ** (N - j[1:])
+    c[:-1] += alpha * back
+    c[1:] += beta * back
     return c
 
 
@@ -61,7 +63,9 @@ def _mode_eta(u, h, p):
     lam, alpha, beta = _foh_coeffs(p, h)
     eta = lfilter([beta, alpha], [1.0, -lam], u.astype(complex))
     # lfilter starts from eta_0 = beta u_0; the true state at t = 0 is 0.
-    return eta - beta * u[0] * lam ** np.arange(len(u))
+    if u[0] == 0:
+        return eta
+    return eta - beta * u[0] * np.exp(np.arange(len(u)) * (p * h))
 
 
 def _input(trajectory, t_end):
@@ -184,18 +188,23 @@ def feasible_slope(method, mode, unshaped="versine", **options):
     """Boundary dy/dt(t_f) / y(t_f) of the velocity-distance region (Sec. 4.3), 1/s.
 
     Computed from the method's kernel with an impulse as u_a: Delta v = int K and
-    Delta y = int (L - t) K.  Closed forms: eq. (31) for ZV, eq. (35) for the proposed
-    pulse design; designs are feasible when distance/velocity_change > 1/slope.
+    Delta y = int (L - t) K.  For input i (``proposed_i``, eq. 11) the design multiplies
+    by e^(-zeta w0 t) after the convolution, so the limit shape is K(t) e^(-zeta w0 t): the
+    damped pulse of eq. (32), the same boundary as ``proposed``.  Closed forms: eq. (31)
+    for ZV, eq. (35) for the proposed pulse designs; designs are feasible when
+    distance/velocity_change > 1/slope.
     """
     from .design import build_kernel
+    from .shapers import METHODS
     from . import core
 
     k = build_kernel(method, (mode,), options.get("base", "pulse"), options.get("oat_delay"))
+    post = mode.decay if METHODS[method].input_i else 0.0
     if k.is_impulsive:
         i0 = np.sum(k.weights)
         i1 = np.sum(k.weights * (k.length - k.times))
     else:
-        i0, i1 = core.moments(k.evaluate, k.times, k.length)
+        i0, i1 = core.moments(lambda t: k.evaluate(t) * np.exp(-post * t), k.times, k.length)
     if i1 <= 0:
         raise ShapingError("method", method, "a shaper with positive first moment")
     return float(i0 / i1)

@@ -26,6 +26,7 @@ input i (eq. 11), ``proposed_robust`` (design convolved with itself) and
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import math
 from typing import Callable
@@ -33,11 +34,16 @@ from typing import Callable
 import numpy as np
 from scipy.optimize import fsolve
 
-from .core import Mode, base_duration, base_kernel, impulse_kernel
+from .core import base_duration, base_kernel, impulse_kernel
 from .errors import ShapingError
 
 EI_TOLERANCE = 0.05
 OAT_DELAY_FACTOR = 0.2  # T = 0.2 T0 = 0.2 / f0 (Sec. 4, item 1)
+#: Smallest DC gain of the OAT numerator accepted: the impulses are its coefficients over
+#: the gain, so 0.1 keeps them within about +-40 (the paper's T = 0.2/f0 has gain ~1.4).
+OAT_MIN_GAIN = 0.1
+#: Solved EI shapers kept (per damping ratio): a client sending many ratios cannot grow it.
+EI_CACHE_SIZE = 256
 
 
 def _zv_K(mode):
@@ -67,11 +73,13 @@ def _solve_times(mode, amps, guess_periods):
         z = np.sum(amps * np.exp(-p * t))
         return [z.real, z.imag]
 
-    x, info, ier, msg = fsolve(eq, guess_periods, full_output=True, xtol=1e-14)
+    with np.errstate(all="ignore"):  # wild iterates overflow; judged by the residual
+        x, info, ier, msg = fsolve(eq, guess_periods, full_output=True, xtol=1e-14)
+        res = max(abs(v) for v in eq(x))
     # judge by the residual: fsolve reports "xtol too small" once it is at rounding level
-    if max(abs(v) for v in eq(x)) > 1e-11 or not (0 < x[0] < x[1]):
+    if not res <= 1e-11 or not (0 < x[0] < x[1]):
         raise ShapingError("zeta", mode.zeta, "a damping ratio the negative shaper can be solved for",
-                           f"fsolve: {msg}")
+                           "fsolve: " + " ".join(str(msg).split()))
     return np.concatenate([[0.0], x * scale])
 
 
@@ -89,8 +97,23 @@ def zv_negative_unity_kernel(mode, **_):
     return impulse_kernel(_solve_times(mode, amps, [1 / 6, 1 / 3]), amps)
 
 
+def oat_gain(mode, T):
+    """DC gain 1 - 2 e^(-a T) cos(w_d T) + e^(-2 a T) of the un-normalised OAT numerator."""
+    e = math.exp(-mode.decay * T)
+    return 1.0 - 2.0 * e * math.cos(mode.wd * T) + e * e
+
+
 def oat_delay(mode, oat_delay=None):
-    """OAT time delay T (s): given, or 0.2/f0."""
+    """OAT time delay T (s): given, or 0.2/f0.
+
+    Raises
+    ------
+    ShapingError
+        If T is not a positive finite number, or the filter's DC gain (``oat_gain``) is
+        below OAT_MIN_GAIN: the impulses, normalised by it, would be huge (T -> 0, or T
+        near a multiple of 1/f_d on a lightly damped mode, where the numerator degenerates
+        to (1 - e^(-aT) z^-1)^2).
+    """
     if oat_delay is None:
         return OAT_DELAY_FACTOR / mode.f0
     try:
@@ -99,9 +122,18 @@ def oat_delay(mode, oat_delay=None):
         raise ShapingError("oat_delay", oat_delay, "a positive finite number (s)") from None
     if not math.isfinite(T) or T <= 0:
         raise ShapingError("oat_delay", oat_delay, "a positive finite number (s)")
+    if T * mode.wd > 1e9:  # sin/cos of it would be meaningless (and inf a domain error)
+        raise ShapingError("oat_delay", oat_delay, f"<= {1e9 / mode.wd:.4g} s")
     if abs(math.sin(mode.wd * T)) < 1e-6 and math.cos(mode.wd * T) > 0:
         raise ShapingError("oat_delay", oat_delay, "not a multiple of 1/f_d",
                            "the filter numerator degenerates to (1 - e^(-aT) z^-1)^2")
+    gain = oat_gain(mode, T)
+    if gain < OAT_MIN_GAIN:
+        near = round(T * mode.fd)
+        why = (f"T is close to {near}/f_d" if near >= 1 else "T is much shorter than 1/f0")
+        raise ShapingError("oat_delay", oat_delay, "a delay whose OAT filter has a DC gain >= "
+                           f"{OAT_MIN_GAIN:g}", f"gain {gain:.3g}: {why}, and the impulses, "
+                           f"divided by the gain, would be ~{2 / max(gain, 1e-300):.3g}")
     return T
 
 
@@ -113,44 +145,84 @@ def oat_kernel(mode, oat_delay=None, **_):
     return impulse_kernel([0.0, T, 2 * T], a / a.sum())
 
 
-def _ei_solution(zeta, vtol=EI_TOLERANCE):
-    """EI amplitudes and times in units of T_d = 1/f_d for f_d = 1 (cached per zeta)."""
-    m = Mode.from_damped(1.0, zeta)
-
-    def vib(A, t, w):
-        s = complex(-zeta * w, w * math.sqrt(1 - zeta ** 2))
-        return np.sum(A * np.exp(-s * t)) * np.exp(-zeta * w * t[-1])
+def _ei_solve(zeta, x0, vtol):
+    """One fsolve of the EI conditions from ``x0``: (x, max residual, message)."""
+    q = math.sqrt(1 - zeta ** 2)
+    w0 = 2 * math.pi / q  # f_d = 1
 
     def unpack(x):
         A = np.array([x[0], x[1], 1.0 - x[0] - x[1]])
         return A, np.array([0.0, x[2], x[3]])
 
-    w0 = m.w0
+    def vib(A, t, w, deriv=False):
+        # V(w) = sum A_j e^(w beta_j): residual of the shaped impulse at frequency w
+        beta = zeta * (t - t[-1]) - 1j * q * t
+        e = A * np.exp(w * beta)
+        return (np.sum(e), np.sum(beta * e)) if deriv else np.sum(e)
 
     def eqs(x):
         A, t = unpack(x)
-        v0 = abs(vib(A, t, w0))
-        dw = 1e-5 * w0
-        dv = (abs(vib(A, t, w0 + dw)) - abs(vib(A, t, w0 - dw))) / (2 * dw)
+        v, dv = vib(A, t, w0, deriv=True)
         zl, zh = vib(A, t, x[4] * w0), vib(A, t, x[5] * w0)
-        return [v0 - vtol, dv, zl.real, zl.imag, zh.real, zh.imag]
+        # |V(w0)| = vtol with d|V|/dw = Re(conj(V) V') / |V| = 0 there (analytic)
+        return [abs(v) - vtol, (np.conj(v) * dv).real / max(abs(v), 1e-300),
+                zl.real, zl.imag, zh.real, zh.imag]
 
-    r = math.acos(-(1 - vtol) / (1 + vtol)) / math.pi
-    x0 = [(1 + vtol) / 4, (1 - vtol) / 2, 0.5, 1.0, r, 2 - r]
-    x, info, ier, msg = fsolve(eqs, x0, full_output=True, xtol=1e-13)
-    if max(map(abs, eqs(x))) > 1e-8:
+    with np.errstate(all="ignore"):  # wild iterates overflow; judged by the residual
+        x, info, ier, msg = fsolve(eqs, x0, full_output=True, xtol=1e-13)
+        res = max(map(abs, eqs(x)))
+    return x, (res if np.isfinite(res) else math.inf), " ".join(str(msg).split())
+
+
+_EI_TABLE = []  # (zeta, x) every EI_TABLE_STEP from 0 (by continuation), built on first use
+EI_TABLE_STEP = 0.02
+
+
+def _ei_guess(zeta, vtol):
+    """Solution at the tabulated zeta nearest below ``zeta`` (the table is built once)."""
+    if not _EI_TABLE:
+        r = math.acos(-(1 - vtol) / (1 + vtol)) / math.pi
+        x = [(1 + vtol) / 4, (1 - vtol) / 2, 0.5, 1.0, r, 2 - r]  # undamped solution
+        for z in np.arange(0.0, 0.6 + 1e-9, EI_TABLE_STEP):
+            x, res, _ = _ei_solve(float(z), x, vtol)
+            if res > 1e-8:  # pragma: no cover - the table is checked by the tests
+                break
+            _EI_TABLE.append((float(z), x))
+    below = [e for e in _EI_TABLE if e[0] <= zeta] or _EI_TABLE[:1]
+    return below[-1]
+
+
+def _ei_solution(zeta, vtol=EI_TOLERANCE):
+    """EI amplitudes and times in units of T_d = 1/f_d for f_d = 1 (cached per zeta).
+
+    From the tabulated solution nearest below zeta (from the undamped guess alone fsolve
+    stalls at scattered zeta in [0.1, 0.7]); failing that, by continuation from it.
+    """
+    z0, x0 = _ei_guess(zeta, vtol)
+    x, res, msg = _ei_solve(zeta, x0, vtol)
+    if res > 1e-8:
+        x = x0
+        for z in list(np.linspace(z0, zeta, 9)[1:]):
+            x, res, msg = _ei_solve(float(z), x, vtol)
+            if res > 1e-8:
+                break
+    if res > 1e-8:
         raise ShapingError("zeta", zeta, "a damping ratio the EI shaper can be solved for", msg)
-    return unpack(x)
+    return np.array([x[0], x[1], 1.0 - x[0] - x[1]]), np.array([0.0, x[2], x[3]])
 
 
-_EI_CACHE = {}
+_EI_CACHE = collections.OrderedDict()
 
 
 def ei_kernel(mode, **_):
     """Extra-insensitive shaper with 5 % tolerance (Singhose et al.), solved with damping."""
     key = round(mode.zeta, 12)
-    if key not in _EI_CACHE:
+    if key in _EI_CACHE:
+        _EI_CACHE.move_to_end(key)
+    else:
         _EI_CACHE[key] = _ei_solution(mode.zeta)
+        while len(_EI_CACHE) > EI_CACHE_SIZE:
+            _EI_CACHE.popitem(last=False)
     A, t = _EI_CACHE[key]
     return impulse_kernel(t / mode.fd, A)
 
@@ -175,7 +247,7 @@ def proposed_robust_kernel(mode, base="pulse", **_):
 
 @dataclasses.dataclass(frozen=True)
 class Method:
-    """One row of the registry (cf. Klipper's ``INPUT_SHAPERS``).
+    """One row of the registry (cf. Klipper's ``INPUT_SHAPERS``), with its limits.
 
     Attributes
     ----------
@@ -192,6 +264,20 @@ class Method:
         ``proposed_undamped`` leaves residual unless zeta = 0; ``unshaped`` shapes nothing).
     input_i : bool
         True for eq. (11): the exponential multiplies u_b ⊗ u_a after the convolution.
+    max_damping_ratio : float
+        Largest zeta the method is designed for (as Klipper's shaper definitions carry
+        one): beyond it the solver may not converge or the design is numerically
+        meaningless; a request beyond it is refused before the solver runs.
+    max_modes : int or None
+        Most modes the method takes (None: as many as the kernel bound allows).
+    impulses : int
+        Impulses of the single-mode kernel (impulse shapers; 0 for the proposed ones,
+        see ``base_power``): a kernel of n modes has impulses ** n of them (eq. 23).
+    base_power : int
+        How many rescaled bases one mode's kernel convolves (1 proposed, 2 robust; 0 for
+        impulse shapers).
+    options : tuple of str
+        Request options the method uses besides the modes (``"oat_delay"``).
     """
 
     name: str
@@ -200,6 +286,29 @@ class Method:
     description: str
     zero_vibration: bool = True
     input_i: bool = False
+    max_damping_ratio: float = 0.99
+    max_modes: int | None = None
+    impulses: int = 0
+    base_power: int = 0
+    options: tuple = ()
+
+    def impulses_per_mode(self, base="pulse"):
+        """Impulses of one mode's kernel for ``base`` (the trapezium base has 4, others 2)."""
+        if self.base_power:
+            return (4 if base == "trapezium" else 2) ** self.base_power
+        return self.impulses
+
+    def max_modes_for(self, max_impulses, base="pulse"):
+        """Most modes whose kernel stays within ``max_impulses`` (and ``max_modes``)."""
+        per = self.impulses_per_mode(base)
+        n = 64 if per <= 1 else int(math.floor(math.log(max_impulses) / math.log(per) + 1e-9))
+        return n if self.max_modes is None else min(n, self.max_modes)
+
+    def check_mode(self, mode):
+        """Raise ShapingError("zeta", ...) if ``mode`` is beyond this method's damping limit."""
+        if mode.zeta > self.max_damping_ratio:
+            raise ShapingError("zeta", mode.zeta, f"<= {self.max_damping_ratio:g} for {self.name}",
+                               MAX_DAMPING_WHY.get(self.name, MAX_DAMPING_WHY_DEFAULT))
 
 
 def _unit_kernel(mode, **_):
@@ -210,29 +319,48 @@ def _len(fn):
     return lambda mode, **kw: fn(mode, **kw).length
 
 
+#: Why each method's damping limit is where it is (measured by scanning zeta at f_d = 0.2,
+#: 1 and 40 Hz; tests/test_shaping_limits.py keeps the scan).
+MAX_DAMPING_WHY_DEFAULT = ("beyond 0.99, f0 = f_d / sqrt(1 - zeta^2) > 7 f_d: the mode's decay "
+                           "outruns the 20 x f_d sample rate and e^(-zeta w0 t) spans > 44 "
+                           "e-folds in one period")
+MAX_DAMPING_WHY = {
+    "ei": "fsolve stops converging for the EI conditions from zeta ~ 0.655 on, even by "
+          "continuation in zeta",
+    "zv_negative": "the negative ZV impulse times have no solution from zeta ~ 0.96 on",
+    "zv_negative_unity": "the UM-ZV impulse times stop converging from zeta ~ 0.76 on",
+    "oat": "from zeta ~ 0.94 on f0 = f_d / sqrt(1 - zeta^2) outruns the 20 x f_d sample "
+           "rate and the sampled filter no longer cancels the mode",
+}
+
 METHODS = {m.name: m for m in (
     Method("proposed", proposed_kernel, lambda m, base="pulse", **_: base_duration(base, m.fd),
-           "Proposed, input ii (eq. 12): [u_b e^(-zeta w0 t)] ⊗ u_a; minimum 1/f_d for the pulse base"),
+           "Proposed, input ii (eq. 12): [u_b e^(-zeta w0 t)] ⊗ u_a; minimum 1/f_d for the pulse base",
+           base_power=1),
     Method("proposed_i", proposed_undamped_kernel, lambda m, base="pulse", **_: base_duration(base, m.fd),
            "Proposed, input i (eq. 11): [u_b ⊗ u_a] e^(-zeta w0 t); minimum 1/f_d; single mode",
-           input_i=True),
+           input_i=True, max_modes=1, base_power=1),
     Method("proposed_robust", proposed_robust_kernel,
            lambda m, base="pulse", **_: 2 * base_duration(base, m.fd),
-           "Proposed design convolved with itself (double zero, robust); minimum 2/f_d"),
+           "Proposed design convolved with itself (double zero, robust); minimum 2/f_d",
+           base_power=2),
     Method("proposed_undamped", proposed_undamped_kernel,
            lambda m, base="pulse", **_: base_duration(base, m.fd),
-           "Proposed with zeta omitted (eq. 38); leaves residual on damped modes", zero_vibration=False),
+           "Proposed with zeta omitted (eq. 38); leaves residual on damped modes", zero_vibration=False,
+           base_power=1),
     Method("zv", zv_kernel, lambda m, **_: 0.5 / m.fd,
-           "Positive ZV shaper (Singer & Seering 1990); minimum 1/(2 f_d)"),
+           "Positive ZV shaper (Singer & Seering 1990); minimum 1/(2 f_d)", impulses=2),
     Method("zv_negative", zv_negative_kernel, _len(zv_negative_kernel),
-           "Negative ZV, P = 1, amplitudes 1, -2, 2 (Singhose et al. 1997): the paper's, per Table 1"),
+           "Negative ZV, P = 1, amplitudes 1, -2, 2 (Singhose et al. 1997): the paper's, per Table 1",
+           max_damping_ratio=0.95, impulses=3),
     Method("zv_negative_unity", zv_negative_unity_kernel, _len(zv_negative_unity_kernel),
-           "Unity-magnitude negative ZV, amplitudes 1, -1, 1 (not the paper's reading)"),
-    Method("zvd", zvd_kernel, lambda m, **_: 1.0 / m.fd, "ZVD shaper; minimum 1/f_d"),
+           "Unity-magnitude negative ZV, amplitudes 1, -1, 1 (not the paper's reading)", max_damping_ratio=0.75, impulses=3),
+    Method("zvd", zvd_kernel, lambda m, **_: 1.0 / m.fd, "ZVD shaper; minimum 1/f_d", impulses=3),
     Method("ei", ei_kernel, _len(ei_kernel), "EI shaper, 5 % tolerance; minimum ~1/f_d",
-           zero_vibration=False),
+           zero_vibration=False, max_damping_ratio=0.6, impulses=3),
     Method("oat", oat_kernel, lambda m, oat_delay=None, **_: 2 * globals()["oat_delay"](m, oat_delay),
-           "OAT filter (Magee & Book 1998), 3 impulses at 0, T, 2T; T = 0.2/f0 by default; minimum 2T"),
+           "OAT filter (Magee & Book 1998), 3 impulses at 0, T, 2T; T = 0.2/f0 by default; minimum 2T",
+           max_damping_ratio=0.9, impulses=3, options=("oat_delay",)),
     Method("unshaped", _unit_kernel, lambda m, **_: 0.0,
-           "The unshaped function alone (baseline)", zero_vibration=False),
+           "The unshaped function alone (baseline)", zero_vibration=False, impulses=1),
 )}
