@@ -5,12 +5,19 @@ Builds a 60 s bag with three 1 kHz topics (sensor_msgs/Imu gyro, sensor_msgs/Joi
 carriage, zvshape Setpoint; 180 000 messages) in a temporary folder, then times
 (a) a plain rosbags AnyReader loop that deserialises every message with deserialize_cdr
 and (b) load_run, and prints messages/s for both, their ratio, and us per recorder write.
+
+Writes are timed in the same run three ways, on the same messages and log times:
+the rosbags Writer behind a lock (what BagRecorder was before it bounded the loss of a
+SIGKILL: 1 MiB chunks, buffered file), BagRecorder with ``flush_interval=None`` (1 MiB
+chunks, each written to the OS when closed) and BagRecorder as the recorder node uses it
+(chunks closed every 0.25 s of log time and written to the OS): the cost of the bound.
 No ROS install needed: messages are serialised with the rosbags typestore.
 """
 
 import argparse
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -20,8 +27,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from zvshape_ros.analysis import bags  # noqa: E402
 
 
-def build(root, seconds, rate=1000):
-    """Write the bag; return (path, seconds spent in BagRecorder.write, writes)."""
+def messages(seconds, rate=1000):
+    """CDR bytes of ``seconds`` of the three streams: list of (imu, joint_state, setpoint)."""
     ts = bags.typestore()
     T = ts.types
     hdr = lambda i: T["std_msgs/msg/Header"](  # noqa: E731
@@ -37,22 +44,58 @@ def build(root, seconds, rate=1000):
                           linear_acceleration=v3(x=0.0, y=0.0, z=9.81), linear_acceleration_covariance=cov)
         js = T[bags.JOINT_STATE](header=hdr(i), name=["carriage"], position=np.array([i * 1e-5]),
                                  velocity=np.array([0.01]), effort=np.zeros(0))
-        sp = T[bags.SETPOINT](header=hdr(i), seq=i, move_id=1, move_sample=i, position=i * 1e-5,
-                              velocity=0.01, acceleration=0.0, last=False)
+        sp = T[bags.SETPOINT](header=hdr(i), seq=i, move_id=1, move_sample=i, phase=bags.PHASE_MOVE,
+                              position=i * 1e-5, velocity=0.01, acceleration=0.0, last=False)
         raws.append((ts.serialize_cdr(imu, bags.IMU), ts.serialize_cdr(js, bags.JOINT_STATE),
                      ts.serialize_cdr(sp, bags.SETPOINT)))
-    topics = {"/zvshape/gyro": bags.IMU, "/zvshape/carriage/joint_states": bags.JOINT_STATE,
-              "/zvshape/setpoint": bags.SETPOINT}
-    with bags.BagRecorder(root, "bench", topics) as rec:
-        write, t_write = rec.write, 0.0
-        for i, (a, b, c) in enumerate(raws):
-            t = 1_700_000_000_000_000_000 + i * 1_000_000
-            t0 = time.perf_counter()
-            write("/zvshape/gyro", t, a)
-            write("/zvshape/carriage/joint_states", t, b)
-            write("/zvshape/setpoint", t, c)
-            t_write += time.perf_counter() - t0
-    return rec.path, t_write, 3 * n
+    return raws
+
+
+TOPICS = {"/zvshape/gyro": bags.IMU, "/zvshape/carriage/joint_states": bags.JOINT_STATE,
+          "/zvshape/setpoint": bags.SETPOINT}
+
+
+def _timed_writes(write, raws):
+    t_write = 0.0
+    for i, (a, b, c) in enumerate(raws):
+        t = 1_700_000_000_000_000_000 + i * 1_000_000  # log times 1 ms apart, as received
+        t0 = time.perf_counter()
+        write("/zvshape/gyro", t, a)
+        write("/zvshape/carriage/joint_states", t, b)
+        write("/zvshape/setpoint", t, c)
+        t_write += time.perf_counter() - t0
+    return t_write
+
+
+def record(root, raws, name="bench", **kw):
+    """Write ``raws`` with a BagRecorder(**kw); return (path, seconds in write, chunks)."""
+    with bags.BagRecorder(root, name, TOPICS, **kw) as rec:
+        t_write = _timed_writes(rec.write, raws)
+    return rec.path, t_write, len(rec._storage.chunks)
+
+
+def record_plain_rosbags(root, raws):
+    """The same with the rosbags Writer behind a lock: BagRecorder.write before the bound."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    writer = Writer(Path(root) / "plain", version=bags.BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
+    writer.open()
+    store, lock = bags.typestore(), threading.Lock()
+    conns = {t: writer.add_connection(t, m, typestore=store) for t, m in TOPICS.items()}
+
+    def write(topic, t, data):
+        with lock:
+            writer.write(conns[topic], t, data)
+    t_write = _timed_writes(write, raws)
+    storage = writer.storage
+    writer.close()
+    return t_write, len(storage.chunks)
+
+
+def build(root, seconds, rate=1000):
+    """Write the bag as the recorder node does; return (path, seconds in write, writes)."""
+    raws = messages(seconds, rate)
+    path, t_write, _ = record(root, raws)
+    return path, t_write, 3 * len(raws)
 
 
 def plain(path):
@@ -84,8 +127,26 @@ def parse_args(doc, argv):
     return ap.parse_args(argv)
 
 
+def write_costs(root, seconds, repeat):
+    """Best-of-``repeat`` us/message of the three ways of writing (same messages, same run)."""
+    raws = messages(seconds)
+    n = 3 * len(raws)
+    best_of = {"plain": [], "1mib": [], "bounded": []}
+    chunks = {}
+    for k in range(repeat):  # interleaved, so that load changes hit all three alike
+        t, chunks["plain"] = record_plain_rosbags(Path(root) / f"p{k}", raws)
+        best_of["plain"].append(t)
+        _, t, chunks["1mib"] = record(root, raws, f"m{k}", flush_interval=None)
+        best_of["1mib"].append(t)
+        _, t, chunks["bounded"] = record(root, raws, f"b{k}")
+        best_of["bounded"].append(t)
+    return {k: min(v) / n * 1e6 for k, v in best_of.items()}, chunks
+
+
 def main(argv=None):
     args = parse_args(__doc__, argv)
+    with tempfile.TemporaryDirectory() as tmp:
+        costs, chunks = write_costs(tmp, min(args.seconds, 20.0), args.repeat)
     with tempfile.TemporaryDirectory() as tmp:
         path, t_write, writes = build(tmp, args.seconds)
         size = sum(f.stat().st_size for f in path.iterdir())
@@ -95,6 +156,14 @@ def main(argv=None):
         assert run.gyro_t.size + run.carriage_t.size + run.setpoints["t"].size == n
     print(f"bag: {args.seconds:g} s, {n} messages, {size / 1e6:.1f} MB")
     print(f"recorder write:               {t_write / writes * 1e6:8.2f} us/message")
+    s = min(args.seconds, 20.0)
+    print(f"writes, {s:g} s of 3 streams, best of {args.repeat} (us/message, chunks):")
+    print(f"  rosbags Writer + lock (before):      {costs['plain']:6.2f}  {chunks['plain']:4d}  "
+          f"(SIGKILL loses up to 1 MiB, about {2**20 / (size / args.seconds):.1f} s)")
+    print(f"  BagRecorder, 1 MiB chunks:           {costs['1mib']:6.2f}  {chunks['1mib']:4d}")
+    print(f"  BagRecorder, {bags.FLUSH_INTERVAL:g} s chunks (after):  {costs['bounded']:6.2f}  "
+          f"{chunks['bounded']:4d}  (SIGKILL loses at most {bags.FLUSH_INTERVAL:g} s; "
+          f"{costs['bounded'] / costs['plain']:.2f}x before)")
     print(f"(a) rosbags read+deserialize: {t_plain:8.3f} s  {n / t_plain:10.0f} msg/s")
     print(f"(b) load_run (fast path):     {t_load:8.3f} s  {n / t_load:10.0f} msg/s")
     print(f"    load_run (fast=False):    {t_slow:8.3f} s  {n / t_slow:10.0f} msg/s")

@@ -276,3 +276,58 @@ def test_bad_integrator_arguments():
         GyroIntegrator(rest_window=0)
     with pytest.raises(ShapingError, match=r"on_gap = 'skip'"):
         integrate_gyro(T5, T5, 1.0, on_gap="skip")
+
+
+# ------------------------------------------------------------- data that ends early
+def gyro_run(t_end, tf=1.0, amp=0.02, bump=0.01, seed=5):
+    """Stamps [ns] and rates of a move starting at 1 s: a bump of ``bump`` rad during t_f,
+    then a damped 1.42 Hz swing; the record ends ``t_end`` s after the move start."""
+    t = np.arange(0.0, 1.0 + t_end + 1e-9, 1e-3)
+    tau = t - 1.0
+    theta = (np.where((tau >= 0) & (tau <= tf), bump * np.sin(np.pi * tau / tf) ** 2, 0.0)
+             + damped(t, 1.0 + tf, amp, 1.42, 0.15, 0.0))
+    rate = np.gradient(theta, t) + 1e-4 * np.random.default_rng(seed).standard_normal(t.size)
+    return 1_700_000_000 * 10**9 + np.round(t * 1e9).astype(np.int64), rate
+
+
+START_NS = 1_700_000_001 * 10**9
+
+
+def test_evaluate_run_default_is_unchanged_and_min_residual_keeps_whole_windows_bit_identical():
+    from zvshape_ros.analysis.report import evaluate_run, report_to_msg_fields
+    stamps, rate = gyro_run(5.0)
+    plain = evaluate_run(stamps, rate, START_NS, 1.0, 3.0)
+    guarded = evaluate_run(stamps, rate, START_NS, 1.0, 3.0, min_residual=0.7)
+    assert plain.message == guarded.message == ""
+    assert report_to_msg_fields(plain) == report_to_msg_fields(guarded)
+    assert np.array_equal(plain.theta, guarded.theta, equal_nan=True)
+
+
+def test_evaluate_run_with_a_residual_window_cut_short():
+    from zvshape_ros.analysis.report import evaluate_run
+    stamps, rate = gyro_run(1.0 + 0.3)  # 0.3 s after t_f
+    # default (the live evaluator): the window is clipped to the data, as always
+    assert evaluate_run(stamps, rate, START_NS, 1.0, 3.0).evaluation.window_end == pytest.approx(1.3)
+    r = evaluate_run(stamps, rate, START_NS, 1.0, 3.0, min_residual=0.7)
+    ev = r.evaluation
+    assert r.message == ("residual not evaluated: the gyro data ends 0.30 s after t_f = 1.00 s, "
+                         "the fit needs >= 0.70 s")
+    assert math.isnan(ev.residual_amplitude) and math.isnan(ev.residual_peak) and math.isnan(ev.fd)
+    assert math.isnan(ev.settling_time) and not ev.settled
+    assert ev.peak_transient == pytest.approx(0.01, rel=1e-3)  # all of the move is there
+    assert (ev.window_start, ev.window_end) == (1.0, pytest.approx(1.3))
+    long = evaluate_run(*gyro_run(1.0 + 1.2), START_NS, 1.0, 3.0, min_residual=0.7)
+    assert long.message == "residual window cut to 1.20 s of 3.00 s after t_f: the gyro data ends there"
+    assert long.evaluation.residual_amplitude == pytest.approx(0.02, rel=0.02)
+
+
+def test_evaluate_run_with_data_ending_inside_the_move():
+    from zvshape_ros.analysis.report import evaluate_run
+    stamps, rate = gyro_run(0.25)
+    with pytest.raises(ShapingError, match="window"):  # default: as the evaluator, no evaluation
+        evaluate_run(stamps, rate, START_NS, 1.0, 3.0)
+    r = evaluate_run(stamps, rate, START_NS, 1.0, 3.0, min_residual=0.7)
+    assert r.message.startswith("residual not evaluated: the gyro data ends at 0.25 s, before t_f = 1.00 s")
+    # peak |theta| up to the end of the data: bump sin^2(pi 0.25)
+    assert r.evaluation.peak_transient == pytest.approx(0.01 * math.sin(math.pi * 0.25) ** 2, rel=2e-3)
+    assert r.evaluation.window_end == 1.0 and r.evaluation.n_window == 0

@@ -7,6 +7,7 @@ node suite (``bags/examples``, see bags/README.md).
 
 import json
 import math
+import re
 import shutil
 from pathlib import Path
 
@@ -15,6 +16,7 @@ import pytest
 
 from zvshape_ros.analysis import analyze as A
 from zvshape_ros.analysis import bags
+from zvshape_ros.analysis.report import moves_from_run
 from zvshape_ros.cli import main
 
 REPO = Path(__file__).resolve().parent.parent
@@ -32,25 +34,44 @@ def theta_true(t):
     return np.where(t > START + TF, AMP * np.exp(-s * tau) * np.sin(w * tau), 0.0)
 
 
-def rate_true(t, amp=AMP):
+def rate_true(t, amp=AMP, tf=TF, bump=0.0):
+    """Rate of the synthetic pendulum: a swing ``bump sin^2(pi tau / t_f)`` during the move
+    (peak ``bump`` at t_f / 2), then the free decaying swing of amplitude ``amp`` from t_f."""
     w = 2 * math.pi * FD
     s = w * ZETA / math.sqrt(1 - ZETA ** 2)
-    tau = np.clip(t - START - TF, 0.0, None)
-    return np.where(t > START + TF, amp * np.exp(-s * tau) * (w * np.cos(w * tau) - s * np.sin(w * tau)), 0.0)
+    tau = np.clip(t - START - tf, 0.0, None)
+    free = np.where(t > START + tf, amp * np.exp(-s * tau) * (w * np.cos(w * tau) - s * np.sin(w * tau)), 0.0)
+    during = (t >= START) & (t <= START + tf)
+    return free + np.where(during, bump * math.pi / tf * np.sin(2 * math.pi * (t - START) / tf), 0.0)
+
+
+FINISHED, CANCELLED, ABORTED, STOPPED = 2, 3, 4, 5  # MoveEvent constants
+HOLD, PREROLL, MOVING, STOP = 0, 1, 2, 3  # Setpoint.phase
 
 
 def make_bag(root, *, seconds=6.0, events=True, drop=(), gyro_type=bags.IMU, name="synthetic",
-             gyro_topic="/zvshape/gyro", bias=0.01, amp=AMP, noise=0.0):
+             gyro_topic="/zvshape/gyro", bias=0.01, amp=AMP, noise=0.0, move_id=1,
+             end_event=FINISHED, tf=TF, planned_tf=None, stop_time=math.nan, reason="",
+             bump=0.0, plan=False, preroll=0.5, custom_data=None, abandon=False):
     """A bag with a 1 kHz gyro (Imu, rate on z), carriage JointState, setpoints and events.
 
     ``drop`` is a (t_lo, t_hi) span [s] with no gyro message (a gap); ``amp`` the swing
     [rad]; ``noise`` the std of white gyro noise [rad/s] (seeded).
+
+    The move starts at START: a pre-roll of ``preroll`` s before it (setpoints of phase
+    PREROLL with the move id), then ``tf`` s of phase MOVE (STOP from ``stop_time`` on),
+    its STARTED event (duration ``planned_tf``, default ``tf``) and, unless ``end_event``
+    is None, its terminal event at START + tf (duration ``tf``). ``plan`` adds its
+    MovePlan. Every stream ends after ``seconds``. ``abandon``: the recorder is left
+    unclosed and the bag is what a SIGKILL leaves (a copy taken after a flush); the
+    BagRecorder is then closed in a copy of its own.
     """
     store = bags.typestore()
     T = store.types
     n = int(seconds * 1000)
     t = np.arange(n) * 1e-3
-    rate = rate_true(t, amp) + bias + noise * np.random.default_rng(1).standard_normal(n)
+    rate = rate_true(t, amp, tf, bump) + bias + noise * np.random.default_rng(1).standard_normal(n)
+    planned_tf = tf if planned_tf is None else planned_tf
 
     def hdr(i):
         return T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](
@@ -61,42 +82,76 @@ def make_bag(root, *, seconds=6.0, events=True, drop=(), gyro_type=bags.IMU, nam
               "/zvshape/setpoint": bags.SETPOINT}
     if events:
         topics["/zvshape/move_event"] = "zvshape_interfaces/msg/MoveEvent"
-    # offered QoS as the suite's recorder stores it: per-move messages latched
-    topics = [(k, v, {"durability": "transient_local", "depth": 20} if k.endswith("move_event") else None)
+    if plan:
+        topics["/zvshape/move_plan"] = bags.PLAN
+    # offered QoS as the suite's recorder stores it: the plan latched
+    topics = [(k, v, {"durability": "transient_local", "depth": 1} if k.endswith("move_plan") else None)
               for k, v in topics.items()]
-    pos = np.clip((t - START) / TF, 0, 1) * 0.16
-    with bags.BagRecorder(root, name, topics) as rec:
-        for i in range(n):
-            log = (T0 * 1000 + i) * 1_000_000 + 200_000
-            if not (drop and drop[0] <= t[i] < drop[1]):
-                if gyro_type == bags.IMU:
-                    msg = T[bags.IMU](header=hdr(i), orientation=q(x=0.0, y=0.0, z=0.0, w=1.0),
-                                      orientation_covariance=cov,
-                                      angular_velocity=v3(x=0.0, y=0.0, z=float(rate[i])),
-                                      angular_velocity_covariance=cov,
-                                      linear_acceleration=v3(x=0.0, y=0.0, z=9.81),
-                                      linear_acceleration_covariance=cov)
-                else:
-                    msg = T[gyro_type](header=hdr(i), name=["x"], position=np.array([rate[i]]),
-                                       velocity=np.zeros(0), effort=np.zeros(0))
-                rec.write_message(gyro_topic, log, msg)
-            rec.write_message("/zvshape/carriage/joint_states", log, T[bags.JOINT_STATE](
-                header=hdr(i), name=["carriage"], position=np.array([pos[i]]),
-                velocity=np.array([0.0]), effort=np.zeros(0)))
-            moving = START <= t[i] <= START + TF
-            rec.write_message("/zvshape/setpoint", log, T[bags.SETPOINT](
-                header=hdr(i), seq=i, move_id=1 if moving else 0, move_sample=0,
-                position=float(pos[i]), velocity=0.16 / TF if moving else 0.0, acceleration=0.0,
-                last=False))
-            if events and i in (int(START * 1000), int((START + TF) * 1000)):
-                stats = T["zvshape_interfaces/msg/SetpointStats"](
-                    planned=761, sent=761, late=0, missed=0, received=0, missing=0,
-                    mean_period=1e-3, p99_period_error=0.0, max_lateness=0.0)
-                rec.write_message("/zvshape/move_event", log, T["zvshape_interfaces/msg/MoveEvent"](
-                    header=hdr(int(START * 1000)), move_id=1, event=1 if t[i] < START + TF / 2 else 2,
-                    start_seq=int(START * 1000), method="proposed", duration=TF, start_position=0.0,
-                    distance=0.16, settle_time=3.0, message="", setpoint_stats=stats))
+    pos = np.clip((t - START) / tf, 0, 1) * 0.16
+    i_start, i_end = int(round(START * 1000)), int(round((START + tf) * 1000))
+    i_stop = int(round((START + stop_time) * 1000)) if math.isfinite(stop_time) else n + 1
+    rec = bags.BagRecorder(root, name, topics, custom_data=custom_data)
+    if plan:
+        req = T["zvshape_interfaces/msg/MoveRequest"](
+            distance=0.16, velocity_change=0.0, duration=planned_tf, unshaped_duration=0.0,
+            method="proposed", unshaped="versine", use="velocity", mode_frequencies=np.array([FD]),
+            damping_ratios=np.array([ZETA]), oat_delay=0.0, sample_rate=1000.0, start_position=0.0)
+        dur = T["builtin_interfaces/msg/Duration"]
+        pts = [T["trajectory_msgs/msg/JointTrajectoryPoint"](
+            positions=np.array([x]), velocities=np.array([0.0]), accelerations=np.array([0.0]),
+            effort=np.zeros(0), time_from_start=dur(sec=int(tt), nanosec=int(round((tt % 1) * 1e9))))
+            for tt, x in ((0.0, 0.0), (planned_tf, 0.16))]
+        traj = T["trajectory_msgs/msg/JointTrajectory"](header=hdr(0), joint_names=["carriage"], points=pts)
+        rec.write_message("/zvshape/move_plan", T0 * 10**9, T[bags.PLAN](
+            header=hdr(0), move_id=move_id, request=req, trajectory=traj,
+            mode_frequencies=np.array([FD]), damping_ratios=np.array([ZETA]),
+            predicted_peak=0.0, predicted_residual=0.0))
+    for i in range(n):
+        log = (T0 * 1000 + i) * 1_000_000 + 200_000
+        if not (drop and drop[0] <= t[i] < drop[1]):
+            if gyro_type == bags.IMU:
+                msg = T[bags.IMU](header=hdr(i), orientation=q(x=0.0, y=0.0, z=0.0, w=1.0),
+                                  orientation_covariance=cov,
+                                  angular_velocity=v3(x=0.0, y=0.0, z=float(rate[i])),
+                                  angular_velocity_covariance=cov,
+                                  linear_acceleration=v3(x=0.0, y=0.0, z=9.81),
+                                  linear_acceleration_covariance=cov)
+            else:
+                msg = T[gyro_type](header=hdr(i), name=["x"], position=np.array([rate[i]]),
+                                   velocity=np.zeros(0), effort=np.zeros(0))
+            rec.write_message(gyro_topic, log, msg)
+        rec.write_message("/zvshape/carriage/joint_states", log, T[bags.JOINT_STATE](
+            header=hdr(i), name=["carriage"], position=np.array([pos[i]]),
+            velocity=np.array([0.0]), effort=np.zeros(0)))
+        moving = i_start <= i <= i_end
+        phase = (STOP if i >= i_stop else MOVING) if moving else (
+            PREROLL if i_start - preroll * 1000 <= i < i_start else HOLD)
+        rec.write_message("/zvshape/setpoint", log, T[bags.SETPOINT](
+            header=hdr(i), seq=i, move_id=move_id if phase != HOLD else 0,
+            move_sample=i - i_start if moving else 0, phase=phase, position=float(pos[i]),
+            velocity=0.16 / tf if moving else 0.0, acceleration=0.0, last=i == i_end))
+        kind = STARTED_EV if i == i_start else (end_event if i == i_end else None)
+        if events and kind:
+            stats = T["zvshape_interfaces/msg/SetpointStats"](
+                planned=int(planned_tf * 1000) + 1, sent=i_end - i_start + 1, late=0, missed=0,
+                received=0, missing=0, mean_period=1e-3, p99_period_error=0.0, max_lateness=0.0)
+            rec.write_message("/zvshape/move_event", log, T["zvshape_interfaces/msg/MoveEvent"](
+                header=hdr(i_start), move_id=move_id, event=kind, start_seq=i_start,
+                method="proposed", duration=planned_tf if kind == STARTED_EV else tf,
+                start_position=0.0, distance=0.16, settle_time=3.0,
+                stop_time=stop_time if kind != STARTED_EV else math.nan,
+                message=reason if kind != STARTED_EV else "", setpoint_stats=stats))
+    if abandon:  # what a SIGKILL leaves: the flushed chunks, no summary, no metadata.yaml
+        rec.flush(force=True)
+        killed = shutil.copytree(rec.path, Path(root) / (rec.path.name + "_killed"))
+        rec.close()
+        shutil.rmtree(rec.path)
+        return killed
+    rec.close()
     return rec.path
+
+
+STARTED_EV = 1
 
 
 @pytest.fixture(scope="module")
@@ -245,3 +300,120 @@ def test_gap_in_gyro_stream_is_reported_not_integrated_across(tmp_path, capsys):
 def test_move_start_without_duration(synthetic, capsys):
     assert main(["analyze", str(synthetic), "--move-start", "1"]) == 2
     assert "go together" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------------- moves that did not end normally
+
+MOVE_ID = 1_765_432_100_123_456  # [us since the epoch], as the player makes them (uint64)
+BUMP = 0.02  # [rad] peak of the swing during these moves, at t_f / 2
+STOP_AT, TF_STOPPED, TF_PLANNED = 1.5, 2.0, 4.0  # [s]: ramp start, rest after it, planned t_f
+SHUTDOWN = "shutdown requested at t = 1.50 s"
+
+
+def stopped_bag(root, after, **kw):
+    """A move of planned t_f 4 s stopped at 1.5 s (rest at 2 s); the bag ends ``after`` s later."""
+    return make_bag(root, move_id=MOVE_ID, end_event=STOPPED, tf=TF_STOPPED, planned_tf=TF_PLANNED,
+                    stop_time=STOP_AT, reason=SHUTDOWN, bump=BUMP, plan=True,
+                    seconds=START + TF_STOPPED + after, **kw)
+
+
+def test_normal_move_of_the_new_layout_equals_the_evaluator_bit_for_bit(tmp_path):
+    """MovePlan, pre-roll and uint64 id: analyze's numbers are the evaluator's own call's."""
+    from zvshape_ros.analysis.report import evaluate_run, report_to_msg_fields, select_samples, window_for
+    bag = make_bag(tmp_path, move_id=MOVE_ID, plan=True, noise=1e-3, bump=BUMP)
+    run = bags.load_run(bag)
+    (ev,) = [e for e in run.events if e["event"] == FINISHED]
+    start = ev["header"]["stamp"]["sec"] * 10**9 + ev["header"]["stamp"]["nanosec"]
+    window = window_for(ev["settle_time"], 3.0)  # the evaluator node, as it calls them
+    sel = select_samples(run.gyro_stamp_ns, start, ev["duration"], window, 0.5)
+    live = report_to_msg_fields(evaluate_run(run.gyro_stamp_ns[sel], run.gyro_rate[sel], start,
+                                             ev["duration"], window, rest_window=0.5,
+                                             settling_threshold=math.radians(0.5)))
+    (m,) = A.analyze_bag(bag).moves
+    assert m.move_id == MOVE_ID and m.outcome == "finished" and m.note == "" and m.stop_time is None
+    assert m.fields == live  # bit for bit (no NaN here)
+    assert m.fields["peak_transient"] == pytest.approx(BUMP, rel=5e-3)  # gyro noise integrated
+    # setpoint statistics of the move: its MOVE samples, not the 500 of its pre-roll
+    assert m.setpoints["count"] == 761 and m.setpoints["stop_count"] == 0
+    assert run.setpoints["phase"][(run.setpoints["move_id"] == MOVE_ID)].tolist().count(PREROLL) == 500
+
+
+def test_stopped_move_too_short_a_residual_is_nan_and_says_why(tmp_path, capsys):
+    bag = stopped_bag(tmp_path, 0.31, custom_data={"move_id": MOVE_ID, "outcome": f"stopped: {SHUTDOWN}"})
+    a = A.analyze_bag(bag)
+    (m,) = a.moves
+    assert (m.outcome, m.reason, m.duration, m.stop_time) == ("stopped", SHUTDOWN, TF_STOPPED, STOP_AT)
+    # its numbers up to the stop: the transient is all there ...
+    assert m.fields["peak_transient"] == pytest.approx(BUMP, rel=1e-4)
+    # ... the residual is not: 0.31 s of the 0.70 s one period of the planned 1.42 Hz needs
+    for k in ("residual_amplitude", "residual_peak", "settling_time", "identified_fd", "identified_zeta"):
+        assert math.isnan(m.fields[k]), k
+    assert m.note == ("residual not evaluated: the gyro data ends 0.31 s after t_f = 2.00 s, the fit "
+                      "needs >= 0.70 s (one period of the planned f_d, 1.420 Hz)")
+    assert m.setpoints["count"] == 2001 and m.setpoints["stop_count"] == 501
+    assert any("/zvshape/gyro, /zvshape/carriage/joint_states, /zvshape/setpoint end 2.31 s after "
+               "the move start, before the end of its residual window" in x for x in a.lost), a.lost
+    assert main(["analyze", str(bag), "--json", str(tmp_path / "a.json")]) == 0
+    text = capsys.readouterr().out
+    assert f"-- move {MOVE_ID} (stopped)" in text and f"reason: {SHUTDOWN}" in text
+    assert f"recorded outcome: stopped: {SHUTDOWN}" in text and "note: residual not evaluated" in text
+    assert re.search(r"stop ramp from \[s\] +1\.500", text)
+    assert re.search(r"residual amplitude \[deg\] +-", text)
+    doc = json.loads((tmp_path / "a.json").read_text())["bags"][0]
+    assert doc["recorded_outcome"] == f"stopped: {SHUTDOWN}" and doc["custom_data"]["move_id"] == str(MOVE_ID)
+    (jm,) = doc["moves"]
+    assert jm["outcome"] == "stopped" and jm["stop_time"] == STOP_AT
+    assert jm["report"]["residual_amplitude"] is None
+    assert jm["move_id"] == MOVE_ID and jm["note"] == m.note
+
+
+def test_stopped_move_with_part_of_its_window_is_fitted_over_that_part(tmp_path):
+    bag = stopped_bag(tmp_path, 1.5)
+    (m,) = A.analyze_bag(bag).moves
+    assert m.note == "residual window cut to 1.50 s of 3.00 s after t_f: the gyro data ends there"
+    assert m.fields["window_end"] == pytest.approx(TF_STOPPED + 1.5, abs=2e-3)
+    assert m.fields["residual_amplitude"] == pytest.approx(AMP, rel=2e-3)
+    assert m.fields["identified_fd"] == pytest.approx(FD, rel=2e-3)
+    # a longer minimum is refused with the reason
+    (strict,) = moves_from_run(bags.load_run(bag), min_residual=2.0)
+    assert math.isnan(strict.report.evaluation.residual_amplitude)
+    assert strict.note.endswith("the fit needs >= 2.00 s (as asked)")
+
+
+def test_incomplete_move_of_a_killed_recorder(tmp_path, capsys):
+    """STARTED only, the bag cut 0.5 s into a 2 s move, no metadata.yaml, no MCAP summary."""
+    bag = make_bag(tmp_path, move_id=MOVE_ID, end_event=None, tf=2.0, bump=BUMP, plan=True,
+                   seconds=START + 0.5, abandon=True)
+    assert not (bag / "metadata.yaml").exists()
+    a = A.analyze_bag(bag)
+    (m,) = a.moves
+    assert m.outcome == "incomplete" and m.duration == 2.0 and m.reason == ""
+    # peak transient up to the end of the data: theta = BUMP sin^2(pi tau / t_f) at tau = 0.499 s
+    assert m.data_end == pytest.approx(0.499, abs=1e-9)
+    assert m.fields["peak_transient"] == pytest.approx(BUMP * math.sin(math.pi * 0.499 / 2.0) ** 2, rel=1e-4)
+    assert math.isnan(m.fields["residual_amplitude"])
+    assert m.note.startswith("residual not evaluated: the gyro data ends at 0.50 s, before t_f = 2.00 s")
+    kinds = [w.kind for w in a.run.warnings]
+    assert kinds == ["no_metadata", "no_summary"] and len(a.lost) == 3 and "incomplete" in a.lost[2]
+    assert main(["analyze", str(bag)]) == 0
+    cap = capsys.readouterr()
+    assert f"-- move {MOVE_ID} (incomplete)" in cap.out and "lost: " in cap.out
+    assert "no metadata.yaml" in cap.err and "MCAP without summary" in cap.err
+
+
+def test_recorder_error_and_missing_start_duration(tmp_path, capsys):
+    error = "disk full while recording to /bags/x: [Errno 28] No space left on device"
+    bag = make_bag(tmp_path, move_id=MOVE_ID, end_event=None, tf=2.0, plan=True, seconds=START + 1.0,
+                   custom_data={"error": error, "outcome": "aborted: disk full"})
+    assert main(["analyze", str(bag)]) == 0
+    out = capsys.readouterr().out
+    assert f"recorder error: {error}" in out and "recorded outcome: aborted: disk full" in out
+    # t_f from the MovePlan when the STARTED event has none
+    run = bags.load_run(bag)
+    run.events[0]["duration"] = 0.0
+    (m,) = moves_from_run(run)
+    assert m.outcome == "incomplete" and m.duration == pytest.approx(2.0)
+    run.plans.clear()
+    run.trajectories.clear()
+    (m,) = moves_from_run(run)
+    assert m.report is None and "t_f unknown" in m.error

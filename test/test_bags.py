@@ -1,15 +1,25 @@
 """Tests of zvshape_ros.analysis.bags: round trips through real rosbag2/MCAP files.
 
 Messages are serialised by rclpy (the real rmw), as a raw subscription would deliver
-them; no node is created. Bags are read back with rosbags and with the mcap library.
+them, or by the rosbags typestore; no node is created. Bags are read back with rosbags
+and with the mcap library. What a recorder leaves when it is killed (a real SIGKILL of a
+child process) or when its disk fills up (a real, small tmpfs) is read back too.
 """
 
+import os
+import re
+import signal
+import subprocess
+import sys
+import textwrap
 import threading
+from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
 
+from helpers import tmpfs
 from zvshape_ros.analysis import bags
 
 rclpy_ser = pytest.importorskip("rclpy.serialization")
@@ -19,10 +29,12 @@ from zvshape_interfaces.msg import MoveRequest, ResidualReport, Setpoint  # noqa
 
 ser = rclpy_ser.serialize_message
 T0 = 1_700_000_000  # [s] epoch of the synthetic run
+REPO = Path(__file__).resolve().parent.parent
+# the layout of bags recorded before MovePlan: request and planned trajectory on topics of their own
 TOPICS = {"/zvshape/gyro": bags.IMU, "/zvshape/carriage/joint_states": bags.JOINT_STATE,
           "/zvshape/setpoint": bags.SETPOINT, "/zvshape/request": "zvshape_interfaces/msg/MoveRequest",
           "/zvshape/report": "zvshape_interfaces/msg/ResidualReport",
-          "/zvshape/trajectory": "trajectory_msgs/msg/JointTrajectory"}
+          "/zvshape/planned_trajectory": "trajectory_msgs/msg/JointTrajectory"}
 
 
 def stamp(msg, i, rate=1000):
@@ -79,7 +91,7 @@ def record(root, n=10, name="run", **kw):
     with bags.BagRecorder(root, name, TOPICS, **kw) as rec:
         t = T0 * 10**9
         rec.write("/zvshape/request", t, ser(request()))
-        rec.write("/zvshape/trajectory", t, ser(trajectory()))
+        rec.write("/zvshape/planned_trajectory", t, ser(trajectory()))
         for i in range(n):
             ti = t + i * 1_000_000 + 50_000
             rec.write("/zvshape/gyro", ti, ser(imu(i)))
@@ -107,7 +119,7 @@ def test_round_trip_rosbags(tmp_path):
     for topic, t, msg in bags.read_messages(path):
         got.setdefault(topic, []).append((t, msg))
     assert {k: len(v) for k, v in got.items()} == {**{k: 10 for k in TOPICS}, **dict.fromkeys(
-        ["/zvshape/request", "/zvshape/report", "/zvshape/trajectory"], 1)}
+        ["/zvshape/request", "/zvshape/report", "/zvshape/planned_trajectory"], 1)}
     g = got["/zvshape/gyro"][3][1]
     assert (g.header.stamp.sec, g.header.stamp.nanosec, g.header.frame_id) == (T0, 3_000_000, "gyro")
     assert g.angular_velocity.z == np.sin(3 / 50) and g.orientation_covariance[0] == -1.0
@@ -120,7 +132,7 @@ def test_round_trip_rosbags(tmp_path):
     assert r.mode_frequencies.tolist() == [1.42, 4.0]
     rep = got["/zvshape/report"][0][1]
     assert rep.setpoint_stats.planned == 900 and rep.setpoint_stats.p99_period_error == 1.5e-4
-    tr = got["/zvshape/trajectory"][0][1]
+    tr = got["/zvshape/planned_trajectory"][0][1]
     assert [p.positions.tolist() for p in tr.points] == [[0.0], [0.1], [0.2]]
     assert got["/zvshape/gyro"][3][0] == T0 * 10**9 + 3_050_000  # log time as written
 
@@ -144,7 +156,7 @@ def test_round_trip_mcap_library(tmp_path):
     assert r.method == "zv" and list(r.mode_frequencies) == [1.42, 4.0]
     rep = got["/zvshape/report"][0]
     assert rep.setpoint_stats.planned == 900 and rep.identified_fd == 1.42
-    assert list(got["/zvshape/trajectory"][0].points[2].accelerations) == [0.3 * 2]
+    assert list(got["/zvshape/planned_trajectory"][0].points[2].accelerations) == [0.3 * 2]
 
 
 def test_constants_without_comments():
@@ -203,12 +215,19 @@ def test_qos_profile_from_rclpy():
 
 
 def test_single_mcap_and_folder_without_metadata(tmp_path):
-    path = record(tmp_path)
+    path = record(tmp_path, custom_data={"move_id": 2**40 + 7, "outcome": "finished"})
     mcap = path / (path.name + ".mcap")
     assert bags.list_topics(mcap)["/zvshape/gyro"] == (bags.IMU, 10)
-    (path / "metadata.yaml").unlink()
-    run = bags.load_run(path)
-    assert run.gyro_t.size == 10 and not run.warnings
+    run = bags.load_run(mcap)  # a single file: nothing is missing
+    assert not run.warnings and run.has_metadata is None and run.custom_data["outcome"] == "finished"
+    (path / "metadata.yaml").unlink()  # as when the recorder could not write it
+    with pytest.warns(RuntimeWarning, match="no metadata.yaml"):
+        run = bags.load_run(path)
+    (w,) = run.warnings
+    assert run.gyro_t.size == 10 and w.kind == "no_metadata" and run.has_metadata is False
+    assert not run.recovered and "custom data read from the MCAP" in str(w)
+    # the MCAP was finished: its own rosbag2 record still has the custom data
+    assert run.custom_data == {"move_id": str(2**40 + 7), "outcome": "finished"}
 
 
 def test_load_run(tmp_path):
@@ -222,7 +241,10 @@ def test_load_run(tmp_path):
     np.testing.assert_array_equal(sp["seq"], 100 + np.arange(10))
     assert sp["last"].dtype == bool and sp["last"].tolist() == [False] * 9 + [True]
     assert run.reports[0]["setpoint_stats"]["planned"] == 900 and run.requests[0]["method"] == "zv"
+    # old layout: request and planned trajectory from their own topics
     assert len(run.trajectories[0]["points"]) == 3 and run.events == [] and run.angle["t"].size == 0
+    assert run.plans == [] and "move_id" not in run.requests[0]
+    assert sp["phase"].tolist() == [0] * 10  # rclpy's default: PHASE_HOLD
     x = bags.load_run(record(tmp_path, name="x"), gyro_axis="x")
     np.testing.assert_array_equal(x.gyro_rate, 0.1 * np.arange(10))
 
@@ -255,14 +277,14 @@ def test_rmw_padding_tolerated():
 
 
 def test_truncated_mcap_recovers(tmp_path):
-    path = record(tmp_path, n=6000)  # about 2.8 MB: three 1 MiB chunks
+    path = record(tmp_path, n=6000)  # about 2.8 MB in 0.25 s chunks
     mcap = path / (path.name + ".mcap")
     whole = mcap.read_bytes()
     mcap.write_bytes(whole[: int(len(whole) * 0.6)])
     with pytest.warns(RuntimeWarning, match="truncated"):
         bag = bags.open_bag(path)
     (w,) = bag.warnings
-    assert bag.recovered and w.messages_expected == 18003
+    assert bag.recovered and w.messages_expected == 18003 and w.kind == "truncated"
     assert 9000 < w.messages_recovered < 18003 and w.bytes_recovered + w.bytes_lost == len(whole) * 6 // 10
     assert f"recovered {w.messages_recovered} messages of 18003" in str(w) and str(mcap) in str(w)
     with pytest.warns(RuntimeWarning):
@@ -308,3 +330,244 @@ def test_find_gaps():
     assert bags.find_gaps(t, 1e-3, factor=4).size == 0
     with pytest.raises(ValueError, match="nominal_period"):
         bags.find_gaps(t, 0)
+
+
+# ---------------------------------------------------------------------------- new interfaces
+
+MOVE_ID = 1_765_432_100_123_456  # [us since the epoch], as the player makes them: beyond uint32
+
+
+def test_typestore_has_the_new_interfaces():
+    store = bags.typestore()
+    fields = lambda t: dict(store.fielddefs[t][1])  # noqa: E731
+    assert {"MovePlan", "RecorderStatus"} <= {t.rsplit("/", 1)[1] for t in store.fielddefs
+                                              if t.startswith("zvshape_interfaces/")}
+    assert fields(bags.SETPOINT)["phase"] == (1, ("uint8", 0))
+    for t in ("Setpoint", "MoveEvent", "MovePlan", "ResidualReport", "RigMoveStats", "RecorderStatus"):
+        assert fields(f"zvshape_interfaces/msg/{t}")["move_id"] == (1, ("uint64", 0)), t
+    assert fields("zvshape_interfaces/msg/MoveEvent")["stop_time"] == (1, ("float64", 0))
+    assert store.types[bags.SETPOINT].PHASE_STOP == bags.PHASE_STOP == 3
+    assert store.types["zvshape_interfaces/msg/MoveEvent"].STOPPED == 5
+
+
+def new_layout_bag(root, n=20):
+    """MovePlan, phased setpoints with a uint64 id, the evaluator's /zvshape/theta."""
+    store = bags.typestore()
+    T = store.types
+    hdr = lambda i: T["std_msgs/msg/Header"](  # noqa: E731
+        stamp=T["builtin_interfaces/msg/Time"](sec=T0, nanosec=i * 1_000_000), frame_id="")
+    req = T["zvshape_interfaces/msg/MoveRequest"](
+        distance=0.16, velocity_change=0.0, duration=0.76, unshaped_duration=0.0, method="zv",
+        unshaped="versine", use="velocity", mode_frequencies=np.array([1.42]),
+        damping_ratios=np.array([0.15]), oat_delay=0.0, sample_rate=1000.0, start_position=0.05)
+    pt = T["trajectory_msgs/msg/JointTrajectoryPoint"](
+        positions=np.array([0.05]), velocities=np.zeros(1), accelerations=np.zeros(1),
+        effort=np.zeros(0), time_from_start=T["builtin_interfaces/msg/Duration"](sec=0, nanosec=0))
+    plan = T[bags.PLAN](header=hdr(0), move_id=MOVE_ID, request=req,
+                        trajectory=T["trajectory_msgs/msg/JointTrajectory"](
+                            header=hdr(0), joint_names=["carriage"], points=[pt, pt]),
+                        mode_frequencies=np.array([1.42]), damping_ratios=np.array([0.15]),
+                        predicted_peak=0.01, predicted_residual=1e-6)
+    phases = [bags.PHASE_HOLD] * 2 + [bags.PHASE_PREROLL] * 5 + [bags.PHASE_MOVE] * 8 + [bags.PHASE_STOP] * 5
+    with bags.BagRecorder(root, "new", {"/zvshape/move_plan": bags.PLAN, "/zvshape/setpoint": bags.SETPOINT,
+                                        "/zvshape/theta": bags.ANGLE}) as rec:
+        rec.write_message("/zvshape/move_plan", T0 * 10**9, plan)
+        for i in range(n):
+            ph = phases[i]
+            rec.write_message("/zvshape/setpoint", T0 * 10**9 + i, T[bags.SETPOINT](
+                header=hdr(i), seq=2**33 + i, move_id=MOVE_ID if ph else 0,
+                move_sample=max(i - 7, 0) if ph >= bags.PHASE_MOVE else 0, phase=ph,
+                position=0.05 + 1e-3 * i, velocity=0.1, acceleration=0.0, last=i == n - 1))
+            rec.write_message("/zvshape/theta", T0 * 10**9 + i, T[bags.ANGLE](
+                header=hdr(i), angle=1e-3 * i, rate=0.5, bias=0.01))
+    return rec.path
+
+
+def test_move_plan_phases_and_uint64_ids(tmp_path):
+    run = bags.load_run(new_layout_bag(tmp_path), require=())
+    (plan,) = run.plans
+    assert plan["move_id"] == MOVE_ID and plan["predicted_peak"] == 0.01
+    # the plan is the request and the planned trajectory of its move
+    assert run.requests[0]["method"] == "zv" and run.requests[0]["move_id"] == MOVE_ID
+    assert run.requests[0]["start_position"] == 0.05 and len(run.trajectories[0]["points"]) == 2
+    sp = run.setpoints
+    assert sp["move_id"].dtype == np.uint64 and sp["seq"][0] == 2**33
+    assert sp["move_id"][5] == MOVE_ID and sp["phase"].tolist()[:8] == [0, 0, 1, 1, 1, 1, 1, 2]
+    np.testing.assert_array_equal(sp["move_sample"][7:10], [0, 1, 2])
+    # the evaluator's angle stream is where the suite publishes it
+    np.testing.assert_allclose(run.angle["angle"], 1e-3 * np.arange(20))
+    assert run.angle["bias"][0] == 0.01
+
+
+# ---------------------------------------------------------------------------- SIGKILL
+
+CHILD = textwrap.dedent("""
+    import sys, time
+    import numpy as np
+    from zvshape_ros.analysis import bags
+    root, n, flush = sys.argv[1], int(sys.argv[2]), sys.argv[3] == "flush"
+    st = bags.typestore()
+    T = st.types
+    v3, cov = T["geometry_msgs/msg/Vector3"], np.zeros(9)
+    def hdr(i):
+        return T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](
+            sec=1_700_000_000 + i // 1000, nanosec=(i % 1000) * 1_000_000), frame_id="gyro")
+    rec = bags.BagRecorder(root, "killed", {"/g": bags.IMU, "/j": bags.JOINT_STATE, "/s": bags.SETPOINT})
+    for i in range(n):  # three 1 kHz streams, as the suite records them
+        log = (1_700_000_000_000 + i) * 1_000_000
+        rec.write_message("/g", log, T[bags.IMU](
+            header=hdr(i), orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+            orientation_covariance=cov, angular_velocity=v3(x=0.0, y=0.0, z=float(i)),
+            angular_velocity_covariance=cov, linear_acceleration=v3(x=0.0, y=0.0, z=9.81),
+            linear_acceleration_covariance=cov))
+        rec.write_message("/j", log, T[bags.JOINT_STATE](header=hdr(i), name=["carriage"],
+            position=np.array([i * 1e-5]), velocity=np.zeros(1), effort=np.zeros(0)))
+        rec.write_message("/s", log, T[bags.SETPOINT](header=hdr(i), seq=i, move_id=7, move_sample=i,
+            phase=2, position=i * 1e-5, velocity=0.01, acceleration=0.0, last=False))
+    if flush:  # the node's timer, 0.3 s after the streams stopped
+        rec.flush((1_700_000_000_000 + n - 1) * 1_000_000 + 300_000_000)
+    print(rec.path, flush=True)
+    time.sleep(60)
+""")
+
+
+def killed_bag(root, n, mode):
+    """Run a recorder in a child process, SIGKILL it once it wrote ``n`` ms of 3 streams."""
+    with subprocess.Popen([sys.executable, "-c", CHILD, str(root), str(n), mode], cwd=REPO,
+                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) as child:
+        try:
+            line = child.stdout.readline().strip()
+            assert line, f"the recording child died: {child.stderr.read()}"
+        finally:
+            child.send_signal(signal.SIGKILL)
+            child.wait(10)
+    assert child.returncode == -signal.SIGKILL
+    return Path(line)
+
+
+@pytest.mark.parametrize("mode", ["write", "flush"])
+def test_sigkill_loses_at_most_the_flush_interval(tmp_path, mode):
+    n = 3000  # 3 s of 3 streams, 1.9 MB: with rosbags' 1 MiB chunks alone 0.9 MB (1.4 s) were lost
+    path = killed_bag(tmp_path, n, mode)
+    assert sorted(p.name for p in path.iterdir()) == [path.name + ".mcap"]  # no metadata.yaml
+    with pytest.warns(RuntimeWarning, match="no metadata.yaml"):
+        run = bags.load_run(path, "/g", "/j", "/s")
+    kinds = [w.kind for w in run.warnings]
+    assert kinds == ["no_metadata", "no_summary"] and run.recovered and run.has_metadata is False
+    assert "MCAP without summary" in str(run.warnings[1]) and run.warnings[1].bytes_lost == 0
+    k = run.gyro_t.size
+    np.testing.assert_array_equal(run.gyro_rate, np.arange(k))  # the first k samples, intact
+    np.testing.assert_array_equal(run.setpoints["seq"], np.arange(run.setpoints["t"].size))
+    lost = [n - run.gyro_t.size, n - run.carriage_t.size, n - run.setpoints["t"].size]
+    if mode == "write":
+        # the bound: a write closes the pending chunk once its oldest message is 0.25 s old,
+        # so at most 0.25 s of each stream was still in memory
+        assert all(0 < x <= bags.FLUSH_INTERVAL * 1000 + 1 for x in lost), lost
+    else:
+        assert lost == [0, 0, 0]  # the timer's flush put the quiet tail on disk
+
+
+# ---------------------------------------------------------------------------- a full disk
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A real filesystem of 2 MiB (tmpfs): ENOSPC happens for real."""
+    with tmpfs(tmp_path / "disk", "2m") as mnt:
+        yield mnt
+
+
+def fill(disk, leave):
+    """A file that leaves ``leave`` bytes free on ``disk``."""
+    st = os.statvfs(disk)
+    (disk / "filler").write_bytes(b"\0" * max(st.f_bavail * st.f_frsize - leave, 0))
+    return disk / "filler"
+
+
+def write_until_full(rec, limit=100_000):
+    """Write 1 kHz gyro messages until the recorder raises; return (error, messages written)."""
+    raw = ser(imu(0))
+    for i in range(limit):
+        try:
+            rec.write("/zvshape/gyro", T0 * 10**9 + i * 1_000_000, raw)
+        except bags.BagWriteError as err:
+            return err, i + 1
+    pytest.fail(f"{limit} writes and no BagWriteError")
+
+
+def test_full_disk_fails_once_then_drops_and_closes_what_it_can(small_disk):
+    earlier = record(small_disk, n=200, name="earlier")
+    before = bags.list_topics(earlier)
+    fill(small_disk, 300_000)
+    rec = bags.BagRecorder(small_disk, "full", {"/zvshape/gyro": bags.IMU}, custom_data={"move_id": MOVE_ID})
+    err, n = write_until_full(rec)
+    assert re.fullmatch(rf"disk full while recording to {re.escape(str(rec.path))}: "
+                        rf"\[Errno 28\] No space left on device", str(err))
+    assert isinstance(err, bags.BagError) and err.os_error.errno == 28 and rec.failed
+    assert rec.error == str(err) and rec.message_count == n
+    # failed-closed: dropped and counted, never raised again
+    assert rec.write("/zvshape/gyro", 1, ser(imu(1))) is False
+    assert rec.flush(force=True) is False and rec.dropped == 1
+    rec.close()  # the disk is still full: no summary; never raises
+    rec.close()
+    assert rec.closed and rec.mcap_complete is False and rec.error == str(err)
+    assert any("the MCAP has no summary" in f for f in rec.failures), rec.failures
+    # what was written before the failure is readable: whole chunks, then nothing
+    with pytest.warns(RuntimeWarning):
+        bag = bags.open_bag(rec.path)
+    assert bag.recovered and bag.warnings[-1].kind == "no_summary"
+    got = bag.topics["/zvshape/gyro"][1]
+    assert 0 < got < n
+    if rec.metadata_written:  # the space the failed chunk took back may hold metadata.yaml
+        assert bag.custom_data["error"] == rec.error and bag.custom_data["move_id"] == str(MOVE_ID)
+        assert f"of {n} in metadata.yaml" in str(bag.warnings[-1])
+    else:
+        assert not (rec.path / "metadata.yaml.tmp").exists() and bag.warnings[0].kind == "no_metadata"
+    # a disk with no byte free: no bag can start, and none is left behind
+    (small_disk / "filler2").write_bytes(b"")
+    with open(small_disk / "filler2", "ab") as f, pytest.raises(OSError):
+        while True:
+            f.write(b"\0" * 65536)
+            f.flush()
+    names = sorted(p.name for p in small_disk.iterdir())
+    with pytest.raises(bags.BagWriteError, match="disk full while recording to"):
+        bags.BagRecorder(small_disk, "nospace", {"/zvshape/gyro": bags.IMU})
+    assert sorted(p.name for p in small_disk.iterdir()) == names
+    # space back: earlier bags are intact, the next recording is normal
+    (small_disk / "filler").unlink()
+    (small_disk / "filler2").unlink()
+    assert bags.list_topics(earlier) == before and not bags.open_bag(earlier).warnings
+    nxt = record(small_disk, n=200, name="next")
+    assert bags.list_topics(nxt) == before and not bags.open_bag(nxt).warnings
+
+
+def test_full_disk_then_space_back_before_close_finishes_the_bag(small_disk):
+    filler = fill(small_disk, 300_000)
+    rec = bags.BagRecorder(small_disk, "full", {"/zvshape/gyro": bags.IMU})
+    err, n = write_until_full(rec)
+    assert rec.write("/zvshape/gyro", 1, ser(imu(1))) is False
+    filler.unlink()
+    rec.close()
+    assert rec.mcap_complete and rec.metadata_written and rec.failures == [str(err)]
+    bag = bags.open_bag(rec.path)  # read by rosbags, no recovery needed
+    assert not bag.warnings and not bag.recovered
+    assert bag.topics["/zvshape/gyro"][1] == n  # everything up to the failing write
+    assert bag.custom_data == {"error": str(err), "dropped_messages": "1"}
+    from mcap.reader import make_reader  # another reader agrees
+    with open(next(rec.path.glob("*.mcap")), "rb") as f:
+        assert sum(1 for _ in make_reader(f).iter_messages()) == n
+
+
+def test_recorder_arguments_are_checked(tmp_path):
+    with pytest.raises(bags.BagError, match=r"flush_interval = 0: must be a number > 0 \[s\] or None"):
+        bags.BagRecorder(tmp_path, "x", flush_interval=0)
+    with pytest.raises(bags.BagError, match="chunk_bytes = 1.5: must be an integer > 0"):
+        bags.BagRecorder(tmp_path, "x", chunk_bytes=1.5)
+    rec = bags.BagRecorder(tmp_path, "x", {"/g": bags.IMU}, flush_interval=None)
+    rec.write("/g", 0, ser(imu(0)))
+    assert rec.flush(10**18) is False  # no age limit: only rosbags' 1 MiB, or a forced flush
+    assert rec.flush(force=True) is True
+    rec.set_custom_data("outcome", "cancelled")
+    rec.close()
+    with pytest.raises(bags.BagError, match="recorder is closed, cannot set custom data 'error'"):
+        rec.set_custom_data("error", "late")
+    assert bags.open_bag(rec.path).custom_data == {"outcome": "cancelled"}

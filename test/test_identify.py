@@ -75,6 +75,16 @@ def test_a_small_clear_swing_is_identified(tmp_path, capsys):
     assert ident["fd"] == pytest.approx(FD, rel=0.01) and ident["zeta"] == pytest.approx(ZETA, rel=0.05)
 
 
+def test_free_swing_after_a_stopped_move(tmp_path, capsys):
+    # a move stopped at shutdown (MoveEvent STOPPED) is a move that ended: its free swing is fitted
+    bag = make_bag(tmp_path, move_id=2**40, end_event=5, tf=2.0, planned_tf=4.0, stop_time=1.5, seconds=8.0)
+    assert main(["identify", str(bag), "--json", "-"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["span"].startswith(f"free swing after move {2**40} (proposed, t_f 2.000 s)")
+    ident = doc["identification"]
+    assert ident["fd"] == pytest.approx(FD, rel=0.01) and ident["zeta"] == pytest.approx(ZETA, rel=0.05)
+
+
 def test_identify_needs_bag_or_excite(capsys):
     assert main(["identify"]) == 2
     assert "give a BAG or --excite" in capsys.readouterr().err
@@ -88,6 +98,7 @@ def test_identify_bag_without_gyro(tmp_path, capsys):
     assert "topic /zvshape/gyro not found" in capsys.readouterr().err
 
 
+@pytest.mark.ros
 @pytest.mark.timeout(280)
 def test_identify_excite_table4(tmp_path, ros_domain, capsys):
     rc = main(["identify", "--excite", "--rig", "table4", "--bag-root", str(tmp_path),

@@ -30,6 +30,14 @@ def test_load_messages_selects_topics_and_reads_qos(tmp_path):
     assert typ == "sensor_msgs/msg/Imu" and qos is not None
 
 
+def test_bag_of_a_killed_recorder_replays_with_its_qos(tmp_path):
+    # no metadata.yaml, no MCAP summary: the messages, the warnings and the offered QoS
+    bag = make_bag(tmp_path, seconds=1.0, plan=True, abandon=True)
+    topics, messages, warns = load_messages(bag, ["/zvshape/move_plan", "/zvshape/gyro"])
+    assert len(messages) == 1 + 1000 and "no metadata.yaml" in warns[0] and "without summary" in warns[1]
+    assert topics["/zvshape/move_plan"][1].durability.name == "TRANSIENT_LOCAL"  # latched, as offered
+
+
 def test_unknown_topic_lists_the_bags_topics(tmp_path, capsys):
     from zvshape_ros.cli import main
     bag = make_bag(tmp_path, seconds=1.0)
@@ -38,16 +46,17 @@ def test_unknown_topic_lists_the_bags_topics(tmp_path, capsys):
     assert "no topic /nope" in err and "/zvshape/gyro [sensor_msgs/msg/Imu" in err
 
 
+@pytest.mark.ros
 @pytest.mark.timeout(120)
 def test_replay_feeds_a_live_evaluator(tmp_path, start_node, ros_node):
     from zvshape_interfaces.msg import ResidualReport
-    from zvshape_ros.nodes import common
+    from zvshape_ros.nodes import names, qos
 
     bag = make_bag(tmp_path, seconds=6.0)
     expected = A.analyze_bag(bag).moves[0].fields
     reports = []
-    ros_node.create_subscription(ResidualReport, common.REPORT_TOPIC, reports.append,
-                                 common.LATCHED_QOS)
+    ros_node.create_subscription(ResidualReport, names.REPORT_TOPIC, reports.append,
+                                 qos.STATE_QOS)
     start_node("evaluator")
     # rate 2: 6 s of bag in about 3 s; the evaluator works on header stamps, not arrival
     replay = subprocess.Popen([sys.executable, "-m", "zvshape_ros.cli", "replay", str(bag),

@@ -9,8 +9,11 @@ the same gyro samples as the recorder.
 
 Three kinds of bag are handled:
 
-- ours, with ``MoveEvent`` messages: each finished/cancelled/aborted move is evaluated
-  from its recorded start stamp and t_f, and compared with the live ``ResidualReport``;
+- ours, with ``MoveEvent`` messages: each move is evaluated from its recorded start stamp
+  and t_f, and compared with the live ``ResidualReport``. Moves that did not end normally
+  (cancelled, aborted, stopped at shutdown, or ``incomplete``: the recording ended before
+  the move) get their numbers up to the end of their data; what the bag lost (a killed
+  recorder's missing metadata.yaml and MCAP summary, streams ending early) is listed;
 - someone else's bag (an ``Imu`` and a ``JointState`` topic only) with a move the user
   names by ``move_start`` [s after the first gyro sample] and ``duration``;
 - a bag without moves and without ``move_start``: the free oscillation is identified
@@ -29,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from zvshape_ros.analysis import bags as _bags
+from zvshape_ros.analysis import report as _report
 from zvshape_ros.analysis.report import (evaluate_run, moves_from_run, report_to_msg_fields,
                                          select_samples)
 
@@ -53,7 +57,9 @@ class MoveSummary:
     method : str
         Shaping method (``MoveEvent.method``), "" if unknown.
     outcome : str
-        ``finished``, ``cancelled``, ``aborted``, ``manual`` (user-named move) or ``free``.
+        ``finished``, ``cancelled``, ``aborted``, ``stopped`` (the player shut down
+        mid-move), ``incomplete`` (STARTED event only: the recording ended first),
+        ``manual`` (user-named move) or ``free``.
     start_ns : int
         Move start stamp [ns] (times in plots and tables are relative to it).
     duration, window : float
@@ -74,6 +80,15 @@ class MoveSummary:
         Angle series (not written to JSON).
     identification : object or None
         :class:`~zvshape_ros.analysis.identify.Identification` (free oscillations).
+    reason : str
+        The terminal event's message (why it was cancelled, aborted, stopped).
+    stop_time : float or None
+        [s from the start] where the stop ramp began, None if there was none.
+    data_end : float or None
+        [s from the start] the last gyro sample the evaluation had.
+    note : str
+        What was cut short: the residual window by the end of the data, or why the
+        residual is not evaluated (then its fields are NaN).
     """
 
     bag: str
@@ -91,6 +106,10 @@ class MoveSummary:
     error: str = ""
     report: object = None
     identification: object = None
+    reason: str = ""
+    stop_time: float | None = None
+    data_end: float | None = None
+    note: str = ""
 
     @property
     def live_max_angle_diff(self):
@@ -103,7 +122,13 @@ class MoveSummary:
 
 @dataclasses.dataclass
 class BagAnalysis:
-    """Everything :func:`analyze_bag` found in one bag."""
+    """Everything :func:`analyze_bag` found in one bag.
+
+    ``warnings`` holds every note (as the CLI prints them); ``lost`` those that say what
+    the bag lost: no metadata.yaml, an MCAP recovered without summary or truncated,
+    streams that end before a move's residual window does. ``custom_data`` is what the
+    recorder stored in metadata.yaml (``move_id``, ``outcome``, ``error`` ...).
+    """
 
     path: str
     topics: dict
@@ -112,6 +137,8 @@ class BagAnalysis:
     warnings: list
     gyro_topic: str
     carriage_topic: str
+    lost: list = dataclasses.field(default_factory=list)
+    custom_data: dict = dataclasses.field(default_factory=dict)
 
 
 def _num(x):
@@ -125,7 +152,8 @@ def setpoint_statistics(run, move_id=None, t_lo=None, t_hi=None, event=None):
     ----------
     run : zvshape_ros.analysis.bags.Run
     move_id : int, optional
-        Setpoints carrying this ``move_id``; None: those with stamps in ``[t_lo, t_hi]`` [ns].
+        Setpoints carrying this ``move_id`` in phase PHASE_MOVE or PHASE_STOP (not its
+        pre-roll); None: those with stamps in ``[t_lo, t_hi]`` [ns].
     t_lo, t_hi : int, optional
         Stamp range [ns] used without ``move_id``.
     event : dict, optional
@@ -135,19 +163,21 @@ def setpoint_statistics(run, move_id=None, t_lo=None, t_hi=None, event=None):
     Returns
     -------
     dict
-        ``count``, ``missing`` (gaps in ``seq``), ``mean_period``, ``max_period`` [s],
-        ``distance`` [m] (last - first position), ``max_velocity`` [m/s],
-        ``max_acceleration`` [m/s^2]; values None where there are no setpoints.
+        ``count``, ``stop_count`` (of them in the stop ramp), ``missing`` (gaps in
+        ``seq``), ``mean_period``, ``max_period`` [s], ``distance`` [m] (last - first
+        position), ``max_velocity`` [m/s], ``max_acceleration`` [m/s^2]; values None
+        where there are no setpoints.
     """
     sp = run.setpoints
     if move_id is not None:
-        sel = sp["move_id"] == move_id
+        sel = (sp["move_id"] == move_id) & np.isin(sp["phase"], (_bags.PHASE_MOVE, _bags.PHASE_STOP))
     elif t_lo is not None:
         sel = (sp["stamp_ns"] >= t_lo) & (sp["stamp_ns"] <= t_hi)
     else:
         sel = np.zeros(sp["t"].size, bool)
     n = int(sel.sum())
-    out = {"count": n, "missing": None, "mean_period": None, "max_period": None,
+    out = {"count": n, "stop_count": int((sel & (sp["phase"] == _bags.PHASE_STOP)).sum()),
+           "missing": None, "mean_period": None, "max_period": None,
            "distance": None, "max_velocity": None, "max_acceleration": None}
     if n:
         seq = sp["seq"][sel].astype(np.int64)
@@ -278,32 +308,6 @@ def free_oscillation(run, t_start=None, t_end=None, rest_window=0.5, max_modes=2
     return t, g.theta, ident
 
 
-def _recorded_moves(run, rest_window, window, settling_threshold):
-    """:func:`moves_from_run`, one terminal event at a time, so one move that cannot be
-    evaluated (e.g. gyro gaps leave no finite angle in its window, which
-    ``evaluate_move`` reports as IndexError) does not hide the others."""
-    from zvshape_ros.analysis.report import TERMINAL_EVENTS, RecordedMove
-
-    out = []
-    for ev in run.events:
-        if int(ev["event"]) not in TERMINAL_EVENTS:
-            continue
-        one = dataclasses.replace(run, events=[ev])
-        try:
-            out += moves_from_run(one, rest_window=rest_window, residual_window=window,
-                                  settling_threshold=settling_threshold)
-        except (IndexError, ValueError) as err:
-            s = ev["header"]["stamp"]
-            live = {int(r["move_id"]): r for r in run.reports}.get(int(ev["move_id"]))
-            out.append(RecordedMove(int(ev["move_id"]), ev["method"], TERMINAL_EVENTS[int(ev["event"])],
-                                    int(s["sec"]) * 1_000_000_000 + int(s["nanosec"]),
-                                    float(ev["duration"]), min(window, float(ev["settle_time"]) or window),
-                                    ev, None, live,
-                                    f"no finite angle to evaluate ({type(err).__name__}: {err}); "
-                                    f"see the gap warnings"))
-    return out
-
-
 def identify_bag(path, *, gyro_topic="/zvshape/gyro", gyro_axis="z",
                  carriage_topic="/zvshape/carriage/joint_states", rest_window=0.5,
                  t_start=None, t_end=None, after=0.3, max_modes=2):
@@ -347,7 +351,7 @@ def identify_bag(path, *, gyro_topic="/zvshape/gyro", gyro_axis="z",
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         run = _bags.load_run(path, gyro_topic, carriage_topic, None, gyro_axis=gyro_axis,
-                             require=("gyro",))
+                             angle_topic=None, require=("gyro",))
     if run.gyro_t.size == 0:
         raise _bags.BagError(f"{path}: topic {gyro_topic} has no message")
     notes = [str(w) for w in run.warnings] + stream_gap_warnings(run, gyro_topic)
@@ -423,7 +427,8 @@ def analyze_bag(path, *, gyro_topic="/zvshape/gyro", carriage_topic="/zvshape/ca
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # recoveries are in run.warnings
         run = _bags.load_run(path, gyro_topic, carriage_topic,
-                             setpoint_topic if setpoint_topic else None, gyro_axis=gyro_axis)
+                             setpoint_topic if setpoint_topic else None, gyro_axis=gyro_axis,
+                             angle_topic=None)  # theta is recomputed, the evaluator's is not read
     if run.gyro_t.size == 0:
         raise _bags.BagError(f"{path}: topic {gyro_topic} has no message")
     notes = [str(w) for w in run.warnings] + stream_gap_warnings(run, gyro_topic)
@@ -445,15 +450,17 @@ def analyze_bag(path, *, gyro_topic="/zvshape/gyro", carriage_topic="/zvshape/ca
                                  setpoint_statistics(run, t_lo=start_ns, t_hi=hi),
                                  _gaps(report), error=error, report=report))
     elif run.events:
-        for m in _recorded_moves(run, rest_window, window, settling_threshold):
+        for m in moves_from_run(run, rest_window=rest_window, residual_window=window,
+                                settling_threshold=settling_threshold):
             fields = report_to_msg_fields(m.report) if m.report is not None else None
-            moves.append(MoveSummary(str(path), m.move_id, m.method, m.outcome, m.start_ns,
-                                     m.duration, m.window, fields,
-                                     setpoint_statistics(run, m.move_id, event=m.event),
-                                     _gaps(m.report), m.live, _live_diff(fields, m.live),
-                                     m.error, m.report))
+            moves.append(MoveSummary(
+                str(path), m.move_id, m.method, m.outcome, m.start_ns, m.duration, m.window,
+                fields, setpoint_statistics(run, m.move_id, event=m.event), _gaps(m.report),
+                m.live, _live_diff(fields, m.live), m.error, m.report,
+                reason=m.event.get("message", "") if m.outcome != "incomplete" else "",
+                stop_time=_num(m.stop_time), data_end=_num(m.data_end), note=m.note))
         if not moves:
-            notes.append(f"{path}: the move events in the bag hold no finished move")
+            notes.append(f"{path}: the move events in the bag hold no started or ended move")
     else:
         notes.append(f"{path}: no move events (topic /zvshape/move_event); analysing the free "
                      f"oscillation of {gyro_topic} (give --move-start and --duration for a move)")
@@ -474,7 +481,52 @@ def analyze_bag(path, *, gyro_topic="/zvshape/gyro", carriage_topic="/zvshape/ca
         if m.gaps:
             notes.append(f"{path}: topic {gyro_topic}: move {m.move_id}: {len(m.gaps)} gap(s) in the "
                          f"evaluated samples, first at {m.gaps[0][0]:.3f} s")
-    return BagAnalysis(str(path), dict(run.topics), run, moves, notes, gyro_topic, carriage_topic)
+    lost = [str(w) for w in run.warnings if getattr(w, "kind", "")]
+    lost += streams_ending_early(run, moves, {"gyro": gyro_topic, "carriage": carriage_topic,
+                                              "setpoint": setpoint_topic})
+    notes += [x for x in lost if x not in notes]
+    return BagAnalysis(str(path), dict(run.topics), run, moves, notes, gyro_topic, carriage_topic,
+                       lost, dict(run.custom_data))
+
+
+def streams_ending_early(run, moves, topics):
+    """Notes on the 1 kHz streams that end before a recorded move's residual window does.
+
+    Parameters
+    ----------
+    run : zvshape_ros.analysis.bags.Run
+    moves : list of MoveSummary
+    topics : dict
+        ``{"gyro": topic, "carriage": topic, "setpoint": topic or None}`` (None: not read).
+
+    Returns
+    -------
+    list of str
+    """
+    ends = {"gyro": run.gyro_stamp_ns, "carriage": run.carriage_stamp_ns,
+            "setpoint": run.setpoints["stamp_ns"]}
+    tol = int(_report.WINDOW_TOLERANCE * 1e9)
+    out = []
+    for m in moves:
+        if m.move_id is None or not math.isfinite(m.duration):
+            continue
+        need = m.start_ns + int(round((m.duration + m.window) * 1e9))
+        short = {}  # how it ends -> topics
+        for role, stamps in ends.items():
+            if not topics.get(role) or topics[role] not in run.topics:
+                continue
+            if not stamps.size:
+                short.setdefault("without messages", []).append(topics[role])
+            elif int(stamps[-1]) < need - tol:
+                short.setdefault(round((int(stamps[-1]) - m.start_ns) * 1e-9, 2), []).append(topics[role])
+        if short:
+            what = "; ".join(
+                f"{', '.join(ts)} {how}" if isinstance(how, str) else
+                f"{', '.join(ts)} {'end' if len(ts) > 1 else 'ends'} {how:.2f} s after the move start"
+                for how, ts in short.items())
+            out.append(f"{run.path}: move {m.move_id} ({m.outcome}): {what}, before the end of its "
+                       f"residual window (t_f + {m.window:.2f} s = {m.duration + m.window:.2f} s)")
+    return out
 
 
 # ---------------------------------------------------------------------------- text output
@@ -491,6 +543,8 @@ ROWS = (  # (label, getter) for the per-run block and the side-by-side table
     ("method", lambda m: m.method or "-"),
     ("outcome", lambda m: m.outcome),
     ("t_f [s]", lambda m: _f(m.duration, ".3f")),
+    ("stop ramp from [s]", lambda m: _f(m.stop_time, ".3f")),
+    ("gyro data until [s]", lambda m: _f(m.data_end, ".3f")),
     ("residual amplitude [deg]", lambda m: _deg((m.fields or {}).get("residual_amplitude"))),
     ("residual peak [deg]", lambda m: _deg((m.fields or {}).get("residual_peak"))),
     ("peak transient |theta| [deg]", lambda m: _deg((m.fields or {}).get("peak_transient"))),
@@ -534,12 +588,18 @@ def format_text(analyses):
     moves = [m for a in analyses for m in a.moves]
     for a in analyses:
         lines.append(f"== {a.path}")
+        lines += [f"   {line}" for line in recording_lines(a)]
         for w in a.warnings:
-            lines.append(f"   warning: {w}")
+            if w not in a.lost:
+                lines.append(f"   warning: {w}")
         for m in a.moves:
             lines.append(f"-- move {m.move_id if m.move_id is not None else '-'} ({m.outcome})")
+            if m.reason:
+                lines.append(f"   reason: {m.reason}")
             if m.error:
                 lines.append(f"   not evaluated: {m.error}")
+            if m.note:
+                lines.append(f"   note: {m.note}")
             if m.outcome == "free" and m.identification is not None:
                 lines += ["   " + s for s in format_identification(m.identification).splitlines()]
                 continue
@@ -549,6 +609,18 @@ def format_text(analyses):
         lines.append("")
         lines.append(markdown_table(moves))
     return "\n".join(lines)
+
+
+def recording_lines(a):
+    """What the recorder stored about a bag and what the bag lost (list of str)."""
+    cd = a.custom_data
+    out = []
+    if "outcome" in cd:
+        out.append(f"recorded outcome: {cd['outcome']}")
+    if cd.get("error"):
+        out.append(f"recorder error: {cd['error']}")
+    out += [f"lost: {x}" for x in a.lost]
+    return out
 
 
 def _md(text):
@@ -618,8 +690,9 @@ def to_json(analyses):
         moves = []
         for m in a.moves:
             d = {"move_id": m.move_id, "method": m.method, "outcome": m.outcome,
-                 "start_ns": m.start_ns, "duration": m.duration, "window": m.window,
-                 "report": m.fields, "setpoints": m.setpoints, "gaps": m.gaps,
+                 "reason": m.reason, "start_ns": m.start_ns, "duration": m.duration,
+                 "window": m.window, "stop_time": m.stop_time, "data_end": m.data_end,
+                 "report": m.fields, "note": m.note, "setpoints": m.setpoints, "gaps": m.gaps,
                  "live": m.live, "live_diff": m.live_diff, "error": m.error}
             if m.identification is not None:
                 d["identification"] = identification_to_dict(m.identification)
@@ -627,7 +700,12 @@ def to_json(analyses):
         out["bags"].append({"path": a.path, "gyro_topic": a.gyro_topic,
                             "carriage_topic": a.carriage_topic,
                             "topics": {t: {"type": v[0], "count": v[1]} for t, v in a.topics.items()},
-                            "warnings": a.warnings, "moves": moves})
+                            "custom_data": a.custom_data,
+                            "recorded_outcome": a.custom_data.get("outcome"),
+                            "recorder_error": a.custom_data.get("error"),
+                            "recovered": bool(getattr(a.run, "recovered", False)),
+                            "has_metadata": getattr(a.run, "has_metadata", None),
+                            "lost": a.lost, "warnings": a.warnings, "moves": moves})
     return _clean(out)
 
 
@@ -651,7 +729,8 @@ def _series(a, m):
     sp = run.setpoints
     sel = sp["move_id"] == m.move_id if m.move_id is not None else np.ones(sp["t"].size, bool)
     lo = t0 - int(1e9)
-    hi = t0 + int((m.duration + max(m.window, 0.5) + 0.5) * 1e9)
+    tf = m.duration if math.isfinite(m.duration) else 0.0
+    hi = t0 + int((tf + max(m.window, 0.5) + 0.5) * 1e9)
     sel &= (sp["stamp_ns"] >= lo) & (sp["stamp_ns"] <= hi)
     csel = (run.carriage_stamp_ns >= lo) & (run.carriage_stamp_ns <= hi)
     return {"sp_t": (sp["stamp_ns"][sel] - t0) * 1e-9, "sp_pos": sp["position"][sel],
@@ -690,15 +769,17 @@ def plot_move(a, m, path):
             t = (a.run.gyro_stamp_ns - m.start_ns) * 1e-9
             ax[2].plot(t, np.degrees(np.cumsum(a.run.gyro_rate) * 1e-3), lw=0.8, label="integrated rate")
         if m.fields and m.outcome != "free":
-            ws, we = m.fields.get("window_start"), m.fields.get("window_end")
-            if ws is not None and we is not None:
+            ws, we = _num(m.fields.get("window_start")), _num(m.fields.get("window_end"))
+            if ws is not None and we is not None and we > ws:
                 ax[2].axvspan(ws, we, color="orange", alpha=0.2, label="residual window")
         for g0, g1 in m.gaps:
             ax[2].axvspan(g0, g1, color="red", alpha=0.4)
         for x in ax:
             x.axvline(0.0, color="grey", lw=0.5)
-            if m.duration:
+            if m.duration and math.isfinite(m.duration):
                 x.axvline(m.duration, color="grey", lw=0.5, ls=":")
+            if m.stop_time is not None:
+                x.axvline(m.stop_time, color="red", lw=0.5, ls="--")
             x.grid(alpha=0.3)
         ax[2].set_ylabel("theta [deg]")
         ax[2].set_xlabel("time from move start [s]")
@@ -760,11 +841,16 @@ def write_report(analyses, out_dir, plots=True):
     for a in analyses:
         lines += [f"## {a.path}", "", f"gyro `{a.gyro_topic}`, carriage `{a.carriage_topic}`; "
                   f"{sum(n for _, n in a.topics.values())} messages on {len(a.topics)} topics", ""]
-        lines += [f"- warning: {w}" for w in a.warnings]
+        lines += [f"- {x}" for x in recording_lines(a)]
+        lines += [f"- warning: {w}" for w in a.warnings if w not in a.lost]
         for m in a.moves:
             lines += ["", f"### {_label(m)} ({m.outcome})", ""]
+            if m.reason:
+                lines.append(f"Reason: {m.reason}")
             if m.error:
                 lines.append(f"Not evaluated: {m.error}")
+            if m.note:
+                lines.append(f"Note: {m.note}")
             if m.identification is not None:
                 lines += ["```", format_identification(m.identification), "```"]
             else:
@@ -779,6 +865,7 @@ def write_report(analyses, out_dir, plots=True):
 
 
 __all__ = ["ANGLE_FIELDS", "BagAnalysis", "MoveSummary", "SCHEMA", "analyze_bag", "format_text",
-           "free_oscillation", "identify_bag", "markdown_table", "plot_move", "plot_overlay", "setpoint_statistics",
-           "to_json", "write_json", "write_report"]
+           "free_oscillation", "identify_bag", "markdown_table", "plot_move", "plot_overlay",
+           "recording_lines", "setpoint_statistics", "streams_ending_early", "to_json", "write_json",
+           "write_report"]
 del os

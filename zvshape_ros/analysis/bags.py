@@ -1,7 +1,8 @@
 """Recording and reading rosbag2 bags (metadata.yaml + .mcap) without a ROS graph.
 
-Writing and reading go through the PyPI `rosbags` library; a truncated ``.mcap``
-is recovered by a small sequential record parser of our own. This module imports
+Writing and reading go through the PyPI `rosbags` library; an ``.mcap`` without
+summary (its writer was killed) or truncated is recovered by a small sequential record
+parser of our own. This module imports
 numpy, rosbags, yaml and the standard library only, never rclpy: the analysis runs
 on laptops without ROS.
 
@@ -11,14 +12,17 @@ on laptops without ROS.
 - :func:`load_run` -- the columnar loader the analysis uses (numpy arrays).
 - :func:`find_gaps` -- gaps in a sample stream.
 
-Errors are :class:`BagError`; partial recoveries are :class:`BagWarning` objects in
+Errors are :class:`BagError` (:class:`BagWriteError` for a failed recording); partial
+recoveries are :class:`BagWarning` objects in
 ``Bag.warnings`` / ``Run.warnings`` (and also emitted with :func:`warnings.warn`).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import errno
 import functools
+import math
 import os
 import re
 import struct
@@ -33,11 +37,12 @@ import numpy as np
 from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import ReaderError, StoragePlugin, Writer, WriterError
+from rosbags.rosbag2.metadata import parse_qos
 from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 
 __all__ = [
-    "Bag", "BagError", "BagRecorder", "BagWarning", "Run", "find_gaps", "list_topics",
+    "Bag", "BagError", "BagRecorder", "BagWarning", "BagWriteError", "Run", "find_gaps", "list_topics",
     "deserialize", "load_run", "open_bag", "qos_profile", "read_messages", "typestore",
 ]
 
@@ -70,6 +75,10 @@ class BagWarning:
         Bytes after that point.
     messages_expected : int or None
         Message count from metadata.yaml if there is one, else None (unknown).
+    kind : str
+        What was lost: ``"no_metadata"`` (a bag folder without metadata.yaml),
+        ``"no_summary"`` (an MCAP that was never closed: whole chunks, no summary),
+        ``"truncated"`` (an MCAP cut inside a record) or ``"damaged"`` (unparsable).
     """
 
     path: str
@@ -78,6 +87,7 @@ class BagWarning:
     bytes_recovered: int = 0
     bytes_lost: int = 0
     messages_expected: int | None = None
+    kind: str = ""
 
     def __str__(self):
         return self.message
@@ -215,6 +225,114 @@ def _label(name):
     return re.sub(r"[^A-Za-z0-9_.-]+", "-", str(name)).strip("-.") or "run"
 
 
+#: seconds of messages a pending MCAP chunk may hold before it is written to the OS
+FLUSH_INTERVAL = 0.25
+#: rosbags' MCAP writer closes a chunk itself beyond this many bytes
+ROSBAGS_CHUNK_BYTES = 2**20
+
+
+class BagWriteError(BagError):
+    """Writing a bag failed (disk full, I/O error): raised once, the recorder is then failed.
+
+    Attributes
+    ----------
+    path : pathlib.Path
+        The bag folder.
+    os_error : OSError
+        What the operating system said.
+    """
+
+    def __init__(self, message, path, os_error):
+        super().__init__(message)
+        self.path, self.os_error = path, os_error
+
+
+def _write_error_text(path, err):
+    if getattr(err, "errno", None) in (errno.ENOSPC, errno.EDQUOT):
+        return f"disk full while recording to {path}: {err}"
+    return f"write error while recording to {path}: {err}"
+
+
+class _CommitFile:
+    """The file rosbags' MCAP writer writes its records to, written to the OS in commits.
+
+    Records are collected in memory and written by :meth:`commit`, which BagRecorder calls
+    after each finished chunk, so the file on disk always ends at a record boundary. A
+    commit that fails (ENOSPC) truncates the file back to the end of the last good commit
+    and keeps the bytes: a later commit, once space is back, can still write them.
+    """
+
+    def __init__(self, raw):
+        self._raw = raw  # io.FileIO, positioned at its end
+        self.committed = raw.tell()
+        self._buf = bytearray()
+        self.tolerant = False  # close() keeps a commit error in .error instead of raising
+        self.error = None
+
+    def write(self, data):
+        self._buf += data
+        return len(data)
+
+    def tell(self):
+        return self.committed + len(self._buf)
+
+    @property
+    def pending(self):
+        return len(self._buf)
+
+    def commit(self):
+        """Write the pending bytes; OSError leaves the file as it was before the call."""
+        if not self._buf:
+            return
+        done = 0
+        with memoryview(self._buf) as view:
+            try:
+                while done < len(view):
+                    done += self._raw.write(view[done:])
+            except OSError:
+                # no partial record on disk: the prefix stays readable, and the space
+                # a partial write took is given back (metadata.yaml may still fit)
+                self._raw.truncate(self.committed)
+                self._raw.seek(self.committed)
+                raise
+        self.committed += done
+        self._buf = bytearray()
+
+    def close(self):
+        try:
+            self.commit()
+        except OSError as err:
+            if not self.tolerant:
+                raise
+            self.error = err
+        finally:
+            self._raw.close()
+
+
+def _close_writer(writer):
+    """Finalizer: close a recorder's writer without raising on I/O errors."""
+    if writer.storage is None:
+        return
+    writer.storage.bio.tolerant = True
+    try:
+        writer.close()
+    except OSError:
+        pass
+
+
+def _discard(writer, path):
+    """Remove a bag that failed before it held anything (best effort)."""
+    try:
+        writer.storage.bio.close()
+    except OSError:
+        pass
+    try:
+        writer.storage.path.unlink()
+        path.rmdir()
+    except OSError:
+        pass
+
+
 class BagRecorder:
     """A new rosbag2 recording (MCAP storage, metadata version 9) that never overwrites.
 
@@ -235,18 +353,62 @@ class BagRecorder:
     store : Typestore, optional
         Typestore with all message types; default :func:`typestore`.
     custom_data : dict of str, optional
-        Stored in metadata.yaml ``custom_data``.
+        Stored in metadata.yaml ``custom_data`` (more with :meth:`set_custom_data`).
+    flush_interval : float or None
+        [s] of log time: the pending MCAP chunk is closed and written to the OS once its
+        oldest message is this old (checked at each :meth:`write` and :meth:`flush`).
+        None: only when rosbags closes a chunk (1 MiB). Default :data:`FLUSH_INTERVAL`.
+    chunk_bytes : int
+        The pending chunk is also written once it holds this many bytes (at most
+        :data:`ROSBAGS_CHUNK_BYTES`, where rosbags closes it itself).
+
+    Attributes
+    ----------
+    path : pathlib.Path
+        The bag folder.
+    message_count : int
+        Messages accepted by :meth:`write` (for the recorder's status).
+    dropped : int
+        Writes not recorded: after :meth:`close`, or after a write error.
+    error : str or None
+        The first write error (the text of the :class:`BagWriteError`), or one found by
+        :meth:`close`; None while all is well.
+    failures : list of str
+        Everything that failed, in order (the write error, then what :meth:`close` could
+        not finish).
+    mcap_complete, metadata_written : bool or None
+        After :meth:`close`: the MCAP got its summary and footer; metadata.yaml was
+        written. None before.
 
     Notes
     -----
     :meth:`write` takes the CDR bytes exactly as a raw subscription
     (``create_subscription(..., raw=True)``) delivers them; nothing is deserialised.
     All methods are serialised by one lock, so callbacks of a multi-threaded executor may
-    write concurrently. The bag is closed (MCAP summary and metadata.yaml written) by
-    :meth:`close`, by leaving the ``with`` block even through an exception, and at
-    interpreter exit if still open. A process killed with SIGKILL leaves an MCAP without
-    summary and no metadata.yaml; :func:`open_bag` recovers such a file up to the last
-    finished chunk (about 1 MiB of messages may be lost).
+    write concurrently.
+
+    **What a SIGKILL loses.** Messages go into a pending MCAP chunk in memory. The chunk
+    is closed and written to the OS (``write(2)``; no ``fsync``: what the kernel has
+    survives a killed process, not a power cut) by the first :meth:`write` or
+    :meth:`flush` at which its oldest message is ``flush_interval`` old (log time), or
+    once it holds ``chunk_bytes``. A SIGKILL loses that pending chunk: while messages
+    keep coming, at most their last ``flush_interval`` (0.25 s); once they stop, the
+    ones of the last ``flush_interval`` before, until the next :meth:`flush` -- a node
+    that calls ``flush()`` from a timer of period p loses at most ``flush_interval + p``
+    of messages, and never more than ``chunk_bytes``. It also loses metadata.yaml and
+    the MCAP summary; :func:`open_bag` reads such a bag and says so. The file on disk
+    always ends after a whole chunk.
+
+    **A full disk.** A write whose chunk cannot be written raises :class:`BagWriteError`
+    once ("disk full while recording to <path>: ..."); from then on writes are dropped
+    (False, counted in ``dropped``). The failed chunk stays in memory. :meth:`close`
+    never raises on I/O errors: it finishes the MCAP if the space is back (then all
+    messages up to the failure are in it), else leaves the complete chunks written
+    before the failure (readable with :func:`open_bag`); it writes metadata.yaml if it
+    can, with ``custom_data`` ``error``; what it could not do is in ``failures``.
+
+    The bag is closed by :meth:`close`, by leaving the ``with`` block even through an
+    exception, and at interpreter exit if still open.
 
     Examples
     --------
@@ -258,7 +420,13 @@ class BagRecorder:
     {'/chatter': ('std_msgs/msg/String', 1)}
     """
 
-    def __init__(self, root, name="run", topics=(), *, store=None, custom_data=None):
+    def __init__(self, root, name="run", topics=(), *, store=None, custom_data=None,
+                 flush_interval=FLUSH_INTERVAL, chunk_bytes=ROSBAGS_CHUNK_BYTES):
+        if flush_interval is not None and not (isinstance(flush_interval, (int, float))
+                                               and 0 < flush_interval < math.inf):
+            raise BagError(f"flush_interval = {flush_interval!r}: must be a number > 0 [s] or None")
+        if not (isinstance(chunk_bytes, int) and 0 < chunk_bytes):
+            raise BagError(f"chunk_bytes = {chunk_bytes!r}: must be an integer > 0")
         self.store = store or typestore()
         self.types = self.store.types
         root = Path(root)
@@ -275,14 +443,31 @@ class BagRecorder:
                     raise
         else:
             raise BagError(f"{root}: no free bag name for {base!r}")
+        self.path = path
+        storage = writer.storage
+        if not all(hasattr(storage, a) for a in ("bio", "chunk", "close_chunk")):
+            raise BagError(f"rosbags {_rosbags_version()}: its MCAP writer lacks the chunk "
+                           f"interface BagRecorder flushes with (tested with 0.11.9)")
+        try:
+            storage.bio.flush()  # magic and header; then records go through _CommitFile
+        except OSError as err:
+            _discard(writer, path)
+            raise BagWriteError(_write_error_text(path, err), path, err) from err
+        storage.bio = _CommitFile(storage.bio.detach())
         for key, value in (custom_data or {}).items():
             writer.set_custom_data(str(key), str(value))
-        self.path = path
         self._writer = writer
+        self._storage = storage
         self._lock = threading.Lock()
         self._conns = {}
-        self.dropped = 0  # writes after close
-        self._finalizer = weakref.finalize(self, BagRecorder._finish, writer)
+        self._interval_ns = None if flush_interval is None else int(flush_interval * 1e9)
+        self._chunk_bytes = min(chunk_bytes, ROSBAGS_CHUNK_BYTES)
+        self.dropped = 0
+        self.message_count = 0
+        self.error = None
+        self.failures = []
+        self.mcap_complete = self.metadata_written = None
+        self._finalizer = weakref.finalize(self, _close_writer, writer)
         for spec in (topics.items() if isinstance(topics, dict) else topics):
             self.add_topic(*spec)
 
@@ -313,6 +498,35 @@ class BagRecorder:
             self._conns[topic] = (self._writer.add_connection(
                 topic, msgtype, typestore=self.store, offered_qos_profiles=[qos_profile(qos)]), msgtype)
 
+    def set_custom_data(self, key, value):
+        """Set a metadata.yaml ``custom_data`` entry (e.g. ``outcome``) before :meth:`close`.
+
+        Raises
+        ------
+        BagError
+            If the recorder is closed.
+        """
+        with self._lock:
+            if self._writer is None:
+                raise BagError(f"{self.path}: recorder is closed, cannot set custom data {key!r}")
+            self._writer.set_custom_data(str(key), str(value))
+
+    def _flush_locked(self, now_ns=None):
+        """Close the pending chunk if it is due (always with ``now_ns`` None) and commit."""
+        chunk = self._storage.chunk
+        if chunk.msgs and (now_ns is None or chunk.bio.tell() >= self._chunk_bytes or (
+                self._interval_ns is not None and now_ns - chunk.message_start_time >= self._interval_ns)):
+            self._storage.close_chunk()
+        if self._storage.bio.pending:
+            self._storage.bio.commit()
+
+    def _fail(self, err, writer):
+        """Enter the failed state; returns the BagWriteError to raise."""
+        self.error = _write_error_text(self.path, err)
+        self.failures.append(self.error)
+        writer.set_custom_data("error", self.error)
+        return BagWriteError(self.error, self.path, err)
+
     def write(self, topic, timestamp_ns, data):
         """Write one serialised message.
 
@@ -321,23 +535,27 @@ class BagRecorder:
         topic : str
             A topic added before.
         timestamp_ns : int
-            Receive time [ns since epoch], the bag's log time.
+            Receive time [ns since epoch], the bag's log time (also the clock of
+            ``flush_interval``).
         data : bytes or memoryview
             CDR bytes including the 4-byte encapsulation header.
 
         Returns
         -------
         bool
-            False if the recorder was already closed (the message is dropped and
-            counted in ``dropped``), else True.
+            False if the message was dropped: the recorder is closed or failed (counted
+            in ``dropped``); else True.
 
         Raises
         ------
+        BagWriteError
+            Once, when the bag cannot be written (disk full); the message is kept in
+            memory for :meth:`close`, later writes are dropped.
         BagError
             If the topic was not added.
         """
         with self._lock:
-            if self._writer is None:
+            if self._writer is None or self.error is not None:
                 self.dropped += 1
                 return False
             try:
@@ -345,27 +563,99 @@ class BagRecorder:
             except KeyError:
                 raise BagError(f"{self.path}: topic {topic} was not added") from None
             self._writer.write(conn, timestamp_ns, data)
+            self.message_count += 1
+            try:
+                self._flush_locked(timestamp_ns)
+            except OSError as err:
+                raise self._fail(err, self._writer) from err
             return True
 
     def write_message(self, topic, timestamp_ns, msg):
         """Serialise a rosbags message object (from ``self.types``) and write it."""
         return self.write(topic, timestamp_ns, self.store.serialize_cdr(msg, self._conns[topic][1]))
 
+    def flush(self, now_ns=None, *, force=False):
+        """Write the pending chunk to the OS if its oldest message is ``flush_interval`` old.
+
+        For a timer of the recording node, so that messages are on disk also when no
+        write comes (streams stopped).
+
+        Parameters
+        ----------
+        now_ns : int, optional
+            Current time on the log-time clock [ns since epoch]; default ``time.time_ns()``.
+        force : bool
+            Write whatever is pending, however young.
+
+        Returns
+        -------
+        bool
+            True if something was written.
+
+        Raises
+        ------
+        BagWriteError
+            As :meth:`write` (once).
+        """
+        with self._lock:
+            if self._writer is None or self.error is not None:
+                return False
+            before = self._storage.bio.committed
+            try:
+                self._flush_locked(None if force else (time.time_ns() if now_ns is None else int(now_ns)))
+            except OSError as err:
+                raise self._fail(err, self._writer) from err
+            return self._storage.bio.committed > before
+
     @property
     def closed(self):
         return self._writer is None
 
-    @staticmethod
-    def _finish(writer):
-        writer.close()
+    @property
+    def failed(self):
+        """True once a write error happened."""
+        return self.error is not None
 
     def close(self):
-        """Finish the bag (MCAP summary, metadata.yaml). Safe to call repeatedly."""
+        """Finish the bag (MCAP summary, metadata.yaml) as far as possible. Safe to call repeatedly.
+
+        Never raises on I/O errors: see the class Notes, and ``failures``.
+        """
         with self._lock:
             writer, self._writer = self._writer, None
-        if writer is not None:
+            if writer is None:
+                return
             self._finalizer.detach()
-            writer.close()
+            f = self._storage.bio
+            if self.error is None:
+                try:
+                    self._flush_locked()  # a failure now is still named in metadata.yaml
+                except OSError as err:
+                    self._fail(err, writer)
+            if self.dropped:
+                writer.set_custom_data("dropped_messages", str(self.dropped))
+            f.tolerant = True
+            metapath = self.path / "metadata.yaml"
+            try:
+                writer.close()
+            except OSError as err:
+                self.failures.append(f"{metapath} not written: {err}")
+                metapath.with_suffix(".yaml.tmp").unlink(missing_ok=True)
+                self.metadata_written = False
+            else:
+                self.metadata_written = True
+            finally:
+                if not f._raw.closed:  # writer.close() stopped before closing the MCAP
+                    f.close()
+            self.mcap_complete = f.error is None and not f.pending
+            if f.error is not None:
+                lost = _write_error_text(self.path, f.error)
+                self.failures.append(f"{lost}; the MCAP has no summary, it holds the chunks "
+                                     f"written before (first {f.committed} bytes)")
+                if self.error is None:
+                    self.error = lost
+                    if self.metadata_written:
+                        _patch_custom_data(metapath, {"error": lost}, self.failures)
 
     def __enter__(self):
         return self
@@ -373,6 +663,29 @@ class BagRecorder:
     def __exit__(self, *exc):
         self.close()
         return False
+
+
+def _patch_custom_data(metapath, values, failures):
+    """Add ``custom_data`` entries to a written metadata.yaml (best effort)."""
+    import yaml
+    tmp = metapath.with_suffix(".yaml.tmp")
+    try:
+        doc = yaml.safe_load(metapath.read_text())
+        info = doc["rosbag2_bagfile_information"]
+        info["custom_data"] = {**(info.get("custom_data") or {}), **values}
+        tmp.write_text(yaml.safe_dump(doc, default_flow_style=False))
+        tmp.replace(metapath)
+    except OSError as err:
+        tmp.unlink(missing_ok=True)
+        failures.append(f"{metapath}: custom_data error not added: {err}")
+
+
+def _rosbags_version():
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        return version("rosbags")
+    except PackageNotFoundError:
+        return "?"
 
 
 # ---------------------------------------------------------------------------- MCAP recovery
@@ -398,10 +711,18 @@ class _Scan:
 
     def __init__(self, buf):
         self.buf, self.schemas, self.channels, self.messages = buf, {}, {}, []
+        self.metadata, self.channel_metadata, self.footer = {}, {}, False
 
     def _str(self, b, p):
         n = _U32.unpack_from(b, p)[0]
         return b[p + 4:p + 4 + n].decode(), p + 4 + n
+
+    def _map(self, b, p):
+        end, p, values = p + 4 + _U32.unpack_from(b, p)[0], p + 4, {}
+        while p < end:
+            k, p = self._str(b, p)
+            values[k], p = self._str(b, p)
+        return values, end
 
     def records(self, b, pos, end):
         """Parse records in ``b[pos:end]``; return the end of the last complete one."""
@@ -427,11 +748,17 @@ class _Scan:
             elif op == 0x04:
                 cid, sid = _U16.unpack_from(b, body)[0], _U16.unpack_from(b, body + 2)[0]
                 topic, p = self._str(b, body + 4)
+                _, p = self._str(b, p)  # message encoding
+                self.channel_metadata[topic], _ = self._map(b, p)
                 self.channels[cid] = (topic, sid)
             elif op == 0x05:
                 self.messages.append((_U16.unpack_from(b, body)[0], _U64.unpack_from(b, body + 6)[0],
                                       bytes(b[body + 22:nxt])))
+            elif op == 0x0C:  # metadata record (rosbags: "rosbag2", written at close)
+                name, p = self._str(b, body)
+                self.metadata[name], _ = self._map(b, p)
             elif op == 0x02:  # footer: file complete
+                self.footer = True
                 return nxt
             pos = nxt
         return pos
@@ -452,9 +779,16 @@ def _recover_mcap(path, expected=None):
         note = ""
     lost = len(buf) - good
     exp = f" of {expected} in metadata.yaml" if expected is not None else ""
-    msg = (f"{path}: damaged or truncated MCAP{note}; recovered {len(scan.messages)} messages{exp} "
-           f"from the first {good} bytes, lost {lost} of {len(buf)} bytes")
-    return scan, BagWarning(str(path), msg, len(scan.messages), good, lost, expected)
+    if not note and good == len(buf) and not scan.footer:
+        kind = "no_summary"
+        msg = (f"{path}: MCAP without summary (its writer never closed it: killed, or the disk "
+               f"was full); recovered {len(scan.messages)} messages{exp} from its {good} bytes "
+               f"of whole chunks; what the writer held in memory then is lost")
+    else:
+        kind = "damaged" if note else "truncated"
+        msg = (f"{path}: damaged or truncated MCAP{note}; recovered {len(scan.messages)} messages{exp} "
+               f"from the first {good} bytes, lost {lost} of {len(buf)} bytes")
+    return scan, BagWarning(str(path), msg, len(scan.messages), good, lost, expected, kind)
 
 
 # ---------------------------------------------------------------------------- reading
@@ -478,12 +812,19 @@ class Bag:
     Use :func:`open_bag` to make one. Attributes: ``path`` (what was given),
     ``topics`` (topic -> (msgtype, count)), ``store`` (typestore with the bag's own
     embedded definitions, else :func:`typestore`), ``warnings`` (list of
-    :class:`BagWarning`), ``recovered`` (True if read by the damage-tolerant parser).
+    :class:`BagWarning`), ``recovered`` (True if read by the damage-tolerant parser),
+    ``metadata`` (the metadata.yaml ``rosbag2_bagfile_information`` dict, None without
+    one), ``custom_data`` (its ``custom_data``, else the one in the MCAP's own rosbag2
+    metadata record, else {}), ``offered_qos`` (topic -> list of rosbags ``Qos`` as
+    recorded, also from a recovered MCAP's channels).
     """
 
-    def __init__(self, path, topics, store, raw_iter, warns=(), recovered=False):
+    def __init__(self, path, topics, store, raw_iter, warns=(), recovered=False, metadata=None,
+                 custom_data=None, offered_qos=None):
         self.path, self.topics, self.store = path, topics, store
         self._raw_iter, self.warnings, self.recovered = raw_iter, list(warns), recovered
+        self.metadata, self.custom_data = metadata, dict(custom_data or {})
+        self.offered_qos = dict(offered_qos or {})
 
     def raw_messages(self, topics=None):
         """Iterate ``(topic, msgtype, t_ns, cdr_bytes)`` in log-time order.
@@ -531,6 +872,36 @@ def _read_metadata(path):
         return None
 
 
+def _custom_data_of(serialized):
+    """``custom_data`` of the YAML rosbags stores in the MCAP's "rosbag2" metadata record."""
+    import yaml
+    try:
+        return {str(k): str(v) for k, v in (yaml.safe_load(serialized).get("custom_data") or {}).items()}
+    except Exception:  # noqa: BLE001 - unreadable: unknown
+        return {}
+
+
+def _mcap_custom_data(path):
+    """``custom_data`` from a complete MCAP's rosbag2 metadata record, {} if none."""
+    from mcap.reader import make_reader
+    try:
+        with open(path, "rb") as f:
+            for m in make_reader(f).iter_metadata():
+                if m.name == "rosbag2":
+                    return _custom_data_of(m.metadata.get("serialized_metadata", ""))
+    except Exception:  # noqa: BLE001 - a file rosbags read but mcap does not: unknown
+        pass
+    return {}
+
+
+def _no_metadata_warning(path, custom_data):
+    where = ("custom data read from the MCAP's own rosbag2 record" if custom_data else
+             "custom data (move id, outcome, error) unknown")
+    return BagWarning(str(path), f"{path}: no metadata.yaml (the recorder did not finish the "
+                      f"bag: killed, or the disk was full); topics and counts come from the "
+                      f"MCAP, {where}", kind="no_metadata")
+
+
 def open_bag(path):
     """Open a rosbag2 folder, a folder holding only ``.mcap`` file(s), or one ``.mcap``.
 
@@ -546,13 +917,22 @@ def open_bag(path):
     ------
     BagError
         Missing path, a folder that is not a bag, or a file that is not an MCAP or
-        holds no readable message. A truncated or damaged MCAP is recovered up to the
-        damage; the loss is reported in ``Bag.warnings`` and by :func:`warnings.warn`.
+        holds no readable message.
+
+    Notes
+    -----
+    What a killed recorder or a full disk leaves is read, and what is missing is said in
+    ``Bag.warnings`` (:class:`BagWarning`, also emitted with :func:`warnings.warn`): a bag
+    folder without metadata.yaml (kind ``no_metadata``; its ``custom_data`` is then taken
+    from the MCAP's own rosbag2 record if the MCAP was finished), an MCAP without summary
+    (``no_summary``: read chunk by chunk up to its end), an MCAP cut inside a record
+    (``truncated``: read up to the damage) or otherwise unparsable (``damaged``).
     """
     path = Path(path)
     if not path.exists():
         raise BagError(f"{path}: no such file or folder")
     meta = _read_metadata(path) if path.is_dir() else None
+    no_meta = path.is_dir() and meta is None
     target = path
     if path.is_dir() and meta is None:
         files = _mcap_files(path)
@@ -568,7 +948,7 @@ def open_bag(path):
     except (AnyReaderError, ReaderError, FileNotFoundError, KeyError, ValueError) as err:
         if not _mcap_files(target):
             raise BagError(f"{path}: not a readable bag: {err}") from None
-        return _open_recovered(path, target, meta)
+        return _open_recovered(path, target, meta, no_meta)
     topics = {}
     for c in reader.connections:
         typ, n = topics.get(c.topic, (c.msgtype, 0))
@@ -582,17 +962,40 @@ def open_bag(path):
         for c, t, raw in reader.messages(cs):
             yield c.topic, c.msgtype, t, raw
 
-    bag = Bag(path, topics, reader.typestore, raw_iter)
+    if meta is not None:
+        custom = {str(k): str(v) for k, v in (meta.get("custom_data") or {}).items()}
+    else:
+        custom = {}
+        for f in _mcap_files(target):
+            custom.update(_mcap_custom_data(f))
+    warns = [_no_metadata_warning(path, custom)] if no_meta else []
+    for w in warns:
+        warnings.warn(w.message, RuntimeWarning, stacklevel=2)
+    qos = {}
+    for c in reader.connections:
+        profiles = getattr(c.ext, "offered_qos_profiles", None)
+        if profiles and not isinstance(profiles, str):
+            qos.setdefault(c.topic, list(profiles))
+    bag = Bag(path, topics, reader.typestore, raw_iter, warns, metadata=meta, custom_data=custom,
+              offered_qos=qos)
     weakref.finalize(bag, reader.close)
     return bag
 
 
-def _open_recovered(path, target, meta):
+def _open_recovered(path, target, meta, no_meta=False):
     scans, warns = [], []
     for f in _mcap_files(target):
         scan, warn = _recover_mcap(f, meta and meta.get("message_count"))
         scans.append(scan)
         warns.append(warn)
+    if meta is not None:
+        custom = {str(k): str(v) for k, v in (meta.get("custom_data") or {}).items()}
+    else:
+        custom = {}
+        for scan in scans:
+            custom.update(_custom_data_of(scan.metadata.get("rosbag2", {}).get("serialized_metadata", "")))
+    if no_meta:
+        warns.insert(0, _no_metadata_warning(path, custom))
     msgs = [(scan.channels[cid], t, raw) for scan in scans for cid, t, raw in scan.messages
             if cid in scan.channels]
     if not msgs:
@@ -617,7 +1020,15 @@ def _open_recovered(path, target, meta):
             if sel is None or topic in sel:
                 yield topic, typ.get(topic), t, raw
 
-    return Bag(path, topics, store, raw_iter, warns, recovered=True)
+    qos = {}
+    for scan in scans:
+        for topic, values in scan.channel_metadata.items():
+            try:
+                qos.setdefault(topic, parse_qos(values["offered_qos_profiles"]))
+            except Exception:  # noqa: BLE001 - none or unreadable: the reader's defaults
+                pass
+    return Bag(path, topics, store, raw_iter, warns, recovered=True, metadata=meta,
+               custom_data=custom, offered_qos=qos)
 
 
 def list_topics(path):
@@ -790,6 +1201,9 @@ def _ns(cols):
 
 
 ANGLE = "zvshape_interfaces/msg/PendulumAngle"
+PLAN = "zvshape_interfaces/msg/MovePlan"
+#: Setpoint.phase values (zvshape_interfaces/msg/Setpoint)
+PHASE_HOLD, PHASE_PREROLL, PHASE_MOVE, PHASE_STOP = 0, 1, 2, 3
 
 
 # ---------------------------------------------------------------------------- load_run
@@ -815,13 +1229,26 @@ class Run:
     carriage_joint : str or None
         Name of the joint used.
     setpoints : dict of ndarray
-        ``stamp_ns, t, move_id, seq, position, velocity, acceleration, last``.
+        ``stamp_ns, t, seq, move_id, move_sample, phase, position, velocity,
+        acceleration, last``. Bags recorded before ``Setpoint.phase`` existed get
+        ``phase`` = PHASE_MOVE where ``move_id`` is set, else PHASE_HOLD.
     angle : dict of ndarray
         Evaluator's PendulumAngle stream: ``stamp_ns, t, angle, rate, bias``.
-    events, reports, requests, trajectories : list of dict
-        MoveEvent, ResidualReport, MoveRequest and JointTrajectory messages as nested
-        dicts, each with an added ``"log_time_ns"`` (bag receive time).
+    events, reports, plans : list of dict
+        MoveEvent, ResidualReport and MovePlan messages as nested dicts, each with an
+        added ``"log_time_ns"`` (bag receive time).
+    requests, trajectories : list of dict
+        MoveRequest and JointTrajectory of each move: from the MovePlan messages (with
+        an added ``"move_id"``), or, in bags recorded before MovePlan, from the old
+        request and planned-trajectory topics (no ``"move_id"``).
     warnings : list of BagWarning
+    custom_data : dict of str
+        metadata.yaml ``custom_data`` (``move_id``, ``outcome``, ``error`` ... as the
+        recorder stored them; from the MCAP if metadata.yaml is missing), {} if unknown.
+    recovered : bool
+        The MCAP was read by the damage-tolerant parser (see ``warnings``).
+    has_metadata : bool or None
+        The bag folder has a readable metadata.yaml; None for a single ``.mcap`` file.
     """
 
     path: str
@@ -842,6 +1269,10 @@ class Run:
     requests: list
     trajectories: list
     warnings: list
+    plans: list = dataclasses.field(default_factory=list)
+    custom_data: dict = dataclasses.field(default_factory=dict)
+    recovered: bool = False
+    has_metadata: bool | None = None
 
 
 def _stream(raws, msgtype, store, extract, fast):
@@ -881,9 +1312,10 @@ def _flat_stream(raws, msgtype, store, fast, squeeze=False):
 
 def load_run(path, gyro_topic="/zvshape/gyro", carriage_topic="/zvshape/carriage/joint_states",
              setpoint_topic="/zvshape/setpoint", *, gyro_axis="z", carriage_joint=None,
-             angle_topic="/zvshape/angle", event_topic="/zvshape/move_event",
-             report_topic="/zvshape/report", request_topic="/zvshape/request",
-             trajectory_topic="/zvshape/trajectory", require=("gyro", "carriage"), fast=True):
+             angle_topic="/zvshape/theta", event_topic="/zvshape/move_event",
+             report_topic="/zvshape/report", plan_topic="/zvshape/move_plan",
+             request_topic="/zvshape/request", trajectory_topic="/zvshape/planned_trajectory",
+             require=("gyro", "carriage"), fast=True):
     """Load the streams of one run into numpy arrays.
 
     Parameters
@@ -904,8 +1336,12 @@ def load_run(path, gyro_topic="/zvshape/gyro", carriage_topic="/zvshape/carriage
     carriage_joint : str or None
         Joint name in the JointState; None takes ``"carriage"`` if present, else the
         first joint.
-    angle_topic, event_topic, report_topic, request_topic, trajectory_topic : str or None
-        Optional topics (None or absent: empty result).
+    angle_topic, event_topic, report_topic, plan_topic : str or None
+        Optional topics (None or absent: empty result): the evaluator's PendulumAngle,
+        MoveEvent, ResidualReport and the player's MovePlan.
+    request_topic, trajectory_topic : str or None
+        The MoveRequest and JointTrajectory topics of bags recorded before MovePlan
+        replaced them; read only if the bag has no ``plan_topic``.
     require : tuple of {"gyro", "carriage", "setpoint"}
         Streams that must be present.
     fast : bool
@@ -929,12 +1365,15 @@ def load_run(path, gyro_topic="/zvshape/gyro", carriage_topic="/zvshape/carriage
             "setpoint": (setpoint_topic, SETPOINT), "angle": (angle_topic, ANGLE),
             "event": (event_topic, "zvshape_interfaces/msg/MoveEvent"),
             "report": (report_topic, "zvshape_interfaces/msg/ResidualReport"),
+            "plan": (plan_topic, PLAN),
             "request": (request_topic, "zvshape_interfaces/msg/MoveRequest"),
             "trajectory": (trajectory_topic, "trajectory_msgs/msg/JointTrajectory")}
     for role in require:
         bag.require(spec[role][0], spec[role][1])
     use = {}
     for role, (topic, typ) in spec.items():
+        if role in ("request", "trajectory") and plan_topic in bag.topics:
+            continue  # the plan holds both
         if topic and topic in bag.topics:
             bag.require(topic, typ)
             use[topic] = role
@@ -966,19 +1405,30 @@ def load_run(path, gyro_topic="/zvshape/gyro", carriage_topic="/zvshape/carriage
         return d[k][:, i].astype(np.float64)
 
     setpoints = _flat_stream(raws["setpoint"], SETPOINT, store, fast, squeeze=True)
+    if "phase" not in setpoints:  # recorded before Setpoint.phase: a move id meant moving
+        setpoints["phase"] = np.where(setpoints["move_id"] != 0, PHASE_MOVE, PHASE_HOLD).astype(np.uint8)
     angle = _flat_stream(raws["angle"], ANGLE, store, fast, squeeze=True)
 
     def dicts(role):
         typ = spec[role][1]
         return [{**_to_dict(deserialize(store, r, typ)), "log_time_ns": t} for r, t in zip(raws[role], logs[role])]
 
+    plans = dicts("plan")
+    if plans:
+        requests = [{**p["request"], "move_id": p["move_id"], "log_time_ns": p["log_time_ns"]} for p in plans]
+        trajectories = [{**p["trajectory"], "move_id": p["move_id"], "log_time_ns": p["log_time_ns"]}
+                        for p in plans]
+    else:
+        requests, trajectories = dicts("request"), dicts("trajectory")
     empty_i = np.zeros(0, np.int64)
     return Run(str(path), dict(bag.topics),
                gyro["stamp_ns"] if gyro else empty_i, gyro["t"] if gyro else np.zeros(0),
                col(gyro, "angular_velocity." + gyro_axis), gyro_axis,
                car["stamp_ns"] if car else empty_i, car["t"] if car else np.zeros(0),
                col(car, "position", j), col(car, "velocity", j), joint, setpoints, angle,
-               dicts("event"), dicts("report"), dicts("request"), dicts("trajectory"), list(bag.warnings))
+               dicts("event"), dicts("report"), requests, trajectories, list(bag.warnings),
+               plans, dict(bag.custom_data), bag.recovered,
+               (bag.metadata is not None) if Path(path).is_dir() else None)
 
 
 def find_gaps(stamps, nominal_period, factor=3.0):

@@ -7,6 +7,14 @@ recorders work too: name the sensor_msgs/Imu and sensor_msgs/JointState topics, 
 the bag has no zvshape move events, the move (--move-start, --duration); without either,
 the free oscillation is identified.
 
+Each move is listed with its outcome: finished, cancelled, aborted, stopped (the player
+was shut down mid-move) or incomplete (the bag ends before the move did: recorder or
+player killed). Moves that did not end normally get their numbers up to the end of their
+data; a residual window too short for a fit (under one period of the planned f_d) gives
+NaN and says why. Per bag, the recorder's outcome and error (metadata.yaml custom_data)
+and what the bag lost (no metadata.yaml, an MCAP recovered without summary, streams
+ending early) are listed.
+
 Examples:
   zvshape analyze bags/examples/ideal_proposed
   zvshape analyze bags/examples/* --out report/ --json report/analysis.json

@@ -30,25 +30,6 @@ def add_arguments(parser):
                         help="wait after creating the publishers so subscribers match [s] (default 1)")
 
 
-def bag_qos(path):
-    """topic -> offered rosbags ``Qos`` of a bag (first profile), {} if the bag has none."""
-    from pathlib import Path
-
-    from rosbags.highlevel import AnyReader
-
-    from zvshape_ros.analysis.bags import typestore
-    out = {}
-    try:
-        with AnyReader([Path(path)], default_typestore=typestore()) as reader:
-            for c in reader.connections:
-                profiles = getattr(c.ext, "offered_qos_profiles", None) or []
-                if profiles and not isinstance(profiles, str):
-                    out.setdefault(c.topic, profiles[0])
-    except Exception:  # noqa: BLE001 - a damaged bag: defaults (reliable, volatile, depth 10)
-        pass
-    return out
-
-
 def load_messages(path, topics=None, exclude=()):
     """``(topics, messages, warnings)`` for the replayer.
 
@@ -64,7 +45,7 @@ def load_messages(path, topics=None, exclude=()):
         warnings.simplefilter("ignore", RuntimeWarning)
         bag = open_bag(path)
     sel = [t for t in (topics or bag.topics) if t not in set(exclude)]
-    qos = bag_qos(path)
+    qos = {topic: profiles[0] for topic, profiles in bag.offered_qos.items() if profiles}
     messages = [(topic, t, raw) for topic, _, t, raw in bag.raw_messages(sel)]
     return ({t: (bag.topics[t][0], qos.get(t)) for t in sel}, messages,
             [str(w) for w in bag.warnings])
