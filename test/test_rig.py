@@ -393,3 +393,33 @@ def test_find_config_installed_fallback(tmp_path, monkeypatch):
     monkeypatch.setattr(sys, "prefix", str(tmp_path / "prefix"))
     assert find_config("table4") == share / "rig_table4.yaml"
     assert_allclose(load_rig_config("table4").fd, load_rig_config(str(share / "rig_table4.yaml")).fd)
+
+
+def test_reseeded_noise_repeats_bit_for_bit_and_fresh_noise_differs():
+    """The rig restarts its noise at each move's pre-roll: what follows depends only on
+    the setpoints, not on how long the rig idled before."""
+    from zvshape_ros.rig import move_seed
+
+    def record(idle, seed):
+        sim = RigSimulator("measured", seed=0)
+        for _ in range(idle):
+            sim.step((0.0, 0.0, 0.0))
+        sim.reseed_noise(seed)
+        return [sim.step((0.001 * k, 0.001, 0.0)).gyro_rate for k in range(200)]
+
+    assert record(10, move_seed(0, 1797000000000001, False)) == \
+        record(1234, move_seed(0, 1797000000000002, False))
+    assert record(10, move_seed(0, 1797000000000001, True)) != \
+        record(10, move_seed(0, 1797000000000002, True))
+
+
+def test_setpoint_guard_never_follows_a_jump_however_long_it_is_sent():
+    from zvshape_ros.rig import SetpointGuard
+
+    guard = SetpointGuard(0.005)
+    assert not any(guard.accept(0.1616, position=0.0) for _ in range(10_000))
+    assert guard.refused == 10_000
+    assert guard.accept(0.004, position=0.0)
+    for _ in range(3):          # three ticks lost in a gap: 4 x 5 mm allowed
+        guard.tick()
+    assert guard.accept(0.023, position=0.0) and not guard.accept(0.035, position=0.0)

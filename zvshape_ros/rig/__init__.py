@@ -3,9 +3,10 @@
 from zvshape_ros.rig.config import (RIG_NAMES, CarriageConfig, EncoderConfig, GyroConfig, PendulumConfig,
                                     RigConfig, closed_loop_response, design_pi_gains, find_config,
                                     load_rig_config, rig_config_from_dict)
-from zvshape_ros.rig.simulator import (SAMPLE_FIELDS, MoveTally, RigSample, RigSimulator, RigState, StampHold,
-                                       simulate)
+from zvshape_ros.rig.simulator import (SAMPLE_FIELDS, MoveTally, RigSample, RigSimulator, RigState,
+                                       SetpointGuard, StampHold, move_seed, simulate)
 
 __all__ = ["RIG_NAMES", "CarriageConfig", "EncoderConfig", "GyroConfig", "PendulumConfig", "RigConfig",
            "closed_loop_response", "design_pi_gains", "find_config", "load_rig_config", "rig_config_from_dict",
-           "SAMPLE_FIELDS", "MoveTally", "RigSample", "RigSimulator", "RigState", "StampHold", "simulate"]
+           "SAMPLE_FIELDS", "MoveTally", "RigSample", "RigSimulator", "RigState", "SetpointGuard", "StampHold",
+           "move_seed", "simulate"]

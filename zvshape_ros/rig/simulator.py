@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import collections
 import math
+import zlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -156,6 +157,31 @@ class RigSimulator:
         self._sp = (float(position), 0.0, 0.0)
         self._gf = self._om / DEG
         self._bias = bias
+
+    def reseed_noise(self, seed):
+        """Restart the noise generator from ``seed`` and the gyro's output filter from the
+        true rate, so what follows depends only on the setpoints from here on.
+
+        A rig that does this at the start of every move (the player's pre-roll) gives the
+        same gyro record for the same move, however long it idled before.
+        """
+        self._rng = np.random.default_rng(seed)
+        self._gf = self._om / DEG
+
+    def current(self):
+        """The :class:`RigSample` of the present state, without stepping (the gyro as last
+        measured)."""
+        q = self._q
+        y_enc = math.floor(self._y / q + 0.5) * q if q else self._y
+        acc = (self._u - self._v) / self._tau if self._pi else self._sp[2]
+        rate = min(max(self._gf + self._bias, -self._range), self._range) * DEG
+        return RigSample(self._tick * self._dt, y_enc, self._y, self._v, acc, self._th,
+                         self._om, rate)
+
+    @property
+    def position(self):
+        """True carriage position [m]."""
+        return self._y
 
     @property
     def t(self):
@@ -312,6 +338,66 @@ class StampHold:
         elif self.applied:
             self.held += 1
         return setpoint
+
+
+def move_seed(seed, move_id, fresh=False):
+    """The noise seed of one move: ``seed`` itself (the same move gives the same noise), or
+    with ``fresh`` the seed and the move's id together (new noise every move).
+
+    >>> move_seed(3, 1797000000000001), move_seed(3, 1797000000000001, fresh=True)[0]
+    (3, 3)
+    """
+    return [int(seed), zlib.crc32(int(move_id).to_bytes(8, "little"))] if fresh else int(seed)
+
+
+class SetpointGuard:
+    """Refuses setpoints that jump, as a drive's following-error limit would.
+
+    A setpoint is accepted when it lies within ``max_step`` per tick of the last accepted
+    one (the first one: of the carriage's position); ticks without a setpoint (lost in a
+    gap) widen the allowance, refused ones do not. A refused setpoint is not applied -- the
+    rig holds the last accepted one -- so a restarted player or rig can never command a
+    step of the carriage, however long it insists; :attr:`refused` counts them.
+
+    Parameters
+    ----------
+    max_step : float
+        Largest change of the position setpoint per tick [m] (5 mm at 1 kHz = 5 m/s).
+
+    Examples
+    --------
+    >>> guard = SetpointGuard(0.005)
+    >>> [guard.accept(0.1616, position=0.0) for _ in range(100)].count(True)
+    0
+    >>> guard.accept(0.002, position=0.0)
+    True
+    """
+
+    def __init__(self, max_step):
+        if not max_step > 0:
+            raise ShapingError("max_setpoint_step", max_step, "> 0 m")
+        self.max_step = float(max_step)
+        self.refused = 0
+        self._last = None     # last accepted position setpoint
+        self._ticks = 1       # ticks since then
+
+    def tick(self):
+        """One tick passed without a new setpoint (held)."""
+        self._ticks += 1
+
+    def accept(self, setpoint_position, position):
+        """Whether to apply a setpoint at ``setpoint_position`` [m]; ``position`` is the
+        carriage's (used before any setpoint was accepted)."""
+        ref = position if self._last is None else self._last
+        if abs(setpoint_position - ref) <= self.max_step * self._ticks:
+            self._last, self._ticks = float(setpoint_position), 1
+            return True
+        self.refused += 1
+        return False
+
+    def reset(self):
+        """Forget the last setpoint (a new stream): the next is checked against the carriage."""
+        self._last, self._ticks = None, 1
 
 
 class MoveTally:
