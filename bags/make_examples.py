@@ -33,18 +33,18 @@ EXAMPLES = (
 # the analysis needs gyro, carriage, setpoints and the per-move messages; the evaluator's
 # /zvshape/theta and the simulator's truth are left out to keep a clone small
 KEEP = ("/zvshape/gyro", "/zvshape/carriage/joint_states", "/zvshape/setpoint",
-        "/zvshape/move_event", "/zvshape/report", "/zvshape/request",
-        "/zvshape/planned_trajectory", "/zvshape/rig/pendulum_truth", "/zvshape/rig/move_stats")
+        "/zvshape/move_event", "/zvshape/report", "/zvshape/move_plan",
+        "/zvshape/rig/pendulum_truth", "/zvshape/rig/move_stats")
 
 
 def record(rig, method, distance, duration, settle, root, log_dir):
     """Run one move on the suite; return the bag folder the recorder wrote."""
     from zvshape_ros import rosenv
     from zvshape_ros.nodes.client import MoveClient
-    from zvshape_ros.nodes.launcher import Suite, rig_overrides
+    from zvshape_ros.nodes.launcher import Suite, run_parameters
 
     domain = rosenv.claim_domain()
-    overrides = rig_overrides(rig, "lockstep", root)  # lockstep: the player never skips
+    overrides = run_parameters(rig, "lockstep", root)
     overrides["rig_simulator"]["publish_truth"] = True
     suite = Suite(overrides, log_dir=log_dir).start()
     try:

@@ -13,7 +13,9 @@ on the CLI) leaves the discovery range to the user's environment, for a real rig
 import fcntl
 import os
 import random
+import sys
 import tempfile
+from pathlib import Path
 
 LOOPBACK = "loopback"
 RIG = "rig"
@@ -57,6 +59,35 @@ def apply(environ=None, network=None):
     return mode
 
 
+#: Fast DDS profile shipped in config/: services wait for a new client's reader (issue: lost
+#: answers on a busy machine); see the file's comment.
+SERVICE_PROFILE = "fastdds_profiles.xml"
+PROFILE_VARIABLE = "FASTRTPS_DEFAULT_PROFILES_FILE"
+
+
+def service_profile_path():
+    """The shipped Fast DDS profile: the source checkout's ``config/`` or the installed share."""
+    for folder in (Path(__file__).resolve().parents[1] / "config",
+                   Path(sys.prefix) / "share" / "zvshape_ros" / "config"):
+        if (folder / SERVICE_PROFILE).is_file():
+            return folder / SERVICE_PROFILE
+    return None
+
+
+def use_service_profile(environ=None):
+    """Point ``FASTRTPS_DEFAULT_PROFILES_FILE`` at the shipped profile unless the user set one.
+
+    Called by every node executable and harness before rclpy starts; a profile of the
+    user's own is left alone. Returns the path in force ("" if none).
+    """
+    environ = os.environ if environ is None else environ
+    if not environ.get(PROFILE_VARIABLE):
+        path = service_profile_path()
+        if path is not None:
+            environ[PROFILE_VARIABLE] = str(path)
+    return environ.get(PROFILE_VARIABLE, "")
+
+
 def claim_domain(environ=None):
     """Hold a free ``ROS_DOMAIN_ID`` for the life of this process and export it.
 
@@ -87,8 +118,10 @@ def release_domain(domain):
 
 
 def apply_for_run(environ=None, network=None):
-    """:func:`apply` plus a fresh per-run domain id (demos, tests, benchmarks)."""
+    """:func:`apply`, the service profile and a fresh per-run domain id (demos, tests,
+    benchmarks)."""
     mode = apply(environ, network)
+    use_service_profile(environ)
     return mode, claim_domain(environ)
 
 

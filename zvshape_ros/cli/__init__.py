@@ -47,6 +47,7 @@ def main(argv=None):
     parser = build_parser()
     args = parser.parse_args(argv)
     rosenv.apply(network=args.network)
+    rosenv.use_service_profile()
     return args._module.run(args)
 
 

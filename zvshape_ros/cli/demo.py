@@ -68,7 +68,7 @@ def run(args):
     from zvshape_ros.analysis.report import moves_from_run
     from zvshape_ros.nodes.client import MoveClient
     from zvshape_ros.nodes.common import trajectory_from_msg
-    from zvshape_ros.nodes.launcher import Suite, rig_overrides
+    from zvshape_ros.nodes.launcher import Suite, run_parameters
 
     _, domain = rosenv.apply_for_run()
     out = Path(args.out or Path("bags") / "demo" / time.strftime("%Y%m%d-%H%M%S"))
@@ -76,7 +76,7 @@ def run(args):
     experiments = [e for e in EXPERIMENTS if args.only in (None, e[0])]
     print(f"zvshape demo: rig '{args.rig}', clock {args.clock}, ROS_DOMAIN_ID={domain} "
           f"(loopback), output {out}", flush=True)
-    suite = Suite(rig_overrides(args.rig, args.clock, (out / "bags").resolve()),
+    suite = Suite(run_parameters(args.rig, args.clock, (out / "bags").resolve()),
                   log_dir=out / "logs")
     rows, results = [], []
     demo = None

@@ -63,17 +63,16 @@ def add_arguments(parser):
                     help="give up on the rig after this long [s] (default 90)")
 
 
-def execute_move(*, method, distance, duration, settle, timeout=90.0, attempts=3, log=print):
+def execute_move(*, method, distance, duration, settle, timeout=90.0):
     """Send one ``ExecuteMove`` goal to the running graph; return the action result.
 
     Waits for the player's action server and the shaper/recorder services first (a just
-    started suite offers the action before the services are discovered), warms the goal
-    path up, and retries a goal that failed because a service did not answer.
+    started suite offers the action before the services are discovered).
 
     Raises
     ------
     RuntimeError
-        No action server, or the move failed ``attempts`` times (the message says why).
+        No action server, no answer, or the move failed (the message says why).
     """
     from zvshape_ros.nodes.client import MoveClient
 
@@ -81,17 +80,11 @@ def execute_move(*, method, distance, duration, settle, timeout=90.0, attempts=3
         missing = client.wait_ready(timeout)
         if missing:
             raise RuntimeError(missing)
-        why = ""
-        for attempt in range(attempts):
-            # alternate the direction so repeated attempts stay inside the stroke
-            result = client.execute(method=method, duration=duration, settle_time=settle,
-                                    distance=distance if attempt % 2 == 0 else -distance,
-                                    timeout=timeout + settle + duration)
-            if result.success:
-                return result
-            why = result.message
-            log(f"zvshape identify: move attempt {attempt + 1} failed: {why}")
-        raise RuntimeError(f"the move failed {attempts} times, last: {why}")
+        result = client.execute(method=method, duration=duration, settle_time=settle,
+                                distance=distance, timeout=timeout + settle + duration)
+        if not result.success:
+            raise RuntimeError(f"the move failed: {result.message}")
+        return result
 
 
 def excite(args):
@@ -101,17 +94,15 @@ def excite(args):
     suite, domain, tmp = None, None, None
     root = Path(args.bag_root) if args.bag_root else Path(tempfile.mkdtemp(prefix="zvshape-identify-"))
     if not args.live:
-        from zvshape_ros.nodes.launcher import Suite
+        from zvshape_ros.nodes.launcher import Suite, run_parameters
         domain = rosenv.claim_domain()  # our own suite must not meet the user's graph
         tmp = root / "logs"
-        suite = Suite({"rig_simulator": {"config": args.rig},
-                       "recorder": {"bag_root": str(root.resolve())}}, log_dir=tmp).start()
+        suite = Suite(run_parameters(args.rig, "lockstep", root.resolve()), log_dir=tmp).start()
         print(f"zvshape identify: started a simulated suite (rig {args.rig}, ROS_DOMAIN_ID "
               f"{domain}, logs in {tmp})", file=sys.stderr)
     try:
         result = execute_move(method=args.method, distance=args.distance, duration=args.duration,
-                              settle=args.settle, timeout=args.timeout,
-                              log=lambda s: print(s, file=sys.stderr))
+                              settle=args.settle, timeout=args.timeout)
     finally:
         if suite is not None:
             suite.stop()

@@ -1,15 +1,18 @@
 """Start the node suite (shaper, player, rig simulator, evaluator, recorder) and wait.
 
-Ctrl-C stops every node (SIGINT, then SIGKILL after a grace period); bags in progress
-are closed by the recorder. On a ROS install, ``ros2 launch zvshape_ros rig.launch.py``
-does the same.
+A node that exits is started again after a second (``--no-respawn`` stops the suite
+instead). Ctrl-C or SIGTERM stops every node with SIGINT: a move in progress is brought
+to rest with the player's stop ramp, its goal answered and its bag closed, within 3 s;
+SIGKILL follows after a grace period. On a ROS install, ``ros2 launch zvshape_ros
+rig.launch.py`` does the same.
 """
 
 import os
+import signal
 import time
 
 from zvshape_ros import rosenv
-from zvshape_ros.nodes.launcher import NODES, Suite, rig_overrides
+from zvshape_ros.nodes.launcher import NODES, Suite, run_parameters
 
 
 def add_arguments(parser):
@@ -21,6 +24,8 @@ def add_arguments(parser):
                         help="start only these nodes (e.g. leave out rig_simulator on a real rig)")
     parser.add_argument("--domain", type=int, default=None,
                         help="ROS_DOMAIN_ID (default: a free one claimed for this run)")
+    parser.add_argument("--no-respawn", dest="respawn", action="store_false",
+                        help="stop the suite when a node exits (default: start it again)")
 
 
 def run(args):
@@ -29,14 +34,22 @@ def run(args):
     else:
         domain = args.domain
         os.environ["ROS_DOMAIN_ID"] = str(domain)
-    suite = Suite(rig_overrides(args.rig, args.clock, args.bag_root), nodes=args.nodes).start()
-    print(f"zvshape: started {', '.join(args.nodes)} on ROS_DOMAIN_ID={domain}; Ctrl-C stops them",
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, interrupt)
+    suite = Suite(run_parameters(args.rig, args.clock, args.bag_root), nodes=args.nodes,
+                  respawn=args.respawn).start()
+    print(f"zvshape: started {', '.join(args.nodes)} on ROS_DOMAIN_ID={domain}"
+          f"{' (respawned when they exit)' if args.respawn else ''}; Ctrl-C stops them",
           flush=True)
     try:
-        while not suite.dead():
+        while True:
+            dead = suite.watch(lambda text: print(text, flush=True))
+            if dead:
+                print(f"zvshape: node(s) exited: {dead}; stopping the others", flush=True)
+                return 1
             time.sleep(0.2)
-        print(f"zvshape: node(s) exited: {suite.dead()}; stopping the others")
-        return 1
     except KeyboardInterrupt:
         return 0
     finally:

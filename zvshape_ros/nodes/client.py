@@ -2,7 +2,13 @@
 
 One node in a context of its own, spun by its own executor, so it can live beside other
 rclpy users in the process. Used by ``zvshape demo``, ``zvshape identify --excite``, the
-example-bag script and the player benchmark.
+example-bag script, the benchmarks and the tests.
+
+Answers are not lost to the Fast DDS service-discovery race once the servers use the
+shipped profile (``config/fastdds_profiles.xml``, set by every harness and node
+executable): the warm-up goals earlier versions sent before the first real goal are gone.
+A client that gets no answer in time says so in one line naming the service; PlanMove,
+being idempotent, is called once more first.
 
 >>> with MoveClient("my_tool") as client:                       # doctest: +SKIP
 ...     client.wait_ready(30.0)
@@ -13,48 +19,28 @@ import signal
 import threading
 import time
 
-from zvshape_ros.nodes import common
+from zvshape_ros import rosenv
+from zvshape_ros.nodes import names, qos
 
-WARM_UP_GOALS = 3
+#: The player publishes feedback at 20 Hz from the goal's start to its answer. None for
+#: PLAYER_SILENT_AFTER is reported at once (a warning); none for PLAYER_LOST_AFTER ends the
+#: wait with PlayerLost. Within a second a process that is only slow (a loaded machine)
+#: cannot be told from a dead one; DDS itself notices a killed process only after its
+#: participant's lease (20 s by default) [s].
+PLAYER_SILENT_AFTER = 1.0
+PLAYER_LOST_AFTER = 3.0
 
 
-def warm_up_goal_path(action, spin_until, attempts=WARM_UP_GOALS):
-    """Make sure goal responses reach this action client before real goals are sent.
+class NoAnswer(RuntimeError):
+    """A service or action did not answer in time; the message names it."""
 
-    Right after discovery Fast DDS can drop the server's goal response ("failed to send
-    response (timeout)") while the client's reader is not matched on the server's side
-    yet; the player would then execute a real goal whose handle never arrives. A goal the
-    player refuses at once (``settle_time < 0``) exercises the goal and result paths
-    without moving anything; it is repeated until answered.
 
-    Parameters
-    ----------
-    action : rclpy.action.ActionClient
-        Of ``ExecuteMove``.
-    spin_until : callable
-        ``spin_until(done, timeout)``: spins the client's node until ``done()`` or the
-        timeout [s], returns ``done()``.
-    attempts : int
-        Goals sent at most.
-
-    Returns
-    -------
-    bool
-        True once a warm-up goal was answered.
-    """
-    from zvshape_interfaces.action import ExecuteMove
-
-    for _ in range(attempts):
-        future = action.send_goal_async(ExecuteMove.Goal(settle_time=-1.0))
-        if spin_until(future.done, 5.0):
-            result = future.result().get_result_async()
-            if spin_until(result.done, 10.0):
-                return True
-    return False
+class PlayerLost(RuntimeError):
+    """The player stopped sending feedback in the middle of a goal (killed?)."""
 
 
 class MoveClient:
-    """Action client of ``/zvshape/execute_move`` and client of ``/zvshape/plan_move``.
+    """Action client of ``execute_move`` and client of ``plan_move`` and ``record``.
 
     Parameters
     ----------
@@ -74,6 +60,7 @@ class MoveClient:
         from zvshape_interfaces.action import ExecuteMove
         from zvshape_interfaces.srv import PlanMove, Record
 
+        rosenv.use_service_profile()
         self.ExecuteMove, self.PlanMove = ExecuteMove, PlanMove
         self.interrupted = threading.Event()
         self.context = rclpy.Context()
@@ -84,9 +71,13 @@ class MoveClient:
         self.node = rclpy.create_node(name, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
-        self.action = ActionClient(self.node, ExecuteMove, common.EXECUTE_ACTION)
-        self.plan_client = self.node.create_client(PlanMove, common.PLAN_SERVICE)
-        self.record_client = self.node.create_client(Record, common.RECORD_SERVICE)
+        self.action = ActionClient(self.node, ExecuteMove, names.EXECUTE_ACTION,
+                                   **qos.action_client_profiles())
+        self.plan_client = self.node.create_client(PlanMove, names.PLAN_SERVICE,
+                                                   qos_profile=qos.SERVICE_QOS)
+        self.record_client = self.node.create_client(Record, names.RECORD_SERVICE,
+                                                     qos_profile=qos.SERVICE_QOS)
+        self.feedback = []
 
     def __enter__(self):
         return self
@@ -104,40 +95,40 @@ class MoveClient:
         return bool(done())
 
     def wait(self, future, timeout, what):
-        """The future's result, or RuntimeError naming ``what`` after ``timeout`` [s]."""
+        """The future's result, or :class:`NoAnswer` naming ``what`` after ``timeout`` [s]."""
         if not self.spin_until(future.done, timeout):
-            raise RuntimeError(f"{what}: no answer within {timeout:g} s")
+            raise NoAnswer(f"{what}: no answer within {timeout:g} s")
         return future.result()
 
-    def wait_ready(self, timeout, record=True, warm_up=True):
+    def wait_ready(self, timeout, record=True):
         """Wait for the action server, the plan service (and the record service).
-
-        Then, with ``warm_up``, :func:`warm_up_goal_path`.
 
         Returns
         -------
         str
             ``""`` when ready, else what is missing.
         """
-        needs = [("the /zvshape/execute_move action server (is the player running?)",
+        needs = [(f"the {names.EXECUTE_ACTION} action server (is the player running?)",
                   self.action.server_is_ready),
-                 ("the /zvshape/plan_move service (is the shaper running?)",
+                 (f"the {names.PLAN_SERVICE} service (is the shaper running?)",
                   self.plan_client.service_is_ready)]
         if record:
-            needs.append(("the /zvshape/record service (is the recorder running?)",
+            needs.append((f"the {names.RECORD_SERVICE} service (is the recorder running?)",
                           self.record_client.service_is_ready))
         deadline = time.monotonic() + timeout
         for what, ready in needs:
             if not self.spin_until(ready, max(deadline - time.monotonic(), 0.0)):
                 return f"no {what} within {timeout:g} s"
-        if not warm_up or warm_up_goal_path(self.action, self.spin_until):
-            return ""
-        return f"the action server never answered {WARM_UP_GOALS} warm-up goals"
+        return ""
 
-    def plan(self, move, timeout=30.0):
-        """``PlanMove`` response for a ``MoveRequest``."""
-        return self.wait(self.plan_client.call_async(self.PlanMove.Request(move=move)),
-                         timeout, "plan_move")
+    def plan(self, move, timeout=10.0):
+        """``PlanMove`` response for a ``MoveRequest``; called once more if unanswered."""
+        for attempt in (1, 2):
+            future = self.plan_client.call_async(self.PlanMove.Request(move=move))
+            if self.spin_until(future.done, timeout):
+                return future.result()
+            self.plan_client.remove_pending_request(future)
+        raise NoAnswer(f"{names.PLAN_SERVICE}: no answer within {timeout:g} s (called twice)")
 
     def execute(self, goal=None, timeout=None, **move):
         """Execute one move; return the ``ExecuteMove`` result.
@@ -150,18 +141,57 @@ class MoveClient:
             ``skip_recording``, ``bag_name``).
         timeout : float, optional
             For the result [s]; default 60 s + the move's duration and settle time.
+
+        Raises
+        ------
+        NoAnswer
+            The goal or its result did not come in time.
+        PlayerLost
+            The player stopped sending feedback mid-goal (within ``PLAYER_LOST_AFTER``).
+        RuntimeError
+            The player rejected the goal (one goal at a time; see its log for why).
         """
         if goal is None:
             goal = self.ExecuteMove.Goal()
             for key, value in move.items():
                 target = goal if key in ("settle_time", "skip_recording", "bag_name") else goal.move
                 setattr(target, key, value)
-        handle = self.wait(self.action.send_goal_async(goal), 30.0, "execute_move goal")
+        self.feedback = []
+        seen = [None]
+
+        def on_feedback(msg):
+            self.feedback.append(msg.feedback)
+            seen[0] = time.monotonic()
+
+        handle = self.wait(self.action.send_goal_async(goal, feedback_callback=on_feedback),
+                           30.0, f"{names.EXECUTE_ACTION} goal")
         if not handle.accepted:
-            raise RuntimeError("execute_move goal rejected")
+            raise RuntimeError(f"{names.EXECUTE_ACTION} goal rejected: the player runs one goal "
+                               "at a time, and none while it shuts down (its log says which)")
         if timeout is None:
             timeout = 60.0 + max(goal.move.duration, 0.0) + max(goal.settle_time, 0.0)
-        return self.wait(handle.get_result_async(), timeout, "execute_move result").result
+        result = handle.get_result_async()
+        warned = [False]
+
+        def done_or_lost():
+            if result.done() or seen[0] is None:
+                return result.done()
+            silent = time.monotonic() - seen[0]
+            if silent > PLAYER_SILENT_AFTER and not warned[0]:
+                warned[0] = True
+                self.node.get_logger().warning(
+                    f"no feedback from the player for {PLAYER_SILENT_AFTER:g} s: it may have "
+                    "been lost (killed?); waiting "
+                    f"{PLAYER_LOST_AFTER - PLAYER_SILENT_AFTER:g} s more")
+            return silent > PLAYER_LOST_AFTER
+        if not self.spin_until(done_or_lost, timeout):
+            raise NoAnswer(f"{names.EXECUTE_ACTION} result: no answer within {timeout:g} s")
+        if not result.done():
+            last = self.feedback[-1]
+            raise PlayerLost(f"the player was lost mid-move: no feedback for "
+                             f"{PLAYER_LOST_AFTER:g} s (last: {last.progress:.0%} streamed, "
+                             f"'{last.status}'); the carriage holds its last setpoint")
+        return result.result().result
 
     def close(self):
         self.executor.shutdown()

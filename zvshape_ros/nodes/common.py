@@ -1,76 +1,45 @@
-"""What the nodes share: names, QoS profiles, conversions and the Jazzy ``main`` pattern."""
+"""What the nodes share: conversions, the base node and the Jazzy ``main`` pattern with a
+controlled shutdown.
+
+SIGINT and SIGTERM only set a flag (:func:`stop_requested`). The node then gets
+:meth:`SuiteNode.begin_shutdown` and is spun on until :meth:`SuiteNode.drained` says its
+work is finished -- the player brings a running move to rest with its stop ramp and
+answers the goal, the rig steps the ramp, the recorder closes the bag -- for at most
+:data:`DRAIN_TIMEOUT` seconds, below the 5 s after which ``ros2 launch`` escalates.
+"""
 
 import faulthandler
 import math
+import os
 import signal
+import sys
 import threading
+import time
 
 import numpy as np
 import rclpy
 import rclpy.signals
 from builtin_interfaces.msg import Duration as DurationMsg
 from builtin_interfaces.msg import Time as TimeMsg
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.executors import ExternalShutdownException
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.node import Node
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from zvshape_ros import rosenv
+from zvshape_ros.nodes.names import JOINT
+from zvshape_ros.nodes.parameters import ConfigError
 
-# --- names (all under /zvshape so several rigs can be remapped side by side) ---
-PLAN_SERVICE = "/zvshape/plan_move"
-EXECUTE_ACTION = "/zvshape/execute_move"
-RECORD_SERVICE = "/zvshape/record"
-RIG_STATS_TOPIC = "/zvshape/rig/move_stats"
-SETPOINT_TOPIC = "/zvshape/setpoint"
-TRAJECTORY_IN_TOPIC = "/zvshape/joint_trajectory"
-PLANNED_TOPIC = "/zvshape/planned_trajectory"
-REQUEST_TOPIC = "/zvshape/request"
-EVENT_TOPIC = "/zvshape/move_event"
-GYRO_TOPIC = "/zvshape/gyro"
-CARRIAGE_TOPIC = "/zvshape/carriage/joint_states"
-TRUTH_TOPIC = "/zvshape/rig/pendulum_truth"
-THETA_TOPIC = "/zvshape/theta"
-REPORT_TOPIC = "/zvshape/report"
-JOINT = "carriage"
-
-# --- QoS profiles, named as in ros2/demos talker_qos.py ---
-#: 1 kHz streams: reliable with a deep queue, so a busy moment loses no setpoint or gyro sample.
-STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
-                        reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.VOLATILE)
-#: Polled state (the player's view of the rig): only the newest sample matters.
-LATEST_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                        reliability=ReliabilityPolicy.BEST_EFFORT,
-                        durability=DurabilityPolicy.VOLATILE)
-#: Per-move messages (request, trajectory, events, reports): reliable and latched.
-LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-
-def float_param(node, name, default, low, high, description, step=0.0):
-    """Declare a float parameter with a range and a description; return its value."""
-    desc = ParameterDescriptor(description=description, floating_point_range=[
-        FloatingPointRange(from_value=float(low), to_value=float(high), step=step)])
-    return node.declare_parameter(name, float(default), desc).value
-
-
-def int_param(node, name, default, low, high, description):
-    desc = ParameterDescriptor(description=description, integer_range=[
-        IntegerRange(from_value=int(low), to_value=int(high), step=1)])
-    return node.declare_parameter(name, int(default), desc).value
-
-
-def param(node, name, default, description, read_only=False):
-    """Declare a parameter without a numeric range (strings, bools, arrays)."""
-    desc = ParameterDescriptor(description=description, read_only=read_only)
-    return node.declare_parameter(name, default, desc).value
+#: Longest a node keeps working after SIGINT/SIGTERM [s] (then it exits regardless).
+DRAIN_TIMEOUT = 2.5
 
 
 def to_time_msg(seconds):
     ns = int(round(seconds * 1e9))
     return TimeMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def time_msg_ns(ns):
+    return TimeMsg(sec=int(ns) // 1_000_000_000, nanosec=int(ns) % 1_000_000_000)
 
 
 def from_time_msg(stamp):
@@ -105,7 +74,7 @@ def trajectory_from_msg(msg):
     Raises
     ------
     ValueError
-        No carriage joint, fewer than two points or non-increasing times.
+        No carriage joint, fewer than two points, non-increasing times, or non-finite values.
     """
     if JOINT not in msg.joint_names:
         raise ValueError(f"joint_names = {list(msg.joint_names)!r}: must contain {JOINT!r}")
@@ -115,6 +84,8 @@ def trajectory_from_msg(msg):
     t = np.array([p.time_from_start.sec + p.time_from_start.nanosec * 1e-9 for p in msg.points])
     if np.any(np.diff(t) <= 0):
         raise ValueError("points.time_from_start: must be strictly increasing")
+    if not all(len(p.positions) > j for p in msg.points):
+        raise ValueError(f"points.positions: every point must have {len(msg.joint_names)} values")
     pos = np.array([p.positions[j] for p in msg.points], dtype=float)
     vel = (np.array([p.velocities[j] for p in msg.points], dtype=float)
            if all(len(p.velocities) > j for p in msg.points) else np.gradient(pos, t))
@@ -146,8 +117,25 @@ def stop_requested():
     return _stop_requested.is_set()
 
 
+class SuiteNode(Node):
+    """A node of the suite: spun by :func:`spin`, drained on shutdown, closed by :func:`run_node`."""
+
+    def begin_shutdown(self):
+        """SIGINT/SIGTERM arrived: finish what must be finished (see :meth:`drained`)."""
+
+    def drained(self):
+        """True once the node may exit (checked while it is still being spun)."""
+        return True
+
+    def close(self):
+        """Release threads and helper nodes, after spinning ended."""
+
+    def spin(self):
+        spin(self)
+
+
 def spin(node, executor=None):
-    """Spin ``node`` until SIGINT/SIGTERM or context shutdown, then return normally.
+    """Spin ``node`` until SIGINT/SIGTERM or context shutdown, then drain it and return.
 
     ``executor`` defaults to rclpy's C++ events executor: its cost per callback is about
     half the Python executors', which decides whether the 1 kHz streams fit on two cores
@@ -161,23 +149,54 @@ def spin(node, executor=None):
     try:
         while node.context.ok() and not _stop_requested.is_set():
             executor.spin_once(timeout_sec=0.1)
+        if node.context.ok() and isinstance(node, SuiteNode):
+            node.begin_shutdown()
+            deadline = time.monotonic() + DRAIN_TIMEOUT
+            while node.context.ok() and not node.drained() and time.monotonic() < deadline:
+                executor.spin_once(timeout_sec=0.02)
+            if not node.drained():
+                node.get_logger().warning(f"shutdown: not drained after {DRAIN_TIMEOUT} s; "
+                                          "exiting anyway")
+            # answers already computed (an action result, a STOP response) go out
+            flush = time.monotonic() + 0.1
+            while node.context.ok() and time.monotonic() < flush:
+                executor.spin_once(timeout_sec=0.02)
     except ExternalShutdownException:
         pass
     finally:
+        # rclpy 7.1's Executor.shutdown() means to wait for callbacks in flight but never
+        # does (its `if not self._is_shutdown` follows setting it), so a callback of a
+        # multi-threaded executor could trigger the guard condition just destroyed
+        # ("cannot use Destroyable because destruction was requested"): wait first.
+        # The multi-threaded executor's handlers already handed to its thread pool
+        # (``_futures``) are what may still run.
+        deadline = time.monotonic() + 1.0
+        while any(not f.done() for f in getattr(executor, "_futures", ())) \
+                and time.monotonic() < deadline:
+            time.sleep(0.005)
         executor.shutdown()
 
 
 def run_node(node_class, args=None):
-    """The Jazzy main pattern (demo_nodes_py add_two_ints_server.py), DDS confined first."""
+    """The Jazzy main pattern (demo_nodes_py add_two_ints_server.py), with a drained shutdown.
+
+    A :class:`~zvshape_ros.nodes.parameters.ConfigError` at start-up (a parameter out of
+    range, an unknown choice, an unreadable rig config) is printed as one line and the
+    process exits with status 2.
+    """
     rosenv.apply()
+    rosenv.use_service_profile()
     rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     signal.signal(signal.SIGINT, _request_stop)
     signal.signal(signal.SIGTERM, _request_stop)
     faulthandler.register(signal.SIGUSR1, all_threads=True)  # `kill -USR1 <pid>`: dump threads
-    node = None
+    node, code = None, 0
     try:
         node = node_class()
         node.spin()
+    except ConfigError as err:
+        print(f"{os.path.basename(sys.argv[0])}: error: {err}", file=sys.stderr, flush=True)
+        code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -185,3 +204,5 @@ def run_node(node_class, args=None):
             node.close()
             node.destroy_node()
         rclpy.try_shutdown()
+    if code:
+        sys.exit(code)

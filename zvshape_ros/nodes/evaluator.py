@@ -9,50 +9,61 @@ the live report recorded in it.
 
 import collections
 import math
+import time
 import traceback
 
 import numpy as np
-from rclpy.node import Node
 from sensor_msgs.msg import Imu
 
 from zvshape_interfaces.msg import MoveEvent, PendulumAngle, ResidualReport, RigMoveStats
 from zvshape_ros.analysis.report import (evaluate_run, report_to_msg_fields, select_samples,
                                           window_for)
 from zvshape_ros.analysis.theta import GyroIntegrator
-from zvshape_ros.nodes import common
+from zvshape_ros.nodes import common, names, qos
+from zvshape_ros.nodes.parameters import Parameters
 from zvshape_ros.shaping.errors import ShapingError
 
 
-class EvaluatorNode(Node):
+class EvaluatorNode(common.SuiteNode):
     def __init__(self):
-        super().__init__("zvshape_evaluator")
-        self.rest_window = common.float_param(
-            self, "rest_window", 0.5, 0.01, 10.0, "gyro bias averaged over this rest before the move [s]")
-        self.residual_window = common.float_param(
-            self, "residual_window", 3.0, 0.1, 60.0, "residual evaluated over this after t_f [s]")
-        self.threshold = math.radians(common.float_param(
-            self, "settling_threshold_deg", 0.5, 0.0, 90.0, "settled below this |theta| [deg]"))
-        history = common.float_param(self, "history", 60.0, 1.0, 3600.0, "gyro samples kept [s]")
-        self.gyro = collections.deque(maxlen=int(history * 1000) + 1)
-        self.integrator = GyroIntegrator(rest_window=self.rest_window)
-        self.pending = {}          # move_id -> (event, stats) until its window is complete
-        self.theta_pub = self.create_publisher(PendulumAngle, common.THETA_TOPIC, common.STREAM_QOS)
-        self.report_pub = self.create_publisher(ResidualReport, common.REPORT_TOPIC,
-                                                common.LATCHED_QOS)
-        self.create_subscription(Imu, common.GYRO_TOPIC, self._on_gyro, common.STREAM_QOS)
-        self.create_subscription(MoveEvent, common.EVENT_TOPIC, self._on_event, common.LATCHED_QOS)
+        super().__init__(names.EVALUATOR_NODE)
+        self.params = Parameters(self)
+        self.gyro = collections.deque(maxlen=int(self.params["history"] * 1000) + 1)
+        self.integrator = GyroIntegrator(rest_window=self.params["rest_window"])
+        self.active = {}           # move_id -> start stamp [ns], STARTED seen, no end yet
+        self.pending = {}          # move_id -> end event, until its window is complete
+        self._last_gyro = 0.0
+        self.theta_pub = self.create_publisher(PendulumAngle, names.THETA_TOPIC, qos.STREAM_QOS)
+        self.report_pub = self.create_publisher(ResidualReport, names.REPORT_TOPIC, qos.STATE_QOS)
+        self.create_subscription(Imu, names.GYRO_TOPIC, self._on_gyro, qos.STREAM_IN_QOS)
+        self.create_subscription(MoveEvent, names.EVENT_TOPIC, self._on_event, qos.EVENT_QOS)
         # what the rig got of each move (a rig driver without this topic leaves them 0)
         self.rig_stats = collections.OrderedDict()
-        self.create_subscription(RigMoveStats, common.RIG_STATS_TOPIC, self._on_rig_stats,
-                                 common.LATCHED_QOS)
+        self.create_subscription(RigMoveStats, names.RIG_STATS_TOPIC, self._on_rig_stats,
+                                 qos.EVENT_QOS)
         self._angle = PendulumAngle()
-        self.get_logger().info(f"integrating {common.GYRO_TOPIC} into {common.THETA_TOPIC}")
+        self.get_logger().info(f"integrating {names.GYRO_TOPIC} into {names.THETA_TOPIC}")
+
+    @property
+    def rest_window(self):
+        return self.params["rest_window"]
+
+    @property
+    def residual_window(self):
+        return self.params["residual_window"]
+
+    @property
+    def threshold(self):
+        return math.radians(self.params["settling_threshold_deg"])
 
     def _on_event(self, msg):
         if msg.event == MoveEvent.STARTED:
             # samples already received after the start are re-integrated inside
+            self.integrator.rest_window = self.rest_window
             self.integrator.begin_move(common.from_time_msg(msg.header.stamp))
+            self.active[msg.move_id] = common.stamp_ns(msg.header.stamp)
         else:
+            self.active.pop(msg.move_id, None)
             self.pending[msg.move_id] = msg
             window = window_for(msg.settle_time, self.residual_window)
             self.get_logger().info(f"move {msg.move_id} ended (event {msg.event}); report "
@@ -65,6 +76,7 @@ class EvaluatorNode(Node):
 
     def _on_gyro(self, msg):
         stamp_ns = common.stamp_ns(msg.header.stamp)
+        self._last_gyro = time.monotonic()
         t = stamp_ns * 1e-9
         rate = msg.angular_velocity.z
         if self.gyro and stamp_ns <= self.gyro[-1][0]:
@@ -114,7 +126,7 @@ class EvaluatorNode(Node):
                 for key, value in report_to_msg_fields(report).items():
                     setattr(msg, key, value)
                 if report.gaps:
-                    msg.message = (f"{len(report.gaps)} gap(s) in {common.GYRO_TOPIC}, the "
+                    msg.message = (f"{len(report.gaps)} gap(s) in {names.GYRO_TOPIC}, the "
                                    f"longest {max(g.duration for g in report.gaps) * 1e3:.1f} ms")
             msg.setpoint_stats = end.setpoint_stats  # the player's, plus what the rig got:
             rig = self.rig_stats.pop(move_id, None)
@@ -126,11 +138,10 @@ class EvaluatorNode(Node):
                 f"move {move_id} ({end.method}): residual {math.degrees(msg.residual_amplitude):.3f} "
                 f"deg, peak {math.degrees(msg.peak_transient):.3f} deg")
 
-    def spin(self):
-        common.spin(self)
-
-    def close(self):
-        pass
+    def drained(self):
+        # a move still streaming (its stop ramp, on shutdown): its angle must be published
+        # as long as the gyro comes
+        return not self.active or time.monotonic() - self._last_gyro > 0.2
 
 
 def main(args=None):

@@ -2,8 +2,9 @@
 
 Each node runs as its own process, in its own session, with the parameters file and
 overrides on its ``--ros-args`` command line. Children get ``PR_SET_PDEATHSIG`` so they die
-with the launcher even if it is killed with SIGKILL: no orphan processes. On a ROS
-install ``launch/rig.launch.py`` starts the same set.
+with the launcher even if it is killed with SIGKILL: no orphan processes. A node that
+exits can be respawned (``respawn``). On a ROS install ``launch/rig.launch.py`` starts the
+same set with the same parameters (:func:`run_parameters`).
 """
 
 import ctypes
@@ -77,18 +78,15 @@ def stop_processes(procs, timeout=8.0):
     return codes
 
 
-def rig_overrides(rig="measured", clock="lockstep", bag_root="bags/runs"):
-    """Per-node parameter overrides for a simulated rig run.
-
-    With the lockstep clock the player never skips late samples (``max_catch_up`` large):
-    the rig steps once per setpoint whenever it arrives, so a skipped sample would change
-    the physics, while a late one does not.
+def run_parameters(rig="measured", clock="lockstep", bag_root="bags/runs"):
+    """Per-node parameter overrides of a simulated rig run: the one place that builds them
+    (``zvshape launch``, ``zvshape demo``, ``identify --excite``, the tests and
+    ``launch/rig.launch.py`` all call it). Everything else comes from the parameter table
+    (:mod:`zvshape_ros.nodes.parameters`); the player's defaults never skip a sample, so
+    lockstep runs are deterministic by every launch path.
     """
-    overrides = {"rig_simulator": {"config": rig, "clock": clock},
-                 "recorder": {"bag_root": str(bag_root)}}
-    if clock == "lockstep":
-        overrides["player"] = {"max_catch_up": 10.0}
-    return overrides
+    return {"rig_simulator": {"config": str(rig), "clock": clock},
+            "recorder": {"bag_root": str(bag_root)}}
 
 
 class Suite:
@@ -102,14 +100,22 @@ class Suite:
         Which nodes to start (default all).
     log_dir : path, optional
         Each node's output goes to ``<log_dir>/<node>.log``; default: inherit the terminal.
+    respawn : bool
+        Restart a node that exited (as ``ros2 launch``'s ``respawn``), after
+        ``respawn_delay`` seconds; see :meth:`watch`.
     """
 
-    def __init__(self, overrides=None, nodes=NODES, log_dir=None, params=None):
+    def __init__(self, overrides=None, nodes=NODES, log_dir=None, params=None, respawn=False,
+                 respawn_delay=1.0):
         self.overrides = overrides or {}
         self.names = tuple(nodes)
         self.log_dir = Path(log_dir) if log_dir else None
         self.params = Path(params) if params else params_file()
+        self.respawn = respawn
+        self.respawn_delay = respawn_delay
         self.procs = {}
+        self._died = {}
+        self.respawned = {}
 
     def command(self, name):
         cmd = node_command(name) + ["--ros-args", "--params-file", str(self.params)]
@@ -133,6 +139,26 @@ class Suite:
     def dead(self):
         """Names of nodes that exited, with their exit codes."""
         return {n: p.returncode for n, p in self.procs.items() if p.poll() is not None}
+
+    def watch(self, log=print):
+        """Respawn nodes that exited (with ``respawn``); returns the dead ones left.
+
+        Call it periodically. A node that exited is started again ``respawn_delay`` after
+        its exit was seen, and says so through ``log``.
+        """
+        dead = self.dead()
+        if not self.respawn:
+            return dead
+        now = time.monotonic()
+        for name, code in dead.items():
+            first = self._died.setdefault(name, now)
+            if first == now:
+                log(f"zvshape: {name} exited with {code}; respawning in {self.respawn_delay:g} s")
+            if now - first >= self.respawn_delay:
+                del self._died[name]
+                self.respawned[name] = self.respawned.get(name, 0) + 1
+                self.start(name)
+        return {}
 
     def stop(self, name=None, timeout=8.0):
         """SIGINT (as Ctrl-C would), then SIGKILL after ``timeout``; returns exit codes."""

@@ -1,204 +1,341 @@
 """Recorder node: every run becomes a rosbag2 directory (metadata.yaml + .mcap).
 
-Subscribes to all the suite's topics with raw (CDR) subscriptions and, while a bag is
-open, writes the bytes as they arrive: nothing is deserialised on the 1 kHz paths. The
-player opens and closes bags through ``/zvshape/record``. A bag is closed properly on
-STOP, on Ctrl-C and on shutdown; a new bag never overwrites an earlier one.
+Subscribes once, at start-up, to all the suite's topics with raw (CDR) subscriptions --
+subscriptions made afresh at each recording would miss what their publishers sent before
+they matched -- and writes the bytes while a bag is open: nothing is deserialised on the
+1 kHz paths. The per-move topics (plan, events, report, the rig's statistics) are written
+only for the move being recorded (filtered by ``move_id``), so each bag holds its own
+move and nothing else.
+
+The player opens and closes bags through ``record``. STOP closes a bag only once every
+live stream has been written up to the move's end stamp (``end_stamp``) and the move's
+report is in, then writes metadata.yaml with the move's outcome. A recording whose
+player has gone (no setpoint for ``player_timeout``) is closed by the recorder itself; a
+full disk fails the recording, not the recorder. A heartbeat (``recorder/status``, 5 Hz)
+tells the player the recording is alive.
 """
 
+import struct
 import threading
 import time
+import traceback
 from pathlib import Path
 
 import rclpy
-
-from rclpy.node import Node
+from rclpy.experimental import EventsExecutor
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu, JointState
-from trajectory_msgs.msg import JointTrajectory
 
-from zvshape_interfaces.msg import (MoveEvent, MoveRequest, PendulumAngle, ResidualReport, RigMoveStats,
-                                    Setpoint)
+from zvshape_interfaces.msg import (MoveEvent, MovePlan, PendulumAngle, RecorderStatus,
+                                    ResidualReport, RigMoveStats, Setpoint)
 from zvshape_interfaces.srv import Record
-from zvshape_ros.analysis.bags import BagRecorder, qos_profile
-from zvshape_ros.nodes import common
+from zvshape_ros.analysis.bags import BagError, BagRecorder, qos_profile
+from zvshape_ros.nodes import common, names, qos
+from zvshape_ros.nodes.parameters import Parameters
 
-#: topic -> (rclpy type, bag type name, QoS profile)
-TOPICS = {
-    common.REQUEST_TOPIC: (MoveRequest, "zvshape_interfaces/msg/MoveRequest", common.LATCHED_QOS),
-    common.PLANNED_TOPIC: (JointTrajectory, "trajectory_msgs/msg/JointTrajectory",
-                           common.LATCHED_QOS),
-    common.EVENT_TOPIC: (MoveEvent, "zvshape_interfaces/msg/MoveEvent", common.LATCHED_QOS),
-    common.REPORT_TOPIC: (ResidualReport, "zvshape_interfaces/msg/ResidualReport",
-                          common.LATCHED_QOS),
-    common.SETPOINT_TOPIC: (Setpoint, "zvshape_interfaces/msg/Setpoint", common.STREAM_QOS),
-    common.CARRIAGE_TOPIC: (JointState, "sensor_msgs/msg/JointState", common.STREAM_QOS),
-    common.GYRO_TOPIC: (Imu, "sensor_msgs/msg/Imu", common.STREAM_QOS),
-    common.THETA_TOPIC: (PendulumAngle, "zvshape_interfaces/msg/PendulumAngle", common.STREAM_QOS),
-    common.TRUTH_TOPIC: (JointState, "sensor_msgs/msg/JointState", common.STREAM_QOS),
-    common.RIG_STATS_TOPIC: (RigMoveStats, "zvshape_interfaces/msg/RigMoveStats", common.LATCHED_QOS),
+#: 1 kHz streams: topic -> (rclpy type, bag type name, the QoS their publishers offer)
+STREAMS = {
+    names.SETPOINT_TOPIC: (Setpoint, "zvshape_interfaces/msg/Setpoint"),
+    names.CARRIAGE_TOPIC: (JointState, "sensor_msgs/msg/JointState"),
+    names.GYRO_TOPIC: (Imu, "sensor_msgs/msg/Imu"),
+    names.THETA_TOPIC: (PendulumAngle, "zvshape_interfaces/msg/PendulumAngle"),
+    names.TRUTH_TOPIC: (JointState, "sensor_msgs/msg/JointState"),
 }
+#: Per-move messages (each carries move_id): topic -> (type, bag type name, QoS)
+PER_MOVE = {
+    names.PLAN_TOPIC: (MovePlan, "zvshape_interfaces/msg/MovePlan", qos.STATE_QOS),
+    names.EVENT_TOPIC: (MoveEvent, "zvshape_interfaces/msg/MoveEvent", qos.EVENT_QOS),
+    names.REPORT_TOPIC: (ResidualReport, "zvshape_interfaces/msg/ResidualReport", qos.STATE_QOS),
+    names.RIG_STATS_TOPIC: (RigMoveStats, "zvshape_interfaces/msg/RigMoveStats", qos.EVENT_QOS),
+}
+_STAMP = struct.Struct("<iI")
 
 
-class RecorderNode(Node):
-    """``/zvshape/record`` service (this node) and the raw subscriptions (a writer node).
+def header_stamp_ns(data):
+    """Stamp of a serialised message that starts with a ``std_msgs/Header`` (CDR little
+    endian: 4 bytes of encapsulation, then ``int32 sec, uint32 nanosec``)."""
+    sec, nsec = _STAMP.unpack_from(data, 4)
+    return sec * 1_000_000_000 + nsec
 
-    The writer node is spun by the events executor in a thread of its own, and it alone
-    creates and destroys the subscriptions (from a timer, in its own thread). So STOP can
-    wait for the move's report to be written and close the bag before it answers: when
-    the player's action result arrives, the bag is complete.
-    """
+
+class _Recording:
+    """One open (or just closed) bag and what was written to it."""
+
+    def __init__(self, bag, move_id):
+        self.bag, self.move_id = bag, move_id
+        self.path = str(bag.path)
+        self.reported = False
+        self.last_stamp = {}          # stream topic -> header stamp of the last written [ns]
+        self.last_arrival = {}        # stream topic -> monotonic time it was written
+        self.messages = 0
+        self.error = ""
+        self.closed_why = ""
+        self.stopped = None           # (success, message) of the STOP that closed it
+        self.opened = self.last_setpoint = time.monotonic()
+
+
+class RecorderNode(common.SuiteNode):
+    """``record`` service on this node; the subscriptions, the writing, the heartbeat and
+    the watchdog on a writer node spun by the events executor in a thread of its own."""
 
     def __init__(self):
-        super().__init__("zvshape_recorder")
-        self.root = Path(common.param(self, "bag_root", "bags/runs",
-                                      "folder that receives one rosbag2 directory per run"))
-        self.report_wait = common.float_param(
-            self, "report_wait", 2.0, 0.0, 60.0,
-            "on STOP, wait this long for the move's report to be recorded [s]")
-        self.match_wait = common.float_param(
-            self, "match_wait", 3.0, 0.0, 60.0,
-            "on START, wait this long for every subscription to match the publishers the "
-            "graph knows, so the bag holds the whole pre-roll [s]")
+        super().__init__(names.RECORDER_NODE)
+        self.params = Parameters(self)
         self._cv = threading.Condition()
-        self.bag = None             # open bag (written by the writer thread)
-        self.move_id = 0
-        self._reported = False
-        self._want = None           # what the writer thread should do next: "subscribe" | "close"
-        self._subs = []
+        self.rec = None               # the current _Recording (open, or the last closed one)
         self._close_lock = threading.Lock()
-        self.writer = rclpy.create_node("zvshape_recorder_writer", context=self.context)
-        self.writer.create_timer(0.005, self._writer_tick)
-        self._writer_thread = threading.Thread(target=common.spin, args=(self.writer,),
-                                               name="writer", daemon=True)
-        self.create_service(Record, common.RECORD_SERVICE, self._on_record)
-        self.get_logger().info(f"recording runs under {self.root.resolve()}")
+        self._shutting_down = False
+        self.writer = rclpy.create_node(names.RECORDER_NODE + "_writer", context=self.context)
+        self._subs = [self.writer.create_subscription(msg_type, topic, self._stream_fn(topic),
+                                                      qos.STREAM_IN_QOS, raw=True)
+                      for topic, (msg_type, _) in STREAMS.items()]
+        self._subs += [self.writer.create_subscription(msg_type, topic, self._move_fn(topic, msg_type),
+                                                       profile, raw=True)
+                       for topic, (msg_type, _, profile) in PER_MOVE.items()]
+        self.status_pub = self.writer.create_publisher(RecorderStatus, names.RECORDER_STATUS_TOPIC,
+                                                       qos.HEARTBEAT_QOS)
+        self.writer.create_timer(0.2, self._guarded(self._writer_tick))
+        self._writer_stop = threading.Event()
+        self._writer_thread = threading.Thread(target=self._spin_writer, name="writer",
+                                               daemon=True)
+        self.create_service(Record, names.RECORD_SERVICE, self._on_record,
+                            qos_profile=qos.SERVICE_QOS)
+        self.get_logger().info(f"recording runs under {Path(self.params['bag_root']).resolve()}")
 
     # --- writer thread ---
-    def _write_fn(self, topic):
-        is_report = topic == common.REPORT_TOPIC
+    def _write(self, rec, topic, data):
+        try:
+            rec.bag.write(topic, self.writer.get_clock().now().nanoseconds, data)
+        except (BagError, OSError) as err:
+            self._fail(rec, f"{err}")
+            return False
+        rec.messages += 1
+        return True
+
+    def _guarded(self, fn):
+        """A writer-thread callback that logs an unexpected error instead of ending the
+        thread (the heartbeat and the other topics go on)."""
+        def call(*args):
+            try:
+                fn(*args)
+            except Exception:  # noqa: BLE001
+                self.get_logger().error(traceback.format_exc())
+        return call
+
+    def _stream_fn(self, topic):
+        is_setpoint = topic == names.SETPOINT_TOPIC
 
         def write(data):
-            bag = self.bag
-            if bag is None:
+            rec = self.rec
+            if rec is None or rec.bag is None:
                 return
-            bag.write(topic, time.time_ns(), data)
-            if is_report and deserialize_message(data, ResidualReport).move_id == self.move_id:
+            if self._write(rec, topic, data):
+                rec.last_stamp[topic] = header_stamp_ns(data)
+                rec.last_arrival[topic] = now = time.monotonic()
+                if is_setpoint:
+                    rec.last_setpoint = now
+        return self._guarded(write)
+
+    def _move_fn(self, topic, msg_type):
+        is_report = topic == names.REPORT_TOPIC
+
+        def write(data):
+            rec = self.rec
+            if rec is None or rec.bag is None:
+                return
+            if deserialize_message(data, msg_type).move_id != rec.move_id:
+                return   # another move's (a latched plan or report from before)
+            if self._write(rec, topic, data) and is_report:
                 with self._cv:
-                    self._reported = True
+                    rec.reported = True
                     self._cv.notify_all()
-        return write
+        return self._guarded(write)
+
+    def _fail(self, rec, reason):
+        """A write failed (a full disk): fail the recording, keep the recorder."""
+        if rec.error:
+            return
+        rec.error = reason if "disk full" in reason else f"recording to {rec.path} failed: {reason}"
+        self.get_logger().error(rec.error)
+        self._close(rec, "failed: " + rec.error)
 
     def _writer_tick(self):
-        with self._cv:
-            want, self._want = self._want, None
-        if want == "subscribe" and not self._subs:
-            # subscribed only while recording: raw 1 kHz callbacks cost CPU even when
-            # nothing is written; the player waits for the match before its pre-roll
-            self._subs = [self.writer.create_subscription(msg_type, topic, self._write_fn(topic),
-                                                          qos, raw=True)
-                          for topic, (msg_type, _, qos) in TOPICS.items()]
-        elif want == "close":
-            self._close("STOP" if self._reported else "STOP, report not recorded in time")
+        rec = self.rec
+        now = time.monotonic()
+        if rec is not None and rec.bag is not None:
+            rec.bag.flush(time.time_ns())
+            silent = now - rec.last_setpoint
+            timeout = min(self.params["player_timeout"], 0.3) if self._shutting_down \
+                else self.params["player_timeout"]
+            if silent > timeout:
+                self._close(rec, f"player lost: no {names.SETPOINT_TOPIC} for {silent:.1f} s")
+            elif now - rec.opened > self.params["max_recording"]:
+                self._close(rec, f"closed after max_recording = {self.params['max_recording']:g} s")
+        self.status_pub.publish(self.status())
 
-    def _close(self, why):
-        with self._close_lock:  # the writer thread, or the service at shutdown
-            subs, self._subs = self._subs, []
-            for sub in subs:
-                self.writer.destroy_subscription(sub)
-            self._close_bag(why)
+    def status(self):
+        rec, st = self.rec, RecorderStatus()
+        st.header.stamp = self.writer.get_clock().now().to_msg()
+        if rec is not None:
+            st.recording = rec.bag is not None
+            st.move_id, st.bag_path, st.messages, st.error = (rec.move_id, rec.path,
+                                                              rec.messages, rec.error)
+        return st
 
-    def _close_bag(self, why):
-        bag = self.bag
-        if bag is not None:
-            bag.close()  # metadata.yaml is written before STOP is answered
-            self.get_logger().info(f"closed {bag.path} ({why})")
-        with self._cv:
-            self.bag = None
-            self._cv.notify_all()
+    def _close(self, rec, outcome):
+        """Close ``rec``'s bag (once), with ``outcome`` in its metadata."""
+        with self._close_lock:
+            bag = rec.bag
+            if bag is None:
+                return
+            rec.closed_why = outcome
+            bag.set_custom_data("outcome", outcome)
+            if rec.error:
+                bag.set_custom_data("error", rec.error)
+            bag.close()          # metadata.yaml is written before STOP is answered
+            if bag.error and not rec.error:
+                rec.error = f"closing {rec.path} failed: {bag.error}"
+            with self._cv:
+                rec.bag = None
+                self._cv.notify_all()
+        text = f"closed {rec.path} (move {rec.move_id}: {outcome})"
+        if rec.error or not outcome.startswith("finished"):
+            self.get_logger().warning(text)
+        else:
+            self.get_logger().info(text)
 
     # --- service (main thread) ---
     def _unmatched(self):
         """Topics whose subscription has not matched every publisher in the graph yet."""
-        return [sub.topic_name for sub in list(self._subs)
+        return [sub.topic_name for sub in self._subs
                 if sub.get_publisher_count() < self.count_publishers(sub.topic_name)]
 
-    def _wait_for_match(self):
-        """Wait for the subscriptions (made by the writer thread) and their matches.
-
-        Each topic matches its publishers on its own; the player's pre-roll, the
-        evaluator's bias window, must be in the bag on every topic, not only on the
-        setpoint topic the player can see the match of.
-        """
-        deadline = time.monotonic() + self.match_wait
-        with self._cv:
-            self._wait(lambda: bool(self._subs), self.match_wait)
-        while time.monotonic() < deadline and not common.stop_requested():
-            if self._subs and not self._unmatched():
-                return []
-            time.sleep(0.005)
-        return self._unmatched() if self._subs else sorted(TOPICS)
-
     def _wait(self, predicate, timeout):
-        """Wait (holding ``_cv``) until ``predicate()``, a stop request or ``timeout``."""
         deadline = time.monotonic() + timeout
-        while not (predicate() or common.stop_requested()) and time.monotonic() < deadline:
-            self._cv.wait(0.05)
+        while not predicate() and time.monotonic() < deadline:
+            time.sleep(0.005)
+        return predicate()
+
+    def _start(self, request, response):
+        rec = self.rec
+        if rec is not None and rec.bag is not None:
+            if rec.move_id == request.move_id:   # a retried START: the same recording
+                response.success, response.bag_path = True, rec.path
+                return response
+            response.success = False
+            response.message = f"already recording move {rec.move_id} to {rec.path}; STOP it first"
+            return response
+        root = Path(self.params["bag_root"])
+        try:
+            bag = BagRecorder(root, request.label or "run", custom_data={
+                "move_id": request.move_id, "recorder": "zvshape_ros"})
+            for topic, (_, type_name) in STREAMS.items():
+                bag.add_topic(topic, type_name, qos_profile(qos.STREAM_QOS))
+            for topic, (_, type_name, profile) in PER_MOVE.items():
+                bag.add_topic(topic, type_name, qos_profile(profile))
+        except (BagError, OSError) as err:
+            response.success = False
+            response.message = f"cannot open a bag under {root}: {err}"
+            self.get_logger().error(response.message)
+            return response
+        with self._cv:
+            self.rec = _Recording(bag, request.move_id)
+        late = [] if self._wait(lambda: not self._unmatched(), self.params["match_wait"]) \
+            else self._unmatched()
+        response.success, response.bag_path = True, str(bag.path)
+        self.get_logger().info(f"recording move {request.move_id} to {bag.path}")
+        if late:
+            response.message = (f"not matched within {self.params['match_wait']:g} s (their "
+                                f"first samples may be missing): {', '.join(late)}")
+            self.get_logger().warning(response.message)
+        return response
+
+    def _stop(self, request, response):
+        rec = self.rec
+        if rec is None or rec.move_id != request.move_id:
+            response.success = False
+            response.message = (f"not recording move {request.move_id}" +
+                                (f" (the last recording was of move {rec.move_id})" if rec else ""))
+            return response
+        response.bag_path = rec.path
+        if rec.stopped is not None:          # a retried STOP: the same answer
+            response.success, response.message = rec.stopped
+            return response
+        early = rec.closed_why if rec.bag is None else ""
+        notes = []
+        if rec.bag is not None:
+            if request.outcome.startswith("finished"):
+                self._wait(lambda: rec.reported or rec.bag is None, self.params["report_wait"])
+            end_ns = common.stamp_ns(request.end_stamp)
+
+            def flowing():
+                # written to this bag, and arriving still: a stream whose node died (a lost
+                # rig) is not waited for
+                now = time.monotonic()
+                return [t for t in STREAMS if now - rec.last_arrival.get(t, -1e9) < 0.5]
+
+            def written():
+                return rec.bag is None or all(rec.last_stamp[t] >= end_ns for t in flowing())
+            if end_ns:
+                self._wait(written, self.params["stream_wait"])
+                notes = [f"{t} ends {(end_ns - rec.last_stamp[t]) * 1e-9:.3f} s before the "
+                         "move's end" for t in sorted(rec.last_stamp) if rec.last_stamp[t] < end_ns]
+            if request.outcome.startswith("finished") and not rec.reported:
+                notes.append(f"no {names.REPORT_TOPIC} within report_wait")
+            if notes:
+                rec.bag.set_custom_data("short", "; ".join(notes))
+            self._close(rec, request.outcome or "stopped")
+        problems = [rec.error] if rec.error else []
+        if early and not rec.error:
+            problems.append(f"the recording was closed before STOP: {early}")
+        # success: the bag is written and closed; the notes say what it lacks of the move
+        response.success = not problems
+        response.message = "; ".join(problems + notes)
+        rec.stopped = (response.success, response.message)
+        return response
 
     def _on_record(self, request, response):
         if request.command == Record.Request.START:
-            with self._cv:
-                busy = self.bag is not None
-            if busy:
-                response.success = False
-                response.message = f"already recording move {self.move_id}; STOP it first"
+            if self._shutting_down:
+                response.success, response.message = False, "the recorder is shutting down"
                 return response
-            try:
-                bag = BagRecorder(self.root, request.label or "run", custom_data={
-                    "move_id": request.move_id, "recorder": "zvshape_ros"})
-                for topic, (_, type_name, qos) in TOPICS.items():
-                    bag.add_topic(topic, type_name, qos_profile(qos))
-            except Exception as err:  # noqa: BLE001 - any failure is the answer
-                response.success = False
-                response.message = f"cannot open a bag under {self.root}: {err}"
-                return response
-            with self._cv:
-                self.bag, self.move_id, self._reported = bag, request.move_id, False
-                self._want = "subscribe"
-            late = self._wait_for_match()
-            response.success, response.bag_path = True, str(bag.path)
-            self.get_logger().info(f"recording move {request.move_id} to {bag.path}")
-            if late:
-                response.message = (f"not matched within {self.match_wait:g} s (their first "
-                                    f"samples may be missing): {', '.join(late)}")
-                self.get_logger().warning(response.message)
-        elif request.command == Record.Request.STOP:
-            with self._cv:
-                bag = self.bag
-                if bag is None:
-                    response.success, response.message = False, "not recording"
-                    return response
-                # the report normally is in already; else give it report_wait to arrive
-                self._wait(lambda: self._reported, self.report_wait)
-                self._want = "close"
-                self._wait(lambda: self.bag is None or not self._writer_thread.is_alive(), 10.0)
-            if self.bag is not None:  # shutting down: the writer thread is gone
-                self._close("STOP during shutdown")
-            response.success, response.bag_path = True, str(bag.path)
-        else:
-            response.success = False
-            response.message = f"command = {request.command}: must be START (1) or STOP (2)"
+            return self._start(request, response)
+        if request.command == Record.Request.STOP:
+            return self._stop(request, response)
+        response.success = False
+        response.message = f"command = {request.command}: must be START (1) or STOP (2)"
         return response
+
+    # --- life cycle ---
+    def _spin_writer(self):
+        # its own loop, not common.spin: it must go on writing while the node drains
+        executor = EventsExecutor(context=self.context)
+        executor.add_node(self.writer)
+        try:
+            while self.context.ok() and not self._writer_stop.is_set():
+                executor.spin_once(timeout_sec=0.1)
+        finally:
+            executor.shutdown()
 
     def spin(self):
         self._writer_thread.start()
         try:
             common.spin(self)
         finally:
+            self._writer_stop.set()
             self._writer_thread.join(2.0)
 
+    def begin_shutdown(self):
+        self._shutting_down = True
+
+    def drained(self):
+        rec = self.rec
+        return rec is None or rec.bag is None
+
     def close(self):
-        self._close("shutdown")
+        rec = self.rec
+        if rec is not None:
+            self._close(rec, "stopped: the recorder shut down before the move's STOP")
         self.writer.destroy_node()
 
 

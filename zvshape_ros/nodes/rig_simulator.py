@@ -8,118 +8,166 @@ Two clocks:
 - ``lockstep`` (default): the simulator steps exactly once per setpoint, in sequence
   order, and stamps its outputs with the setpoint's intended time. A gap in the sequence
   is stepped with the previous setpoint held and counted as missing. The physics does
-  not depend on when messages arrive, so runs are deterministic.
+  not depend on when messages arrive, so runs are deterministic. While no setpoint comes
+  (no player yet), the rig's time stands still and it publishes its carriage state at
+  10 Hz, so a player can take the carriage's position as its hold.
 - ``realtime``: a 1 kHz loop on the steady clock; the tick at time ``T`` applies the newest
   setpoint stamped at or before ``T - realtime_delay`` (:class:`~zvshape_ros.rig.StampHold`)
-  and stamps its outputs ``T - realtime_delay + period``, on the setpoints' time line. A
-  setpoint that arrives within ``realtime_delay`` of its stamp is applied by exactly one
-  tick, so arrival jitter below the delay does not change the physics. A tick without a
-  new setpoint holds the previous one (held); a setpoint superseded before a tick applied
-  it is dropped. Both are counted and logged.
+  and stamps its outputs ``T - realtime_delay + period``, on the setpoints' time line.
+
+Either way a setpoint that jumps further than ``max_setpoint_step`` per tick from the one
+before (or, for the first, from the carriage) is refused and the rig holds
+(:class:`~zvshape_ros.rig.SetpointGuard`): a restarted player or a restarted rig never
+moves the carriage in one step. The noise restarts from ``seed`` at each move's pre-roll,
+so the same lockstep move gives the same gyro record to the last bit.
 """
 
 import threading
 import time
 
-from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState
 
 from zvshape_interfaces.msg import RigMoveStats, Setpoint
-from zvshape_ros.nodes import common
-from zvshape_ros.rig import MoveTally, RigSimulator, StampHold, load_rig_config
+from zvshape_ros.nodes import common, names, qos
+from zvshape_ros.nodes.parameters import ConfigError, Parameters
+from zvshape_ros.rig import (MoveTally, RigSimulator, SetpointGuard, StampHold, load_rig_config,
+                            move_seed)
+from zvshape_ros.shaping.errors import ShapingError
+
+HOLD, PREROLL = Setpoint.PHASE_HOLD, Setpoint.PHASE_PREROLL
+#: Lockstep: publish the carriage state at this period while no setpoint arrives [s].
+IDLE_PERIOD = 0.1
+IDLE_AFTER = 0.5
 
 
-class RigSimulatorNode(Node):
+class RigSimulatorNode(common.SuiteNode):
     def __init__(self):
-        super().__init__("zvshape_rig_simulator")
-        name = common.param(self, "config", "measured",
-                            "rig config: measured | table4 | ideal, or a YAML path")
-        self.clock_mode = common.param(self, "clock", "lockstep", "lockstep | realtime")
-        seed = common.int_param(self, "seed", 0, 0, 2**31 - 1, "noise seed")
-        start = common.float_param(self, "start_position", 0.0, -100.0, 100.0,
-                                   "carriage position at start-up [m]")
-        delay = common.float_param(
-            self, "realtime_delay", 0.05, 0.0, 1.0,
-            "realtime clock: a tick at time T uses setpoints stamped <= T - this delay, "
-            "the latency budget of the transport [s]")
-        self.publish_truth = common.param(self, "publish_truth", False,
-                                          f"publish the true pendulum angle on {common.TRUTH_TOPIC}")
-        if self.clock_mode not in ("lockstep", "realtime"):
-            raise ValueError(f"clock = {self.clock_mode!r}: must be 'lockstep' or 'realtime'")
-        self.config = load_rig_config(name)
-        self.sim = RigSimulator(self.config, seed=seed)
-        self.sim.reset(position=start)
+        super().__init__(names.RIG_NODE)
+        self.params = p = Parameters(self, on_change=self._on_change)
+        self.clock_mode = p["clock"]
+        try:
+            self.config = load_rig_config(p["config"])
+        except (ShapingError, OSError, ValueError) as err:
+            raise ConfigError(f"config = {p['config']!r}: {err}".splitlines()[0]) from None
+        self.sim = RigSimulator(self.config, seed=p["seed"])
+        self.sim.reset(position=p["start_position"])
         self.period_ns = int(round(1e9 / self.config.rate_hz))
-        self.gyro_pub = self.create_publisher(Imu, common.GYRO_TOPIC, common.STREAM_QOS)
-        self.carriage_pub = self.create_publisher(JointState, common.CARRIAGE_TOPIC,
-                                                  common.STREAM_QOS)
-        self.truth_pub = self.create_publisher(JointState, common.TRUTH_TOPIC, common.STREAM_QOS)
-        self.stats_pub = self.create_publisher(RigMoveStats, common.RIG_STATS_TOPIC,
-                                               common.LATCHED_QOS)
+        self.gyro_pub = self.create_publisher(Imu, names.GYRO_TOPIC, qos.STREAM_QOS)
+        self.carriage_pub = self.create_publisher(JointState, names.CARRIAGE_TOPIC, qos.STREAM_QOS)
+        self.truth_pub = self.create_publisher(JointState, names.TRUTH_TOPIC, qos.STREAM_QOS)
+        self.stats_pub = self.create_publisher(RigMoveStats, names.RIG_STATS_TOPIC, qos.EVENT_QOS)
         self._tally = MoveTally()
+        self._refused = {}
+        self._guard = SetpointGuard(p["max_setpoint_step"])
+        self._refusing = False
+        self._noise_move = 0
         self._imu = Imu()
         self._imu.header.frame_id = "pendulum_gyro"
         self._imu.orientation_covariance[0] = -1.0          # no orientation estimate
         self._imu.linear_acceleration_covariance[0] = -1.0  # no accelerometer
         sigma = self.config.gyro.noise_density_dps_rthz * (self.config.rate_hz / 2) ** 0.5
         self._imu.angular_velocity_covariance[8] = (sigma * 0.017453292519943295) ** 2
-        self._js = JointState(name=[common.JOINT])
+        self._js = JointState(name=[names.JOINT])
         self._truth = JointState(name=["pendulum"])
         self.expected_seq = None
         self.received = 0
         self.missing = 0
+        self._last_setpoint = None    # monotonic time of the last setpoint
+        self._last_moving = 0.0       # ... of the last setpoint of a move
         self._lock = threading.Lock()
-        self._hold = StampHold(int(round(delay * 1e9)))
-        self.create_subscription(Setpoint, common.SETPOINT_TOPIC, self._on_setpoint,
-                                 common.STREAM_QOS)
+        self._hold = StampHold(int(round(p["realtime_delay"] * 1e9)))
+        self.create_subscription(Setpoint, names.SETPOINT_TOPIC, self._on_setpoint,
+                                 qos.STREAM_IN_QOS)
         self._stop = threading.Event()
         self._thread = None
         if self.clock_mode == "realtime":
             self._thread = threading.Thread(target=self._realtime_loop, daemon=True)
             self._thread.start()
+        else:
+            self.create_timer(IDLE_PERIOD, self._idle_tick)
         self.get_logger().info(
             f"rig '{self.config.name}' (f_d={self.config.fd:.3f} Hz, zeta={self.config.zeta:.3f}), "
-            f"clock {self.clock_mode}, {self.config.rate_hz:g} Hz")
+            f"clock {self.clock_mode}, {self.config.rate_hz:g} Hz, carriage at "
+            f"{p['start_position']:g} m")
 
-    def _publish(self, sample, stamp_ns):
+    def _on_change(self, changed):
+        self._guard.max_step = self.params["max_setpoint_step"]
+
+    # --- outputs ---
+    def _publish(self, sample, stamp_ns, gyro=True):
         sec, nsec = divmod(stamp_ns, 1_000_000_000)
-        imu = self._imu
-        imu.header.stamp.sec, imu.header.stamp.nanosec = sec, nsec
-        imu.angular_velocity.z = sample.gyro_rate
-        self.gyro_pub.publish(imu)
+        if gyro:
+            imu = self._imu
+            imu.header.stamp.sec, imu.header.stamp.nanosec = sec, nsec
+            imu.angular_velocity.z = sample.gyro_rate
+            self.gyro_pub.publish(imu)
         js = self._js
         js.header.stamp.sec, js.header.stamp.nanosec = sec, nsec
         js.position = [sample.carriage_position]
         js.velocity = [sample.carriage_velocity]
         self.carriage_pub.publish(js)
-        if self.publish_truth:
+        if gyro and self.params["publish_truth"]:
             tr = self._truth
             tr.header.stamp.sec, tr.header.stamp.nanosec = sec, nsec
             tr.position = [sample.theta]
             tr.velocity = [sample.theta_dot]
             self.truth_pub.publish(tr)
 
-    def _applied(self, move_id, last):
-        done = self._tally.applied(move_id, last)
-        if done is not None:
-            stats = RigMoveStats(move_id=done[0], received=done[1], applied=done[2])
-            stats.header.stamp = self.get_clock().now().to_msg()
-            self.stats_pub.publish(stats)
+    def _idle_tick(self):
+        """Lockstep without setpoints: time stands still; say where the carriage is."""
+        last = self._last_setpoint
+        if last is None or time.monotonic() - last > IDLE_AFTER:
+            self._publish(self.sim.current(), self.get_clock().now().nanoseconds, gyro=False)
+
+    # --- one setpoint, applied or refused ---
+    def _apply(self, setpoint, move_id, phase, last):
+        """The setpoint tuple to step with (None = hold); counts the move's statistics."""
+        if phase != HOLD:
+            self._last_moving = time.monotonic()
+        if phase == PREROLL and move_id != self._noise_move:
+            self._noise_move = move_id
+            self.sim.reseed_noise(move_seed(self.params["seed"], move_id,
+                                            self.params["fresh_noise"]))
+        counted = move_id if phase > PREROLL else 0
+        if self._guard.accept(setpoint[0], self.sim.position):
+            if self._refusing:
+                self._refusing = False
+                self.get_logger().info(f"setpoints accepted again at {setpoint[0]:.5f} m")
+            done = self._tally.applied(counted, last)
+            if done is not None:
+                stats = RigMoveStats(move_id=done[0], received=done[1], applied=done[2],
+                                     refused=self._refused.pop(done[0], 0))
+                stats.header.stamp = self.get_clock().now().to_msg()
+                self.stats_pub.publish(stats)
+            return setpoint
+        if counted:
+            self._refused[counted] = self._refused.get(counted, 0) + 1
+        if not self._refusing:
+            self._refusing = True
+            self.get_logger().warning(
+                f"setpoint {setpoint[0]:.5f} m is {abs(setpoint[0] - self.sim.position) * 1e3:.1f} "
+                f"mm from the carriage at {self.sim.position:.5f} m (max_setpoint_step "
+                f"{self._guard.max_step * 1e3:g} mm per tick): refused, holding (a restarted "
+                "player or rig?)")
+        return None
 
     def _on_setpoint(self, msg):
         self.received += 1
+        self._last_setpoint = time.monotonic()
+        counted = msg.move_id if msg.phase > PREROLL else 0
+        setpoint = (msg.position, msg.velocity, msg.acceleration)
         if self.clock_mode == "realtime":
             with self._lock:
-                self._tally.received(msg.move_id)
+                self._tally.received(counted)
                 self._hold.push(common.stamp_ns(msg.header.stamp),
-                                ((msg.position, msg.velocity, msg.acceleration),
-                                 msg.move_id, msg.last))
+                                (setpoint, msg.move_id, msg.phase, msg.last))
             return
         if self.expected_seq is not None and msg.seq < self.expected_seq:
             if self.expected_seq - msg.seq > 1:
                 # the stream restarted (a new player): follow it from here
                 self.get_logger().warning(f"setpoint seq went back from {self.expected_seq} "
                                           f"to {msg.seq}: player restarted, resynchronising")
+                self._guard.reset()
             else:
                 return  # a duplicate
         elif self.expected_seq is not None and msg.seq > self.expected_seq:
@@ -127,11 +175,11 @@ class RigSimulatorNode(Node):
             self.missing += gap
             stamp = common.stamp_ns(msg.header.stamp) - gap * self.period_ns
             for k in range(gap):
+                self._guard.tick()
                 self._publish(self.sim.step(None), stamp + (k + 1) * self.period_ns)
-        self._tally.received(msg.move_id)
-        sample = self.sim.step((msg.position, msg.velocity, msg.acceleration))
-        self._publish(sample, common.stamp_ns(msg.header.stamp) + self.period_ns)
-        self._applied(msg.move_id, msg.last)
+        self._tally.received(counted)
+        applied = self._apply(setpoint, msg.move_id, msg.phase, msg.last)
+        self._publish(self.sim.step(applied), common.stamp_ns(msg.header.stamp) + self.period_ns)
         self.expected_seq = msg.seq + 1
 
     def _realtime_loop(self):
@@ -147,16 +195,20 @@ class RigSimulatorNode(Node):
             while time.perf_counter_ns() < deadline:
                 pass
             tick_wall = wall0 + k * period
+            applied = None
             with self._lock:
                 item = self._hold.take(tick_wall)
                 if item is not None:
-                    self._applied(item[1], item[2])
-            self._publish(self.sim.step(None if item is None else item[0]),
-                          tick_wall - self._hold.delay_ns + period)
+                    applied = self._apply(*item)
+                else:
+                    self._guard.tick()
+            self._publish(self.sim.step(applied), tick_wall - self._hold.delay_ns + period)
             k += 1
 
-    def spin(self):
-        common.spin(self)
+    # --- life cycle ---
+    def drained(self):
+        # a move's setpoints (its stop ramp, on shutdown) are still coming: keep stepping
+        return time.monotonic() - self._last_moving > 0.2
 
     def close(self):
         self._stop.set()
@@ -166,9 +218,11 @@ class RigSimulatorNode(Node):
             hold = self._hold
             self.get_logger().info(
                 f"setpoints received {self.received}, applied {hold.applied}, "
-                f"ticks held {hold.held}, dropped as late {hold.dropped}")
+                f"ticks held {hold.held}, dropped as late {hold.dropped}, refused "
+                f"{self._guard.refused}")
         else:
-            self.get_logger().info(f"setpoints received {self.received}, missing {self.missing}")
+            self.get_logger().info(f"setpoints received {self.received}, missing {self.missing}, "
+                                   f"refused {self._guard.refused}")
 
 
 def main(args=None):

@@ -1,191 +1,139 @@
 """Shaper node: serves ``PlanMove`` with the full shaped trajectory and its predicted metrics.
 
-The design is the shaping library's; this node only turns the request into library
-arguments (filling the configured modes and defaults), checks the carriage limits and
-answers. A bad request gets ``success = false`` and a message naming the field, its value
-and the limit; the node keeps serving.
+The design is the shaping library's (:func:`zvshape_ros.shaping.request.plan_request`:
+request fields -> library arguments, every limit checked before work is done); this node
+runs it in worker processes with a time limit (:class:`~zvshape_ros.nodes.design_pool.DesignPool`)
+and answers. A bad request gets ``success = false`` and a message naming the field, its
+value and the limit; a request beyond what the shaper can take at once gets "busy". The
+node never dies on input and keeps serving.
+
+The service callback is a coroutine: requests are taken from DDS as they come (so the
+request queue never overflows silently) and wait for their design without holding the
+executor.
 """
 
-import math
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.task import Future
 
-import numpy as np
-from rclpy.node import Node
-
-from zvshape_interfaces.msg import MoveRequest
 from zvshape_interfaces.srv import PlanMove
-from zvshape_ros import shaping
-from zvshape_ros.nodes import common
-from zvshape_ros.shaping.errors import ShapingError
+from zvshape_ros.nodes import common, names, qos
+from zvshape_ros.nodes.design_pool import DesignPool
+from zvshape_ros.nodes.parameters import ConfigError, Parameters
+
+#: MoveRequest fields passed to the design (everything but nested messages)
+REQUEST_FIELDS = ("distance", "velocity_change", "duration", "unshaped_duration", "method",
+                  "unshaped", "use", "mode_frequencies", "damping_ratios", "oat_delay",
+                  "sample_rate", "start_position")
+LIMIT_PARAMS = ("stroke_min", "stroke_max", "max_velocity", "max_acceleration", "max_duration",
+                "max_sample_rate", "max_samples", "max_modes")
 
 
-#: library argument -> MoveRequest field, for error messages
-REQUEST_FIELDS = {"rate": "sample_rate", "zeta": "damping_ratios", "fd": "mode_frequencies"}
-
-
-def design_from_request(move, modes_default, defaults, limits):
-    """Design the move a ``MoveRequest`` asks for and check it against the carriage limits.
-
-    Parameters
-    ----------
-    move : zvshape_interfaces.msg.MoveRequest
-    modes_default : list of shaping.Mode
-        Used when the request gives no mode frequencies.
-    defaults : dict
-        ``method``, ``unshaped``, ``use``, ``sample_rate`` used for empty fields.
-    limits : dict
-        ``stroke_min``, ``stroke_max`` [m], ``max_velocity`` [m/s], ``max_acceleration`` [m/s^2],
-        ``max_duration`` [s].
-
-    Returns
-    -------
-    (shaping.Trajectory, list of shaping.Mode, dict)
-        The trajectory (positions relative to ``move.start_position``), the modes used and
-        the predicted metrics.
-
-    Raises
-    ------
-    ShapingError
-        Any field out of its range, or a designed move beyond the carriage limits.
-    """
-    freqs = list(move.mode_frequencies)
-    zetas = list(move.damping_ratios)
-    if freqs or zetas:
-        if len(freqs) != len(zetas):
-            raise ShapingError("damping_ratios", zetas,
-                               f"the same length as mode_frequencies ({len(freqs)})")
-        modes = []
-        for k, (f, z) in enumerate(zip(freqs, zetas)):
-            try:
-                modes.append(shaping.Mode.from_damped(f, z))
-            except ShapingError as err:
-                name = {"fd": "mode_frequencies", "zeta": "damping_ratios"}.get(err.field, err.field)
-                raise ShapingError(f"{name}[{k}]", err.value, err.limit, err.detail) from None
-    else:
-        modes = list(modes_default)
-    for name in ("distance", "velocity_change", "duration", "unshaped_duration", "oat_delay",
-                 "sample_rate", "start_position"):
+def request_fields(move):
+    """A ``MoveRequest`` as a plain dict (picklable, for the design worker)."""
+    out = {}
+    for name in REQUEST_FIELDS:
         value = getattr(move, name)
-        if not math.isfinite(value):
-            raise ShapingError(name, value, "a finite number")
-    for name in ("duration", "unshaped_duration", "oat_delay", "sample_rate"):
-        if getattr(move, name) < 0:
-            raise ShapingError(name, getattr(move, name), ">= 0 (0 selects the default)")
-    if move.duration > limits["max_duration"]:
-        raise ShapingError("duration", move.duration, f"<= {limits['max_duration']} s "
-                           "(max_duration of the shaper)")
-    if not limits["stroke_min"] <= move.start_position <= limits["stroke_max"]:
-        raise ShapingError("start_position", move.start_position,
-                           f"within the stroke [{limits['stroke_min']}, {limits['stroke_max']}] m")
-    use = move.use or defaults["use"]
-    kwargs = dict(
-        unshaped=move.unshaped or defaults["unshaped"],
-        use=use,
-        modes=modes,
-        rate=move.sample_rate or defaults["sample_rate"],
-        duration=move.duration or None,
-        unshaped_duration=move.unshaped_duration or None,
-        oat_delay=move.oat_delay or None,
-    )
-    if use == MoveRequest.USE_ACCELERATION:
-        kwargs["velocity_change"] = move.velocity_change
-        if move.distance:
-            kwargs["distance"] = move.distance
-    else:
-        kwargs["distance"] = move.distance
-    try:
-        traj = shaping.design_move(move.method or defaults["method"], **kwargs)
-    except ShapingError as err:
-        if err.field in REQUEST_FIELDS:  # name the request field the user actually set
-            raise ShapingError(REQUEST_FIELDS[err.field], err.value, err.limit,
-                               err.detail) from None
-        raise
-    absolute = move.start_position + traj.position
-    low, high = float(np.min(absolute)), float(np.max(absolute))
-    if low < limits["stroke_min"] - 1e-12 or high > limits["stroke_max"] + 1e-12:
-        raise ShapingError("distance", move.distance,
-                           f"a move inside the stroke [{limits['stroke_min']}, "
-                           f"{limits['stroke_max']}] m", f"it would reach [{low:.4f}, {high:.4f}] m")
-    if traj.peak_velocity > limits["max_velocity"]:
-        raise ShapingError("duration", move.duration, "long enough for the velocity limit",
-                           f"peak velocity {traj.peak_velocity:.3f} m/s > max_velocity "
-                           f"{limits['max_velocity']} m/s")
-    if traj.peak_acceleration > limits["max_acceleration"]:
-        raise ShapingError("duration", move.duration, "long enough for the acceleration limit",
-                           f"peak acceleration {traj.peak_acceleration:.3f} m/s^2 > "
-                           f"max_acceleration {limits['max_acceleration']} m/s^2")
-    predicted = shaping.predict(traj, modes)
-    return traj, modes, predicted
+        out[name] = [float(v) for v in value] if name in ("mode_frequencies", "damping_ratios") \
+            else value
+    return out
 
 
-class ShaperNode(Node):
+def check_shaper_params(p):
+    """Cross-checks of the shaper's parameters (a reason, or "")."""
+    if not p["stroke_min"] < p["stroke_max"]:
+        return (f"stroke_min = {p['stroke_min']!r}: must be below stroke_max = "
+                f"{p['stroke_max']!r}")
+    nf, nz = len(p["mode_frequencies"]), len(p["damping_ratios"])
+    if nf != nz:
+        return (f"damping_ratios has {nz} values and mode_frequencies {nf}: must be as many "
+                "(set both at once, e.g. with a parameters file)")
+    if not 1 <= nf <= p["max_modes"]:
+        return f"mode_frequencies has {nf} values: must be 1 to max_modes = {p['max_modes']}"
+    if p["sample_rate"] > p["max_sample_rate"]:
+        return (f"sample_rate = {p['sample_rate']!r}: must be <= max_sample_rate = "
+                f"{p['max_sample_rate']!r}")
+    return ""
+
+
+class ShaperNode(common.SuiteNode):
     def __init__(self):
-        super().__init__("zvshape_shaper")
-        self.modes_f = common.param(self, "mode_frequencies", [1.42],
-                                    "damped frequencies f_d of the modes to cancel [Hz]")
-        self.modes_z = common.param(self, "damping_ratios", [0.15],
-                                    "damping ratio of each mode [-], in [0, 1)")
-        self.defaults = {
-            "method": common.param(self, "default_method", "proposed",
-                                   f"method for requests that leave it empty: {sorted(shaping.METHODS)}"),
-            "unshaped": common.param(self, "default_unshaped", "versine",
-                                     "unshaped function for requests that leave it empty"),
-            "use": common.param(self, "default_use", "velocity",
-                                "what the shape drives for requests that leave it empty"),
-            "sample_rate": common.float_param(self, "sample_rate", 1000.0, 50.0, 100000.0,
-                                              "trajectory sample rate [Hz]"),
-        }
-        self.limits = {
-            "stroke_min": common.float_param(self, "stroke_min", -0.05, -100.0, 100.0,
-                                             "lowest carriage position [m]"),
-            "stroke_max": common.float_param(self, "stroke_max", 0.60, -100.0, 100.0,
-                                             "highest carriage position [m]"),
-            "max_velocity": common.float_param(self, "max_velocity", 1.5, 0.0, 100.0,
-                                               "peak carriage velocity allowed [m/s]"),
-            "max_acceleration": common.float_param(self, "max_acceleration", 20.0, 0.0, 1000.0,
-                                                   "peak carriage acceleration allowed [m/s^2]"),
-            "max_duration": common.float_param(self, "max_duration", 30.0, 0.0, 3600.0,
-                                               "longest move accepted [s]"),
-        }
-        self.modes = [shaping.Mode.from_damped(f, z) for f, z in zip(self.modes_f, self.modes_z)]
-        self.srv = self.create_service(PlanMove, common.PLAN_SERVICE, self.on_plan)
+        super().__init__(names.SHAPER_NODE)
+        self.params = Parameters(self, check=check_shaper_params, on_change=self._on_change)
+        self.pool = DesignPool(self.params["design_workers"], self.params["design_timeout"],
+                               logger=self.get_logger())
+        self._closing = False
+        # advertised once a design process can answer: a client that sees the service
+        # gets its answer promptly (a design process loads the library in about 1 s)
+        if not self.pool.wait_ready(60.0):
+            raise ConfigError("the design processes did not start within 60 s")
+        self._cb = ReentrantCallbackGroup()
+        self.srv = self.create_service(PlanMove, names.PLAN_SERVICE, self.on_plan,
+                                       qos_profile=qos.SERVICE_QOS, callback_group=self._cb)
         self.get_logger().info(
-            f"serving {common.PLAN_SERVICE}; modes f_d={list(self.modes_f)} Hz, "
-            f"zeta={list(self.modes_z)}")
+            f"serving {names.PLAN_SERVICE}; modes f_d={self.params['mode_frequencies']} Hz, "
+            f"zeta={self.params['damping_ratios']}; {self.params['design_workers']} design "
+            f"processes, design_timeout {self.params['design_timeout']:g} s")
 
-    def on_plan(self, request, response):
-        try:
-            traj, modes, predicted = design_from_request(
-                request.move, self.modes, self.defaults, self.limits)
-        except ShapingError as err:
-            response.success = False
-            response.message = str(err)
-            self.get_logger().warning(f"refused: {err}")
-            return response
+    def _on_change(self, changed):
+        if "design_timeout" in changed:
+            self.pool.timeout = self.params["design_timeout"]
+        self.get_logger().info("parameters changed: " + ", ".join(
+            f"{n} = {self.params[n]!r}" for n in changed) + " (apply from the next request)")
+
+    def job(self, move):
+        p = self.params
+        return {"fields": request_fields(move),
+                "defaults": {"method": p["default_method"], "unshaped": p["default_unshaped"],
+                             "use": p["default_use"], "sample_rate": p["sample_rate"],
+                             "mode_frequencies": list(p["mode_frequencies"]),
+                             "damping_ratios": list(p["damping_ratios"])},
+                "limits": {k: p[k] for k in LIMIT_PARAMS}}
+
+    async def on_plan(self, request, response):
+        if self._closing:
+            return self._refuse(response, "the shaper is shutting down; retry when it is back")
+        if self.pool.pending() >= self.params["max_pending"]:
+            return self._refuse(response, f"the shaper is busy: {self.pool.pending()} requests "
+                                          f"pending (max_pending = {self.params['max_pending']}); "
+                                          "retry later")
+        future = Future(executor=self.executor)
+        future.add_done_callback(lambda _: None)  # completing it from a pool thread wakes us
+        self.pool.submit(self.job(request.move), future.set_result)
+        outcome = await future
+        if outcome[0] == "ok":
+            return self._answer(request.move, response, outcome[1])
+        return self._refuse(response, outcome[-1])
+
+    def _refuse(self, response, message):
+        response.success = False
+        response.message = message
+        self.get_logger().warning(f"refused: {message}")
+        return response
+
+    def _answer(self, move, response, d):
         response.success = True
         response.message = ""
         response.trajectory = common.trajectory_to_msg(
-            traj.t, request.move.start_position + traj.position, traj.velocity,
-            traj.acceleration)
+            d["t"], move.start_position + d["position"], d["velocity"], d["acceleration"])
         response.trajectory.header.stamp = self.get_clock().now().to_msg()
-        response.duration = float(traj.duration)
-        response.unshaped_duration = float(traj.unshaped_duration or 0.0)
-        response.sample_rate = float(traj.rate)
-        response.distance = float(traj.position[-1] - traj.position[0])
-        response.peak_velocity = float(traj.peak_velocity)
-        response.peak_acceleration = float(traj.peak_acceleration)
-        response.acceleration_sign_changes = int(traj.acceleration_sign_changes)
-        response.predicted_peak = float(predicted["peak_transient"])
-        response.predicted_residual = float(predicted["residual"])
-        response.mode_frequencies = [float(m.fd) for m in modes]
-        response.damping_ratios = [float(m.zeta) for m in modes]
-        response.method, response.unshaped, response.use = traj.method, traj.unshaped, traj.use
+        for key in ("duration", "unshaped_duration", "sample_rate", "distance", "peak_velocity",
+                    "peak_acceleration", "predicted_peak", "predicted_residual"):
+            setattr(response, key, float(d[key]))
+        response.acceleration_sign_changes = int(d["acceleration_sign_changes"])
+        response.mode_frequencies = [float(f) for f in d["mode_frequencies"]]
+        response.damping_ratios = [float(z) for z in d["damping_ratios"]]
+        response.method, response.unshaped, response.use = d["method"], d["unshaped"], d["use"]
         return response
 
     def spin(self):
-        common.spin(self)
+        common.spin(self, SingleThreadedExecutor(context=self.context))
+
+    def begin_shutdown(self):
+        self._closing = True
 
     def close(self):
-        pass
+        self.pool.close()
 
 
 def main(args=None):

@@ -1,12 +1,15 @@
 """The player's 1 kHz setpoint loop: absolute deadlines in a thread of its own.
 
-The loop only indexes arrays computed beforehand (a move, a stop ramp, or the held
-position); everything slow happens in the action thread. It keeps absolute deadlines
-``epoch + seq * period`` on the steady clock (no drift), sleeps until shortly before each
-deadline and spins the last fraction of a millisecond, as measured in
+The loop only indexes arrays computed beforehand (a move with its pre-roll, a spliced
+stop ramp, or the held position); everything slow happens in the action thread. It keeps
+absolute deadlines ``epoch + seq * period`` on the steady clock (no drift), sleeps until
+shortly before each deadline and spins the last fraction of a millisecond, as measured in
 ``shared/notes/ros-jazzy-from-pypi.md``. It never drops a late sample while it is less than
-``max_catch_up`` behind; beyond that it resynchronises and counts the skipped ticks as
-missed (their seq numbers stay unused, so the rig sees the gap).
+``max_catch_up`` behind (by default never); beyond that it resynchronises and counts the
+skipped ticks as missed (their seq numbers stay unused, so the rig sees the gap).
+
+Nothing is published until a hold position is known (:meth:`SetpointStream.set_hold`):
+a player that does not know where the carriage is never commands it.
 """
 
 import os
@@ -18,62 +21,91 @@ import numpy as np
 
 from zvshape_interfaces.msg import Setpoint, SetpointStats
 
+PREROLL, MOVE, STOP = Setpoint.PHASE_PREROLL, Setpoint.PHASE_MOVE, Setpoint.PHASE_STOP
+
 
 @dataclass
 class MoveProgram:
-    """Arrays to stream for one move, and what happened while streaming them."""
+    """The samples to stream for one move -- ``preroll`` samples of rest at the start
+    position, then the trajectory -- and what happened while streaming them.
+
+    Indices are into the whole program; ``move_sample = index - preroll``.
+    """
 
     move_id: int
     position: np.ndarray
     velocity: np.ndarray
     acceleration: np.ndarray
-    start_seq: int = -1          # set by the loop when the first sample goes out
+    preroll: int = 0
+    planned: int = 0             # samples of the trajectory as planned (set in __post_init__)
+    start_seq: int = -1          # seq of the first trajectory sample, once it is out
     start_stamp_ns: int = 0
     index: int = 0               # next sample to send
-    sent: int = 0
+    sent: int = 0                # trajectory (and stop ramp) samples published
     late: int = 0
     missed: int = 0
     max_lateness_ns: int = 0
     publish_ns: list = field(default_factory=list)
     done: threading.Event = field(default_factory=threading.Event)
-    replaced: bool = False       # a stop ramp took over (cancel / abort)
+    stop_index: int = -1         # first sample of a spliced stop ramp, -1 if none
+
+    def __post_init__(self):
+        self.planned = len(self.position) - self.preroll
+
+    @classmethod
+    def with_preroll(cls, move_id, hold, preroll, position, velocity, acceleration):
+        """``preroll`` samples held at ``hold`` [m], then the trajectory arrays."""
+        rest = np.full(int(preroll), float(hold))
+        zeros = np.zeros(int(preroll))
+        return cls(move_id, np.concatenate([rest, position]), np.concatenate([zeros, velocity]),
+                   np.concatenate([zeros, acceleration]), preroll=int(preroll))
 
     @property
-    def planned(self):
+    def length(self):
+        """Samples in the program now (a splice shortens or lengthens it)."""
         return len(self.position)
+
+    @property
+    def started(self):
+        return self.start_seq >= 0
+
+    @property
+    def move_index(self):
+        """Trajectory samples already sent (0 during the pre-roll)."""
+        return max(self.index - self.preroll, 0)
 
 
 class SetpointStream:
-    """Publishes one ``Setpoint`` per tick from its own thread.
+    """Publishes one ``Setpoint`` per tick from its own thread, once a hold is known.
 
     Parameters
     ----------
     publisher : rclpy Publisher of ``zvshape_interfaces/Setpoint``
     rate : float
         Stream rate [Hz].
-    position : float
-        Initial held position [m].
     late_threshold : float
         A sample published more than this after its deadline counts as late [s].
     max_catch_up : float
         Beyond this lateness the loop skips ahead and counts missed ticks [s].
     spin_margin : float
         The loop sleeps until this long before a deadline, then spins [s].
+    priority : int
+        SCHED_FIFO priority of the loop thread, 0 = normal scheduling.
     """
 
-    def __init__(self, publisher, rate=1000.0, position=0.0, late_threshold=0.5e-3,
-                 max_catch_up=0.05, spin_margin=0.25e-3, priority=0, logger=None):
+    def __init__(self, publisher, rate=1000.0, late_threshold=0.5e-3, max_catch_up=10.0,
+                 spin_margin=0.25e-3, priority=0, logger=None):
         self._pub = publisher
         self._priority = int(priority)
         self._logger = logger
         self.period_ns = int(round(1e9 / rate))
         self.rate = rate
-        self._late_ns = int(late_threshold * 1e9)
-        self._catch_up_ns = int(max_catch_up * 1e9)
+        self.late_threshold = late_threshold
+        self.max_catch_up = max_catch_up
         self._margin_ns = int(spin_margin * 1e9)
         self._lock = threading.Lock()
         self._program = None
-        self._hold = (float(position), 0.0, 0.0)
+        self._hold = None            # (position, velocity, acceleration) or None: silent
         self._stop = threading.Event()
         self.seq = 0
         self.epoch_wall_ns = 0
@@ -90,8 +122,18 @@ class SetpointStream:
 
     @property
     def hold_position(self):
+        """The held position [m], or None before one is known."""
         with self._lock:
-            return self._hold[0]
+            return None if self._hold is None else self._hold[0]
+
+    def set_hold(self, position):
+        """Hold ``position`` [m] between moves (from the next tick). Refused while a move
+        streams: returns False then."""
+        with self._lock:
+            if self._program is not None:
+                return False
+            self._hold = (float(position), 0.0, 0.0)
+            return True
 
     @property
     def busy(self):
@@ -101,13 +143,15 @@ class SetpointStream:
     def play(self, program):
         """Stream ``program`` from the next tick on; returns it (wait on ``program.done``)."""
         with self._lock:
+            if self._hold is None:
+                raise RuntimeError("no hold position yet: the stream has not started")
             if self._program is not None:
                 raise RuntimeError(f"move {self._program.move_id} is still streaming")
             self._program = program
         return program
 
     def replace(self, program, at, stop):
-        """From sample ``at`` on, stream the ``stop`` arrays (a ramp to rest) instead.
+        """From program sample ``at`` on, stream the ``stop`` arrays (a ramp to rest).
 
         ``stop`` must start from the program's state at sample ``at``. Returns False (and
         changes nothing) if the loop has already passed ``at`` or the program is over.
@@ -118,7 +162,7 @@ class SetpointStream:
             program.position = np.concatenate([program.position[:at], stop[0]])
             program.velocity = np.concatenate([program.velocity[:at], stop[1]])
             program.acceleration = np.concatenate([program.acceleration[:at], stop[2]])
-            program.replaced = True
+            program.stop_index = at
             return True
 
     # --- the loop ---
@@ -151,33 +195,41 @@ class SetpointStream:
             lateness = now - deadline
             with self._lock:
                 prog = self._program
-                if lateness > self._catch_up_ns:
+                if lateness > int(self.max_catch_up * 1e9):
                     skipped = lateness // period
                     seq += skipped
-                    if prog is not None and prog.start_seq >= 0:
-                        skip = min(skipped, prog.planned - prog.index - 1)
+                    if prog is not None:
+                        skip = min(skipped, prog.length - prog.index - 1)
                         if skip > 0:
+                            moving = max(0, prog.index + skip - max(prog.index, prog.preroll))
                             prog.index += skip
-                            prog.missed += skip
+                            prog.missed += moving
                     deadline = t0 + seq * period
                     lateness = now - deadline
                 if prog is None:
+                    if self._hold is None:
+                        seq += 1
+                        continue
                     p, v, a = self._hold
-                    move_id, sample, last = 0, 0, False
+                    move_id, sample, phase, last = 0, 0, Setpoint.PHASE_HOLD, False
                 else:
-                    if prog.start_seq < 0:
-                        prog.start_seq = seq
-                        prog.start_stamp_ns = self.epoch_wall_ns + seq * period
                     k = prog.index
+                    if k >= prog.preroll and prog.start_seq < 0:
+                        # the trajectory's sample 0 (skipped ticks keep their seq numbers)
+                        prog.start_seq = seq - (k - prog.preroll)
+                        prog.start_stamp_ns = self.epoch_wall_ns + prog.start_seq * period
                     p = float(prog.position[k])
                     v = float(prog.velocity[k])
                     a = float(prog.acceleration[k])
-                    move_id, sample, last = prog.move_id, k, k == prog.planned - 1
+                    phase = (PREROLL if k < prog.preroll else
+                             STOP if 0 <= prog.stop_index <= k else MOVE)
+                    move_id, sample, last = prog.move_id, max(k - prog.preroll, 0), k == prog.length - 1
             stamp = self.epoch_wall_ns + seq * period
             msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
             msg.seq = seq
             msg.move_id = move_id
             msg.move_sample = sample
+            msg.phase = phase
             msg.position, msg.velocity, msg.acceleration = p, v, a
             msg.last = last
             self._pub.publish(msg)
@@ -186,20 +238,21 @@ class SetpointStream:
             if prog is not None:
                 sent_ns = time.perf_counter_ns()
                 with self._lock:
-                    prog.sent += 1
-                    prog.publish_ns.append(sent_ns)
-                    if lateness > self._late_ns:
-                        prog.late += 1
-                    prog.max_lateness_ns = max(prog.max_lateness_ns, lateness)
+                    if phase != PREROLL:
+                        prog.sent += 1
+                        prog.publish_ns.append(sent_ns)
+                        if lateness > int(self.late_threshold * 1e9):
+                            prog.late += 1
+                        prog.max_lateness_ns = max(prog.max_lateness_ns, lateness)
                     prog.index += 1
-                    if prog.index >= prog.planned:
+                    if prog.index >= prog.length:
                         self._hold = (p, 0.0, 0.0)
                         self._program = None
                         prog.done.set()
 
 
 def program_stats(prog, period_ns):
-    """``SetpointStats`` of a finished (or stopped) program."""
+    """``SetpointStats`` of a finished (or stopped) program: its trajectory samples only."""
     stats = SetpointStats()
     stats.planned = prog.planned
     stats.sent = prog.sent

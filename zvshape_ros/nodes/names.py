@@ -1,0 +1,37 @@
+"""Every ROS name of the suite, defined once: nodes, topics, services, the action, the joint.
+
+Nodes, the recorder, the CLI and the tests import these; nothing else spells a name.
+"""
+
+# --- node names (parameter blocks in config/zvshape.yaml use them) ---
+SHAPER_NODE = "zvshape_shaper"
+PLAYER_NODE = "zvshape_player"
+RIG_NODE = "zvshape_rig_simulator"
+EVALUATOR_NODE = "zvshape_evaluator"
+RECORDER_NODE = "zvshape_recorder"
+NODE_NAMES = {"shaper": SHAPER_NODE, "player": PLAYER_NODE, "rig_simulator": RIG_NODE,
+              "evaluator": EVALUATOR_NODE, "recorder": RECORDER_NODE}
+
+# --- services and the action ---
+PLAN_SERVICE = "/zvshape/plan_move"
+EXECUTE_ACTION = "/zvshape/execute_move"
+RECORD_SERVICE = "/zvshape/record"
+
+# --- commands (volatile) ---
+SETPOINT_TOPIC = "/zvshape/setpoint"
+TRAJECTORY_IN_TOPIC = "/zvshape/joint_trajectory"
+
+# --- per-move notifications (volatile) and per-move state (latched, depth 1) ---
+EVENT_TOPIC = "/zvshape/move_event"
+PLAN_TOPIC = "/zvshape/move_plan"
+REPORT_TOPIC = "/zvshape/report"
+RIG_STATS_TOPIC = "/zvshape/rig/move_stats"
+RECORDER_STATUS_TOPIC = "/zvshape/recorder/status"
+
+# --- 1 kHz streams ---
+GYRO_TOPIC = "/zvshape/gyro"
+CARRIAGE_TOPIC = "/zvshape/carriage/joint_states"
+TRUTH_TOPIC = "/zvshape/rig/pendulum_truth"
+THETA_TOPIC = "/zvshape/theta"
+
+JOINT = "carriage"

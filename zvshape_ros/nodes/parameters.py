@@ -1,0 +1,299 @@
+"""Every node parameter of the suite, defined once: default, range, unit, and whether it
+applies at run time.
+
+Each parameter is either *dynamic* -- it applies from the next request, move or
+recording on, after the node's on-set callback has validated it (a bad value is refused
+with the range) -- or *read-only*, so rclpy refuses to change it after start-up.
+``config/zvshape.yaml`` is generated from this table (``python -m
+zvshape_ros.nodes.parameters > config/zvshape.yaml``; a test checks it is current).
+
+A value out of range or not among the choices at start-up (from a params file or ``-p``)
+stops the node with a one-line :class:`ConfigError`, not a traceback.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from zvshape_ros.nodes import names
+
+
+class ConfigError(ValueError):
+    """A node cannot start with its parameters; the message is one line for the user."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Param:
+    """One parameter: ``low``/``high`` for numbers, ``choices`` for strings."""
+
+    name: str
+    default: object
+    description: str
+    low: float | None = None
+    high: float | None = None
+    choices: tuple = ()
+    dynamic: bool = True
+    unit: str = ""
+
+    def limit(self):
+        """The allowed values in words, e.g. ``"in [0, 60] s"``."""
+        if self.choices:
+            return "one of " + ", ".join(map(repr, self.choices))
+        if self.low is not None:
+            fmt = (lambda x: f"{int(x):d}") if isinstance(self.default, int) else (lambda x: f"{x:g}")
+            return f"in [{fmt(self.low)}, {fmt(self.high)}]" + (f" {self.unit}" if self.unit else "")
+        return ""
+
+    def check(self, value):
+        """Why ``value`` is not allowed (a sentence), or "" if it is."""
+        if self.choices and value not in self.choices:
+            return f"{self.name} = {value!r}: must be {self.limit()}"
+        if self.low is not None:
+            values = value if isinstance(value, (list, tuple)) else [value]
+            for v in values:
+                if not (isinstance(v, (int, float)) and math.isfinite(v) and self.low <= v <= self.high):
+                    return f"{self.name} = {value!r}: must be {self.limit()}"
+        return ""
+
+
+def _methods():
+    from zvshape_ros.shaping import METHODS
+    return tuple(METHODS)
+
+
+def _unshaped():
+    from zvshape_ros.shaping import UNSHAPED
+    return tuple(UNSHAPED)
+
+
+def _uses():
+    from zvshape_ros.shaping import USES
+    return tuple(USES)
+
+
+SHAPER = (
+    Param("mode_frequencies", [1.42], "damped frequencies f_d of the modes to cancel (Sec. 5: "
+          "measured)", 0.01, 1000.0, unit="Hz"),
+    Param("damping_ratios", [0.15], "damping ratio of each mode, as many as mode_frequencies",
+          0.0, 0.99),
+    Param("default_method", "proposed", "method of requests that leave it empty",
+          choices=_methods()),
+    Param("default_unshaped", "versine", "unshaped function of requests that leave it empty",
+          choices=_unshaped()),
+    Param("default_use", "velocity", "what the shape drives, for requests that leave it empty",
+          choices=_uses()),
+    Param("sample_rate", 1000.0, "trajectory sample rate of requests that give 0", 50.0, 10000.0,
+          unit="Hz"),
+    Param("stroke_min", -0.05, "lowest carriage position", -100.0, 100.0, unit="m"),
+    Param("stroke_max", 0.60, "highest carriage position", -100.0, 100.0, unit="m"),
+    Param("max_velocity", 1.5, "peak carriage velocity allowed", 0.001, 100.0, unit="m/s"),
+    Param("max_acceleration", 20.0, "peak carriage acceleration allowed (a velocity jump counts "
+          "as jump x sample rate)", 0.001, 1000.0, unit="m/s^2"),
+    Param("max_duration", 30.0, "longest move accepted (given or derived)", 0.01, 3600.0,
+          unit="s"),
+    Param("max_sample_rate", 10000.0, "highest sample rate a request may ask for", 50.0,
+          100000.0, unit="Hz"),
+    Param("max_samples", 30001, "most samples in one trajectory (building and sending a "
+          "message costs about 20 us a sample in rclpy)", 2, 10_000_001),
+    Param("max_modes", 4, "most modes in one request", 1, 16),
+    Param("design_timeout", 1.5, "a design still running after this is stopped and refused",
+          0.05, 60.0, unit="s"),
+    Param("max_pending", 256, "requests accepted at once; beyond, the answer is 'busy'", 1,
+          100000),
+    Param("design_workers", 2, "design processes (a design that runs over its time is killed "
+          "with its process)", 1, 16, dynamic=False),
+)
+
+PLAYER = (
+    Param("rate", 1000.0, "setpoint rate", 50.0, 10000.0, dynamic=False, unit="Hz"),
+    Param("settle_time", 3.0, "observation after t_f when the goal gives 0", 0.0, 60.0, unit="s"),
+    Param("pre_roll", 0.6, "rest streamed before a move (the evaluator's bias window)", 0.0, 10.0,
+          unit="s"),
+    Param("rig_timeout", 0.5, "no carriage state for this long means the rig is gone", 0.05,
+          10.0, unit="s"),
+    Param("rig_wait", 5.0, "a goal waits this long for a rig that is not publishing, or whose "
+          "position does not agree with the hold yet", 0.0, 60.0, unit="s"),
+    Param("evaluator_timeout", 1.0, "no angle for this long means the evaluator is gone", 0.05,
+          10.0, unit="s"),
+    Param("recorder_timeout", 1.0, "no recorder status for this long while recording means the "
+          "recorder is gone", 0.05, 10.0, unit="s"),
+    Param("stop_time", 0.0, "duration of the ZV-shaped stop ramp (cancel, lost rig, shutdown); "
+          "0 = 1/(2 f_d) + 0.2 s", 0.0, 10.0, unit="s"),
+    Param("service_wait", 10.0, "a goal waits this long for the shaper and recorder services "
+          "to be there (a restarted node is back in a few seconds)", 0.0, 120.0, unit="s"),
+    Param("service_timeout", 5.0, "wait for a shaper/recorder answer (each call is made once "
+          "more if it is not answered: PlanMove is idempotent, Record is by move id)", 0.1,
+          60.0, unit="s"),
+    Param("late_threshold", 0.0005, "a setpoint later than this after its deadline is late",
+          0.0, 0.1, unit="s"),
+    Param("max_catch_up", 10.0, "beyond this lateness ticks are skipped and counted missed; the "
+          "default never skips (lockstep rigs need every sample)", 0.001, 3600.0, unit="s"),
+    Param("sync_tolerance", 0.001, "largest difference between the held setpoint and the "
+          "measured carriage position at rest; beyond it the player takes the measured position "
+          "as its hold", 1e-6, 1.0, unit="m"),
+    Param("realtime_priority", 0, "SCHED_FIFO priority of the setpoint loop thread; 0 = normal "
+          "scheduling (needs root or CAP_SYS_NICE)", 0, 99, dynamic=False),
+)
+
+RIG = (
+    Param("config", "measured", "rig config: measured | table4 | ideal, or a YAML path",
+          dynamic=False),
+    Param("clock", "lockstep", "lockstep (one step per setpoint, deterministic) | realtime (own "
+          "1 kHz clock)", choices=("lockstep", "realtime"), dynamic=False),
+    Param("seed", 0, "noise seed; the noise restarts from it at each move's pre-roll, so the same "
+          "lockstep move gives the same gyro record", 0, 2**31 - 1),
+    Param("fresh_noise", False, "true: mix the move id into the seed (new noise every move)"),
+    Param("start_position", 0.0, "carriage position at start-up", -100.0, 100.0, dynamic=False,
+          unit="m"),
+    Param("realtime_delay", 0.05, "realtime clock: a tick at time T uses setpoints stamped "
+          "<= T - this delay (the transport's latency budget)", 0.0, 1.0, dynamic=False, unit="s"),
+    Param("max_setpoint_step", 0.005, "a setpoint further than this per tick from the one before "
+          "is refused and the rig holds (a restarted player or rig never jumps the carriage)",
+          1e-6, 10.0, unit="m"),
+    Param("publish_truth", False, f"publish the true pendulum angle on {names.TRUTH_TOPIC}"),
+)
+
+EVALUATOR = (
+    Param("rest_window", 0.5, "gyro bias averaged over this rest before the move", 0.01, 10.0,
+          unit="s"),
+    Param("residual_window", 3.0, "residual evaluated over this after t_f (capped by the move's "
+          "settle time)", 0.1, 60.0, unit="s"),
+    Param("settling_threshold_deg", 0.5, "settled below this |theta|", 0.0, 90.0, unit="deg"),
+    Param("history", 60.0, "gyro samples kept", 1.0, 3600.0, dynamic=False, unit="s"),
+)
+
+RECORDER = (
+    Param("bag_root", "bags/runs", "folder that receives one rosbag2 directory per run (applies "
+          "from the next recording)"),
+    Param("match_wait", 3.0, "START waits this long for every topic in the graph to be matched",
+          0.0, 60.0, unit="s"),
+    Param("report_wait", 2.0, "STOP waits this long for the move's report", 0.0, 60.0, unit="s"),
+    Param("stream_wait", 2.0, "STOP waits this long for every live stream to reach its end stamp",
+          0.0, 60.0, unit="s"),
+    Param("player_timeout", 1.0, "no setpoint for this long while recording: the player is gone "
+          "and the bag is closed", 0.05, 60.0, unit="s"),
+    Param("max_recording", 600.0, "a recording still open after this is closed", 1.0, 86400.0,
+          unit="s"),
+    Param("flush_interval", 0.25, "written data reaches the file at least this often (what a "
+          "killed recorder can lose)", 0.01, 10.0, unit="s"),
+)
+
+TABLE = {names.SHAPER_NODE: SHAPER, names.PLAYER_NODE: PLAYER, names.RIG_NODE: RIG,
+         names.EVALUATOR_NODE: EVALUATOR, names.RECORDER_NODE: RECORDER}
+
+
+def spec(node_name, name):
+    """The :class:`Param` ``name`` of node ``node_name``."""
+    for p in TABLE[node_name]:
+        if p.name == name:
+            return p
+    raise KeyError(f"{node_name} has no parameter {name!r}")
+
+
+def defaults(node_name):
+    """``{name: default}`` of one node."""
+    return {p.name: p.default for p in TABLE[node_name]}
+
+
+class Parameters:
+    """The declared parameters of one node, kept current by an on-set callback.
+
+    ``params[name]`` is always a value that passed the checks. ``check(values)``, if
+    given, validates the whole set after a change (e.g. ``stroke_min < stroke_max``) and
+    returns a reason, or ""; ``on_change(names)`` runs after a change was accepted.
+
+    Raises
+    ------
+    ConfigError
+        At start-up, for a value out of range or not among the choices.
+    """
+
+    def __init__(self, node, node_name=None, check=None, on_change=None):
+        from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                        SetParametersResult)
+        from rclpy.exceptions import ParameterException
+
+        self._result = SetParametersResult
+        self._specs = {p.name: p for p in TABLE[node_name or node.get_name()]}
+        self._check, self._on_change = check, on_change
+        self._values = {}
+        for p in self._specs.values():
+            text = p.description + (f" [{p.unit}]" if p.unit else "")
+            if p.choices:
+                text += f"; {p.limit()}"
+            desc = ParameterDescriptor(description=text, read_only=not p.dynamic)
+            if p.low is not None and isinstance(p.default, float):
+                desc.floating_point_range = [FloatingPointRange(from_value=float(p.low),
+                                                                to_value=float(p.high))]
+            elif p.low is not None and isinstance(p.default, int) and not isinstance(p.default, bool):
+                desc.integer_range = [IntegerRange(from_value=int(p.low), to_value=int(p.high),
+                                                   step=1)]
+            try:
+                value = node.declare_parameter(p.name, p.default, desc).value
+            except ParameterException as err:
+                raise ConfigError(f"{p.name}: {err}".splitlines()[0]) from None
+            if isinstance(p.default, list):
+                value = list(value)
+            why = p.check(value)
+            if why:
+                raise ConfigError(why)
+            self._values[p.name] = value
+        why = check(self._values) if check else ""
+        if why:
+            raise ConfigError(why)
+        node.add_on_set_parameters_callback(self._on_set)
+
+    def __getitem__(self, name):
+        return self._values[name]
+
+    def _on_set(self, params):
+        new = dict(self._values)
+        for param in params:
+            p = self._specs.get(param.name)
+            if p is None:       # use_sim_time and other rclpy-declared parameters
+                continue
+            value = list(param.value) if isinstance(p.default, list) else param.value
+            why = p.check(value)
+            if why:
+                return self._result(successful=False, reason=why)
+            new[param.name] = value
+        why = self._check(new) if self._check else ""
+        if why:
+            return self._result(successful=False, reason=why)
+        changed = [n for n in new if new[n] != self._values[n]]
+        self._values = new
+        if changed and self._on_change:
+            self._on_change(changed)
+        return self._result(successful=True)
+
+
+def render_yaml():
+    """``config/zvshape.yaml``: every node's parameters with their defaults and ranges."""
+    lines = ["# Parameters of the zvshape_ros node suite, with their defaults (generated by",
+             "# `python -m zvshape_ros.nodes.parameters`; the table is zvshape_ros/nodes/parameters.py).",
+             "# Copy it, edit the values and pass it with --ros-args --params-file FILE.",
+             "# 'read-only' parameters are fixed at start-up; the others apply from the next",
+             "# request, move or recording on when changed with `ros2 param set`."]
+    for node_name, specs in TABLE.items():
+        lines += [f"{node_name}:", "  ros__parameters:"]
+        for p in specs:
+            value = p.default
+            if isinstance(value, bool):
+                text = str(value).lower()
+            elif isinstance(value, str):
+                text = value
+            else:
+                text = repr(value)
+            note = p.limit() or ""
+            note = (f"[{p.unit}] " if p.unit and not note else "") + note
+            if not p.dynamic:
+                note = (note + "; " if note else "") + "read-only"
+            lines.append(f"    # {p.description}" + (f" ({note})" if note else ""))
+            lines.append(f"    {p.name}: {text}")
+        lines.append("")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    print(render_yaml(), end="")

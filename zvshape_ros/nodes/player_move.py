@@ -1,0 +1,391 @@
+"""One move of the player, from the plan to the answer (:class:`MoveRun`).
+
+Kept apart from the node so the sequence reads top to bottom: check the rig and the
+evaluator, plan, open the bag, publish the plan, stream the pre-roll and the trajectory
+while watching for a cancel, a lost rig, a shutdown request, a lost evaluator or
+recorder; then the end event, the report, the bag's STOP and the goal's answer. Every
+path answers the goal; nothing here lets an exception reach the executor.
+"""
+
+import math
+import time
+import traceback
+
+import numpy as np
+
+from zvshape_interfaces.action import ExecuteMove
+from zvshape_interfaces.msg import MoveEvent, MovePlan
+from zvshape_interfaces.srv import Record
+from zvshape_ros import shaping
+from zvshape_ros.nodes import common, names
+from zvshape_ros.nodes.stream import MoveProgram, program_stats
+
+
+class MoveFailed(Exception):
+    """A move that cannot go on; the message is what the action result says."""
+
+
+#: Outcome of the streaming part: the terminal MoveEvent, or NOT_STARTED (stopped in the
+#: pre-roll: nothing moved).
+NOT_STARTED = 0
+
+
+class MoveRun:
+    """Execute one goal (``goal_handle``) or one trajectory from the topic (None)."""
+
+    def __init__(self, node, goal_handle):
+        self.node, self.goal = node, goal_handle
+        self.params = node.params
+        self.result = ExecuteMove.Result()
+        self.move_id = 0
+        self.prog = None
+        self.method = "trajectory"
+        self.settle = node.params["settle_time"]
+        self.bag_path = ""
+        self.recording = False
+        self._rec_started = 0.0
+        self._rec_seen = False
+        self.lost = {}                 # part -> what was lost, in words
+        self.status = "starting"
+        self._next_feedback = 0.0
+
+    # --- helpers ---
+    def t(self):
+        """Time since the move's first sample [s] (negative in the pre-roll)."""
+        prog, stream = self.prog, self.node.stream
+        if prog is None:
+            return math.nan
+        if prog.started:
+            return (stream.seq - 1 - prog.start_seq) / stream.rate
+        return (prog.index - prog.preroll) / stream.rate
+
+    def lose(self, part, text):
+        if part not in self.lost:
+            self.lost[part] = text
+            self.status = text
+            self.node.get_logger().error(f"move {self.move_id}: {text}")
+
+    def feedback(self, force=False):
+        if self.goal is None:
+            return
+        now = time.monotonic()
+        if not force and now < self._next_feedback:
+            return
+        self._next_feedback = now + 0.05
+        fb = ExecuteMove.Feedback()
+        prog = self.prog
+        if prog is not None:
+            fb.progress = min(1.0, prog.move_index / max(prog.planned, 1))
+            fb.elapsed = prog.sent / self.node.stream.rate
+            fb.setpoints_sent = prog.sent
+        theta = self.node._theta.msg
+        fb.angle = float(theta.angle) if theta is not None else math.nan
+        carriage = self.node._carriage.msg
+        fb.carriage_position = float(carriage.position[0]) if carriage is not None and \
+            carriage.position else math.nan
+        fb.status = self.status
+        self.goal.publish_feedback(fb)
+
+    def _event(self, kind, message="", stats=None, stop_time=math.nan):
+        prog = self.prog
+        ev = MoveEvent()
+        ev.header.stamp = common.time_msg_ns(prog.start_stamp_ns)
+        ev.move_id = self.move_id
+        ev.event = kind
+        ev.start_seq = max(prog.start_seq, 0)
+        ev.method = self.method
+        ev.duration = (prog.length - prog.preroll - 1) / self.node.stream.rate
+        ev.start_position = float(prog.position[prog.preroll])
+        ev.distance = float(prog.position[-1] - prog.position[prog.preroll])
+        ev.settle_time = self.settle
+        ev.stop_time = stop_time
+        ev.message = message
+        if stats is not None:
+            ev.setpoint_stats = stats
+        self.node.event_pub.publish(ev)
+
+    # --- the goal ---
+    def execute(self):
+        node, goal = self.node, self.goal.request
+        kind, message = NOT_STARTED, ""
+        report = None
+        try:
+            settle = goal.settle_time
+            if not math.isfinite(settle) or settle < 0 or settle > 60:
+                raise MoveFailed(f"settle_time = {settle!r}: must be in [0, 60] s "
+                                 "(0 = the player's default)")
+            self.settle = settle or self.params["settle_time"]
+            self.status = "waiting for the rig"
+            node._wait_for_rig(self.feedback)
+            self._check_evaluator()
+            self.status = "planning"
+            move, plan, (pos, vel, acc) = node._plan(goal.move, self.feedback)
+            node._check_playable(pos, vel)
+            self.method = plan.method
+            self.move_id = node._new_move_id()
+            self.result.move_id = self.move_id
+            self.prog = MoveProgram.with_preroll(
+                self.move_id, node.stream.hold_position,
+                int(round(self.params["pre_roll"] * node.stream.rate)), pos, vel, acc)
+            if not goal.skip_recording:
+                self._start_recording(goal.bag_name or plan.method)
+            plan_msg = MovePlan(
+                move_id=self.move_id, request=move, trajectory=plan.trajectory,
+                mode_frequencies=plan.mode_frequencies, damping_ratios=plan.damping_ratios,
+                predicted_peak=plan.predicted_peak, predicted_residual=plan.predicted_residual)
+            plan_msg.header.stamp = node.get_clock().now().to_msg()
+            node.plan_pub.publish(plan_msg)
+            kind, message = self._stream_and_watch()
+            if kind == MoveEvent.FINISHED:
+                report = self._wait_report()
+        except MoveFailed as err:
+            message = str(err)
+            node.get_logger().error(f"move {self.move_id or '(not started)'} failed: {err}")
+        except Exception as err:  # noqa: BLE001 - a goal always gets an answer
+            node.get_logger().error(traceback.format_exc())
+            message = f"internal error of the player: {type(err).__name__}: {err}"
+        finally:
+            self._stop_recording(kind, message)
+        return self._answer(kind, message, report)
+
+    def stream_ready(self, pos, vel, acc):
+        """A trajectory from the topic: stream it (no plan, no recording, no report)."""
+        node = self.node
+        node._wait_for_rig()
+        node._check_playable(pos, vel)
+        self.move_id = node._new_move_id()
+        self.prog = MoveProgram(self.move_id, pos, vel, acc)
+        self._stream_and_watch()
+
+    def _check_evaluator(self):
+        """The evaluator's angle is coming (within ``rig_wait``: a just started suite)."""
+        node, limit = self.node, self.params["evaluator_timeout"]
+        deadline = time.monotonic() + self.params["rig_wait"]
+        while node._theta.age() > limit and time.monotonic() < deadline \
+                and not node._shutting_down.is_set():
+            time.sleep(0.02)
+            node._poll()
+            self.feedback()
+        age = node._theta.age()
+        if age > limit:
+            raise MoveFailed(f"no evaluator: no {names.THETA_TOPIC} for "
+                             f"{'ever' if math.isinf(age) else f'{age:.1f} s'}; start the "
+                             "evaluator first (it reports the residual)")
+
+    # --- recording ---
+    def _start_recording(self, label):
+        node = self.node
+        self.status = "opening the bag"
+        rec = node._call(node.record_client, Record.Request(
+            command=Record.Request.START, move_id=self.move_id, label=label),
+            "the recorder service", attempts=2, on_wait=self.feedback)  # idempotent by move_id
+        if not rec.success:
+            raise MoveFailed(f"recorder refused to start: {rec.message}")
+        self.bag_path, self.recording = rec.bag_path, True
+        self._rec_started = time.monotonic()
+        if rec.message:
+            node.get_logger().warning(f"recorder: {rec.message}")
+        # Our side of the match with every subscriber the graph knows (the recorder's
+        # raw subscriptions included): a sample published before is not delivered.
+        deadline = time.monotonic() + self.params["service_timeout"]
+        pub = node.setpoint_pub
+        while (pub.get_subscription_count() < node.count_subscribers(names.SETPOINT_TOPIC)
+               and time.monotonic() < deadline):
+            time.sleep(0.01)
+            self.feedback()
+
+    def _watch_recorder(self):
+        if not self.recording or "recorder" in self.lost:
+            return
+        polled = self.node._recorder
+        st = polled.msg
+        if st is not None and st.move_id == self.move_id and polled.seen >= self._rec_started:
+            self._rec_seen = True
+            if st.error:
+                self.lose("recorder", f"recording failed at t = {self.t():.2f} s: {st.error}")
+                return
+            if not st.recording:
+                self.lose("recorder", f"the recorder stopped recording at t = {self.t():.2f} s "
+                                      f"(bag {self.bag_path})")
+                return
+        timeout = self.params["recorder_timeout"]
+        age = polled.age() if self._rec_seen else time.monotonic() - self._rec_started - 1.0
+        if age > timeout:
+            self.lose("recorder", f"the recorder was lost at t = {self.t():.2f} s (no "
+                                  f"{names.RECORDER_STATUS_TOPIC} for {timeout:g} s): the bag "
+                                  f"{self.bag_path} lacks what came after")
+
+    def _watch_evaluator(self):
+        node = self.node
+        if "evaluator" in self.lost or node.rig_age() > self.params["rig_timeout"]:
+            return  # no gyro without the rig: not the evaluator's fault
+        age = node._theta.age()
+        if age > self.params["evaluator_timeout"]:
+            self.lose("evaluator", f"the evaluator was lost at t = {self.t():.2f} s (no "
+                                   f"{names.THETA_TOPIC} for {age:.1f} s): the move is not "
+                                   "evaluated")
+
+    def _stop_recording(self, kind, message):
+        if not self.recording:
+            return
+        prog, node = self.prog, self.node
+        outcome = {MoveEvent.FINISHED: "finished", MoveEvent.CANCELLED: "cancelled",
+                   MoveEvent.ABORTED: "aborted", MoveEvent.STOPPED: "stopped"}.get(kind, "failed")
+        if message:
+            outcome += f": {message}"
+        end_ns = 0
+        if prog is not None and prog.started:
+            moved = (prog.length - prog.preroll - 1) / node.stream.rate
+            observe = self.settle if kind == MoveEvent.FINISHED else 0.05
+            end_ns = prog.start_stamp_ns + int(round((moved + observe) * 1e9))
+        try:
+            self.status = "closing the bag"
+            rec = node._call(node.record_client, Record.Request(
+                command=Record.Request.STOP, move_id=self.move_id,
+                end_stamp=common.time_msg_ns(end_ns), outcome=outcome), "the recorder service",
+                attempts=2, on_wait=self.feedback)
+            if not rec.success:
+                self.lose("recorder", f"recording failed: {rec.message}")
+            elif rec.message and kind == MoveEvent.FINISHED:
+                self.lose("recorder", f"the bag {self.bag_path} is incomplete: {rec.message}")
+        except MoveFailed as err:
+            self.lose("recorder", f"recording failed: {err}; the bag {self.bag_path} may lack "
+                                  "its end and metadata.yaml")
+
+    # --- streaming ---
+    def _stream_and_watch(self):
+        """Stream the program; returns (terminal event kind or NOT_STARTED, message)."""
+        node, prog = self.node, self.prog
+        node.stream.play(prog)
+        self.status = "pre-roll" if prog.preroll else "moving"
+        kind, message, published_start = None, "", False
+        stop_time = math.nan
+        while True:
+            finished = prog.done.wait(0.01)
+            if prog.started and not published_start:
+                self._event(MoveEvent.STARTED)
+                published_start = True
+                if kind is None:
+                    self.status = "moving"
+            if finished:
+                break
+            if kind is None:
+                kind, message = self._why_stop()
+                if kind is not None:
+                    stop_time = self.t()
+                    self.status = f"stopping: {message}"
+                    node.get_logger().warning(f"move {self.move_id}: {message}; stopping with "
+                                              "a shaped ramp")
+                    self._splice_stop()
+            if self.goal is not None:
+                self._watch_evaluator()
+                self._watch_recorder()
+            self.feedback()
+        if not prog.started:
+            return NOT_STARTED, message.replace("at t =", "in the pre-roll, at t =") + \
+                "; the move had not started: nothing moved"
+        if kind is None:
+            kind = MoveEvent.FINISHED
+        else:
+            message += "; carriage brought to rest with a shaped ramp"
+        self.status = "settling" if kind == MoveEvent.FINISHED else self.status
+        self._event(kind, message, program_stats(prog, node.stream.period_ns), stop_time)
+        self.feedback(force=True)
+        return kind, message
+
+    def _why_stop(self):
+        node = self.node
+        if self.goal is not None and self.goal.is_cancel_requested:
+            return MoveEvent.CANCELLED, f"cancel requested at t = {self.t():.2f} s"
+        if node._shutting_down.is_set():
+            return MoveEvent.STOPPED, f"shutdown requested at t = {self.t():.2f} s"
+        age = node.rig_age()
+        if age > self.params["rig_timeout"]:
+            return MoveEvent.ABORTED, (f"rig lost at t = {self.t():.2f} s: no "
+                                       f"{names.CARRIAGE_TOPIC} for {age:.2f} s (simulator "
+                                       "stopped or restarted)")
+        return None, ""
+
+    def _splice_stop(self):
+        """Splice a ramp to rest a little ahead of the loop (no jump in position or velocity).
+
+        The ramp starts from the planned state at the splice sample, ``lead`` ahead of the
+        sample being sent; if the design took longer than that, try again further ahead.
+        """
+        prog, stream = self.prog, self.node.stream
+        for lead in (0.02, 0.1, 0.5):
+            at = min(prog.index + int(lead * stream.rate), prog.length - 1)
+            p, v = float(prog.position[at]), float(prog.velocity[at])
+            if abs(v) < 1e-9:
+                stop = (np.array([p]), np.array([0.0]), np.array([0.0]))
+            else:
+                # A ZV-shaped versine deceleration: as short as zero vibration allows
+                # (1/(2 f_d) plus 0.2 s of versine), smooth in velocity, no swing after it.
+                modes = self.node._modes
+                duration = self.params["stop_time"] or 0.2 + sum(0.5 / m.fd for m in modes)
+                duration = math.ceil(duration * stream.rate) / stream.rate
+                ramp = shaping.design_move("zv", unshaped="versine", use="acceleration",
+                                           modes=modes, velocity_change=-v, duration=duration,
+                                           rate=stream.rate)
+                stop = (p + v * ramp.t + ramp.position, v + ramp.velocity, ramp.acceleration)
+            if stream.replace(prog, at, stop):
+                return True
+        return False
+
+    # --- after the move ---
+    def _wait_report(self):
+        """The evaluator's report for this move, or None (cancel, shutdown, lost, timeout)."""
+        node = self.node
+        deadline = time.monotonic() + self.settle + 5.0
+        while True:
+            with node._report_cv:
+                if self.move_id in node._reports:
+                    return node._reports.pop(self.move_id)
+                node._report_cv.wait(0.05)
+            if self.goal.is_cancel_requested or node._shutting_down.is_set():
+                return None
+            self._watch_evaluator()
+            self._watch_recorder()
+            if "evaluator" in self.lost or time.monotonic() >= deadline:
+                return None
+            self.feedback()
+
+    def _answer(self, kind, message, report):
+        node, goal, result = self.node, self.goal, self.result
+        prog = self.prog
+        result.bag_path = self.bag_path
+        if prog is not None:
+            result.setpoint_stats = program_stats(prog, node.stream.period_ns)
+        if report is not None:
+            result.report = report
+            result.residual_amplitude = report.residual_amplitude
+            result.residual_peak = report.residual_peak
+            result.peak_transient = report.peak_transient
+            result.setpoint_stats = report.setpoint_stats
+        problems = [message] if message else []
+        cancelled = kind == MoveEvent.CANCELLED
+        if kind == MoveEvent.FINISHED and report is None:
+            if goal.is_cancel_requested:
+                cancelled = True
+                problems.append("cancel requested during the settle phase: the move had "
+                                "finished, its report was not awaited")
+            elif node._shutting_down.is_set():
+                problems.append(f"shutdown requested during the settle phase at "
+                                f"t = {self.t():.2f} s: the move had finished, not evaluated")
+            elif "evaluator" not in self.lost:
+                problems.append(f"move streamed but no {names.REPORT_TOPIC} for move "
+                                f"{self.move_id} within settle_time + 5 s: is the evaluator "
+                                "running?")
+        elif report is not None and not math.isfinite(report.residual_amplitude):
+            problems.append(f"move streamed but not evaluated: {report.message}")
+        problems += [text for text in self.lost.values() if text not in problems]
+        result.message = "; ".join(problems)
+        result.success = kind == MoveEvent.FINISHED and not problems
+        if result.success:
+            goal.succeed()
+        elif cancelled and goal.is_cancel_requested:
+            goal.canceled()
+        else:
+            goal.abort()
+        self.status = result.message or "succeeded"
+        return result
