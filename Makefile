@@ -10,13 +10,17 @@ VPY    := $(VENV)/bin/python
 RUN    := env -u _ROS_WHEELS_BOOTSTRAP_COMPLETE -u PYTHONPATH
 PYTEST_ARGS ?=
 
-.PHONY: setup test demo bench lock clean distclean
+.PHONY: setup test soak demo bench lock clean distclean
 
 setup:
 	@$(PYTHON) tools/bootstrap.py
 
 test: setup
 	@$(RUN) $(VPY) -m pytest $(PYTEST_ARGS)
+
+# The node and fuzz tests (long versions) with two busy loops on the cores.
+soak: setup
+	@$(RUN) $(VPY) tools/soak.py $(PYTEST_ARGS)
 
 demo: setup
 	@$(RUN) $(VENV)/bin/zvshape demo

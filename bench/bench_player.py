@@ -26,7 +26,7 @@ SECONDS = 10.0
 SUBSCRIBER = r"""
 import sys, time, rclpy
 from sensor_msgs.msg import JointState
-from zvshape_ros.nodes.common import STREAM_QOS
+from zvshape_ros.nodes.qos import STREAM_QOS
 rclpy.init()
 node = rclpy.create_node("bench_sub")
 count = [0]
@@ -50,7 +50,7 @@ def plain_timer():
     import rclpy
     from sensor_msgs.msg import JointState
 
-    from zvshape_ros.nodes.common import STREAM_QOS
+    from zvshape_ros.nodes.qos import STREAM_QOS
 
     sub = subprocess.Popen([sys.executable, "-c", SUBSCRIBER, str(SECONDS + 3)], env=rosenv.child_env(),
                            stdout=subprocess.PIPE, text=True)
@@ -80,9 +80,9 @@ def plain_timer():
 
 def plain_timer_beside_suite():
     """The plain timer while shaper, player, rig and evaluator run (idle, streaming holds)."""
-    from zvshape_ros.nodes.launcher import Suite, rig_overrides
+    from zvshape_ros.nodes.launcher import Suite, run_parameters
 
-    suite = Suite(rig_overrides("ideal", "lockstep"),
+    suite = Suite(run_parameters("ideal", "lockstep"),
                   nodes=("shaper", "rig_simulator", "evaluator", "player")).start()
     try:
         time.sleep(4.0)  # up and streaming
@@ -94,9 +94,9 @@ def plain_timer_beside_suite():
 def player_and_shaper(priority=0):
     from zvshape_interfaces.msg import MoveRequest
     from zvshape_ros.nodes.client import MoveClient
-    from zvshape_ros.nodes.launcher import Suite, rig_overrides
+    from zvshape_ros.nodes.launcher import Suite, run_parameters
 
-    overrides = rig_overrides("ideal", "lockstep")
+    overrides = run_parameters("ideal", "lockstep")
     overrides["player"]["realtime_priority"] = priority
     suite = Suite(overrides, nodes=("shaper", "rig_simulator", "evaluator", "player")).start()
     try:

@@ -1,67 +1,32 @@
-"""Test-session isolation: loopback DDS, a domain id of our own, logs in a temp folder.
+"""Test-session isolation (loopback DDS, a domain id of our own, logs in a temp folder) and
+the fixtures that start real nodes in real processes.
 
 This runs before any test module imports rclpy, so every node started by a test (in
-this process or as a child process) inherits the confinement from ``zvshape_ros.rosenv``.
+this process or as a child process) inherits the confinement from ``zvshape_ros.rosenv``
+and the Fast DDS service profile (``config/fastdds_profiles.xml``).
 """
 
 import os
-import sys
 import tempfile
 import time
-from pathlib import Path
 
 import pytest
 
+from helpers import Busy, NodeProcess, goal_from, ros_args, spin_until, wait_future
 from zvshape_ros import rosenv
-from zvshape_ros.nodes.launcher import spawn, stop_processes
 
-REPO = Path(__file__).resolve().parent.parent
 _MODE, DOMAIN_ID = rosenv.apply_for_run(network="loopback")
 os.environ.setdefault("ROS_HOME", tempfile.mkdtemp(prefix="zvshape-test-roshome-"))
 os.environ["ROS_LOG_DIR"] = os.path.join(os.environ["ROS_HOME"], "log")
 os.environ.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
 
+ALL_NODES = ("shaper", "rig_simulator", "evaluator", "recorder", "player")
+
 
 def pytest_report_header(config):
     return (f"zvshape_ros: ROS_DOMAIN_ID={DOMAIN_ID}, ROS_AUTOMATIC_DISCOVERY_RANGE="
-            f"{os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']}")
-
-
-def wait_for(predicate, timeout, period=0.02):
-    """Poll ``predicate`` on a steady clock until true or ``timeout`` seconds pass."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(period)
-    return predicate()
-
-
-def executable(name):
-    """Path of an installed node executable, where ``ros2 run zvshape_ros NAME`` looks."""
-    return Path(sys.prefix) / "lib" / "zvshape_ros" / name
-
-
-class NodeProcess:
-    """A node executable in its own process group; stopped with SIGINT, then SIGKILL."""
-
-    def __init__(self, name, *args, log_dir):
-        self.name = name
-        self.log_path = Path(log_dir) / f"{name}-{time.monotonic_ns()}.log"
-        self._log = open(self.log_path, "w")
-        self.proc = spawn([str(executable(name)), *map(str, args)], self._log)
-
-    def output(self):
-        if not self._log.closed:
-            self._log.flush()
-        return self.log_path.read_text(errors="replace")
-
-    def stop(self, timeout=10.0):
-        """SIGINT the process group; return the exit code (SIGKILL after ``timeout``)."""
-        code, = stop_processes([self.proc], timeout)
-        self._log.close()
-        return code
+            f"{os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']}, FASTRTPS_DEFAULT_PROFILES_FILE="
+            f"{os.environ.get('FASTRTPS_DEFAULT_PROFILES_FILE', '')}")
 
 
 @pytest.fixture
@@ -97,7 +62,8 @@ def start_node(request, tmp_path, ros_domain):
 
     yield start
     for node in reversed(started):
-        node.stop()
+        if node.alive():
+            node.stop()
     rep = getattr(request.node, "rep_call", None)
     if rep is not None and rep.failed:
         for node in started:
@@ -132,26 +98,84 @@ def ros_node(ros_context):
     node.destroy_node()
 
 
-def spin_until(node, predicate, timeout):
-    """Spin the test node's executor until ``predicate()`` is true or ``timeout`` passes."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        node.executor_for_test.spin_once(timeout_sec=0.05)
-    return bool(predicate())
+class SuiteUnderTest:
+    """The node suite in separate processes and the test node's clients of it."""
+
+    def __init__(self, start_node, ros_node, tmp_path):
+        from rclpy.action import ActionClient
+
+        from zvshape_interfaces.action import ExecuteMove
+        from zvshape_interfaces.srv import PlanMove
+        from zvshape_ros.nodes import names, qos
+
+        self._start_node, self.node, self.tmp = start_node, ros_node, tmp_path
+        self.bag_root = tmp_path / "bags"
+        self.procs, self.args = {}, {}
+        self.action = ActionClient(ros_node, ExecuteMove, names.EXECUTE_ACTION,
+                                   **qos.action_client_profiles())
+        self.plan_client = ros_node.create_client(PlanMove, names.PLAN_SERVICE,
+                                                  qos_profile=qos.SERVICE_QOS)
+
+    def start(self, rig="ideal", nodes=ALL_NODES, clock="lockstep", **overrides):
+        """Start ``nodes``; ``overrides`` maps a node name to its extra parameters."""
+        from zvshape_ros.nodes.launcher import params_file, run_parameters
+
+        base = run_parameters(rig, clock, self.bag_root)
+        base.setdefault("rig_simulator", {})["publish_truth"] = True
+        base.setdefault("player", {})["settle_time"] = 1.5
+        for name in nodes:
+            params = {**base.get(name, {}), **overrides.get(name, {})}
+            self.args[name] = ["--ros-args", "--params-file", str(params_file()),
+                               *ros_args(params)[1:]]
+            self.launch(name)
+        if "player" in nodes:
+            assert spin_until(self.node, self.action.server_is_ready, 30.0), \
+                self.procs["player"].output()
+        if "shaper" in nodes:
+            assert spin_until(self.node, self.plan_client.service_is_ready, 30.0), \
+                self.procs["shaper"].output()
+        return self
+
+    def launch(self, name, *extra):
+        self.procs[name] = self._start_node(name, *self.args[name], *extra)
+        return self.procs[name]
+
+    def send(self, feedback=None, **fields):
+        """Send a goal; return its handle (``feedback`` collects the feedback messages)."""
+        cb = None if feedback is None else (lambda fb: feedback.append(fb.feedback))
+        return wait_future(self.node, self.action.send_goal_async(goal_from(**fields),
+                                                                  feedback_callback=cb), 20.0)
+
+    def execute(self, timeout=60.0, cancel_after=None, **fields):
+        """One goal to its end: (status, result, feedback)."""
+        feedback = []
+        handle = self.send(feedback, **fields)
+        assert handle.accepted, "goal rejected"
+        result_future = handle.get_result_async()
+        if cancel_after is not None:
+            assert spin_until(self.node, lambda: feedback and feedback[-1].progress >= cancel_after,
+                              30.0), "the move never reached the cancel point"
+            wait_future(self.node, handle.cancel_goal_async(), 10.0)
+        response = wait_future(self.node, result_future, timeout)
+        return response.status, response.result, feedback
+
+    def plan(self, timeout=20.0, **fields):
+        from zvshape_interfaces.srv import PlanMove
+
+        request = PlanMove.Request()
+        for key, value in fields.items():
+            setattr(request.move, key, value)
+        return wait_future(self.node, self.plan_client.call_async(request), timeout)
 
 
-def wait_future(node, future, timeout):
-    """Spin until ``future`` is done; return its result or fail the test with a reason."""
-    if not spin_until(node, future.done, timeout):
-        pytest.fail(f"no answer within {timeout} s")
-    return future.result()
+@pytest.fixture
+def suite(start_node, ros_node, tmp_path):
+    """Start the suite with ``suite.start(rig, nodes, **overrides)`` (ideal rig by default)."""
+    return SuiteUnderTest(start_node, ros_node, tmp_path)
 
 
-def warm_up_action(node, client):
-    """The test node's action client warmed up (``nodes.client.warm_up_goal_path``)."""
-    from zvshape_ros.nodes.client import WARM_UP_GOALS, warm_up_goal_path
-
-    if not warm_up_goal_path(client, lambda done, timeout: spin_until(node, done, timeout)):
-        pytest.fail(f"the action server never answered {WARM_UP_GOALS} warm-up goals")
+@pytest.fixture
+def busy():
+    """Two busy-loop processes on the cores for the whole test (a loaded CI machine)."""
+    with Busy(2) as loops:
+        yield loops

@@ -12,89 +12,20 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import spin_until, wait_for, wait_future, warm_up_action
+from helpers import spin_until, wait_for
 from zvshape_ros import rosenv
 
 pytestmark = pytest.mark.ros
 
 
-def _args(params):
-    out = []
-    for key, value in params.items():
-        out += ["-p", f"{key}:={str(value).lower() if isinstance(value, bool) else value}"]
-    return ["--ros-args", *out] if out else []
-
-
-@pytest.fixture
-def suite(start_node, ros_node, tmp_path):
-    """Start the suite (ideal rig by default); returns a dict of node processes + clients."""
-    from rclpy.action import ActionClient
-
-    from zvshape_interfaces.action import ExecuteMove
-    from zvshape_interfaces.srv import PlanMove
-    from zvshape_ros.nodes.launcher import params_file
-
-    params = str(params_file())
-
-    def start(rig="ideal", nodes=("shaper", "rig_simulator", "evaluator", "recorder", "player"),
-              **overrides):
-        base = {"rig_simulator": {"config": rig, "publish_truth": True},
-                "recorder": {"bag_root": tmp_path / "bags"},
-                "player": {"max_catch_up": 10.0, "settle_time": 1.5}}
-        procs = {}
-        for name in nodes:
-            p = {**base.get(name, {}), **overrides.get(name, {})}
-            procs[name] = start_node(name, "--ros-args", "--params-file", params,
-                                     *_args(p)[1:])
-        client = ActionClient(ros_node, ExecuteMove, "/zvshape/execute_move")
-        plan = ros_node.create_client(PlanMove, "/zvshape/plan_move")
-        if "player" in nodes:
-            assert spin_until(ros_node, client.server_is_ready, 30.0), procs["player"].output()
-            warm_up_action(ros_node, client)
-        if "shaper" in nodes:
-            assert spin_until(ros_node, plan.service_is_ready, 30.0), procs["shaper"].output()
-        return procs, client, plan
-
-    return start
-
-
-def execute(ros_node, client, timeout=60.0, cancel_after=None, **fields):
-    from zvshape_interfaces.action import ExecuteMove
-
-    goal = ExecuteMove.Goal()
-    for key, value in fields.items():
-        target = goal if key in ("settle_time", "skip_recording", "bag_name") else goal.move
-        setattr(target, key, value)
-    feedback = []
-    handle = wait_future(ros_node, client.send_goal_async(
-        goal, feedback_callback=lambda fb: feedback.append(fb.feedback)), 20.0)
-    assert handle.accepted
-    result_future = handle.get_result_async()
-    if cancel_after is not None:
-        assert spin_until(ros_node, lambda: feedback and feedback[-1].progress >= cancel_after,
-                          30.0), "the move never reached the cancel point"
-        wait_future(ros_node, handle.cancel_goal_async(), 10.0)
-    response = wait_future(ros_node, result_future, timeout)
-    return response.status, response.result, feedback
-
-
-def plan(ros_node, client, **fields):
-    from zvshape_interfaces.srv import PlanMove
-
-    request = PlanMove.Request()
-    for key, value in fields.items():
-        setattr(request.move, key, value)
-    return wait_future(ros_node, client.call_async(request), 20.0)
-
-
-def test_ideal_rig_proposed_residual_below_one_percent_of_unshaped(suite, ros_node):
+def test_ideal_rig_proposed_residual_below_one_percent_of_unshaped(suite):
     from action_msgs.msg import GoalStatus
 
-    _, client, _ = suite("ideal")
+    suite.start("ideal")
     results = {}
     for method, distance in (("proposed", 0.16), ("unshaped", -0.16)):
-        status, result, _ = execute(ros_node, client, method=method, unshaped="versine",
-                                    distance=distance, duration=0.76)
+        status, result, _ = suite.execute(method=method, unshaped="versine",
+                                          distance=distance, duration=0.76)
         assert status == GoalStatus.STATUS_SUCCEEDED, result.message
         results[method] = result
     prop, base = results["proposed"], results["unshaped"]
@@ -109,7 +40,7 @@ def test_ideal_rig_proposed_residual_below_one_percent_of_unshaped(suite, ros_no
     assert base.report.identified_zeta == pytest.approx(0.15, rel=0.05)
 
 
-def test_bags_open_with_rosbags_and_the_mcap_reader(suite, ros_node):
+def test_bags_open_with_rosbags_and_the_mcap_reader(suite):
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
     from rosbags.highlevel import AnyReader
@@ -117,9 +48,9 @@ def test_bags_open_with_rosbags_and_the_mcap_reader(suite, ros_node):
 
     from zvshape_ros.analysis.bags import typestore
 
-    procs, client, _ = suite("ideal")
-    _, result, _ = execute(ros_node, client, method="zv", distance=0.1, duration=0.8)
-    assert result.success, result.message + procs["evaluator"].output()
+    suite.start("ideal")
+    _, result, _ = suite.execute(method="zv", distance=0.1, duration=0.8)
+    assert result.success, result.message
     bag = Path(result.bag_path)
     assert wait_for(lambda: (bag / "metadata.yaml").is_file(), 10.0)
     counts = {}
@@ -141,16 +72,20 @@ def test_bags_open_with_rosbags_and_the_mcap_reader(suite, ros_node):
     move, = analyze_bag(bag).moves
     assert move.fields["gyro_samples"] == result.report.gyro_samples
     assert move.fields["residual_amplitude"] == pytest.approx(result.residual_amplitude, abs=1e-9)
-    assert counts["/zvshape/request"] == 1 and counts["/zvshape/planned_trajectory"] == 1
+    # the bag holds its own move: one plan, its two events, one report, one rig statistics
+    assert counts["/zvshape/move_plan"] == 1 and counts["/zvshape/move_event"] == 2
+    assert counts["/zvshape/report"] == 1 and counts["/zvshape/rig/move_stats"] == 1
     mcap_file = next(bag.glob("*.mcap"))
     seen = {}
     with open(mcap_file, "rb") as fh:
         for _, channel, _, msg in make_reader(fh, decoder_factories=[DecoderFactory()]) \
-                .iter_decoded_messages(topics=["/zvshape/request", "/zvshape/setpoint"]):
+                .iter_decoded_messages(topics=["/zvshape/move_plan", "/zvshape/setpoint"]):
             seen.setdefault(channel.topic, msg)
-    assert seen["/zvshape/request"].method == "zv"
-    assert seen["/zvshape/request"].distance == pytest.approx(0.1)
-    assert hasattr(seen["/zvshape/setpoint"], "move_sample")
+    assert seen["/zvshape/move_plan"].request.method == "zv"
+    assert seen["/zvshape/move_plan"].request.distance == pytest.approx(0.1)
+    assert seen["/zvshape/move_plan"].move_id == result.move_id
+    assert len(seen["/zvshape/move_plan"].trajectory.points) == 801
+    assert hasattr(seen["/zvshape/setpoint"], "phase")
 
 
 @pytest.mark.parametrize("fields, field_name", [
@@ -166,37 +101,34 @@ def test_bags_open_with_rosbags_and_the_mcap_reader(suite, ros_node):
     ({"sample_rate": 10.0}, "sample_rate"),
 ])
 def test_bad_plan_requests_are_refused_naming_the_field_and_the_shaper_keeps_serving(
-        suite, ros_node, fields, field_name):
-    _, _, client = suite(nodes=("shaper",))
-    request = {"distance": 0.16, "duration": 0.76, **fields}
-    response = plan(ros_node, client, **request)
+        suite, fields, field_name):
+    suite.start(nodes=("shaper",))
+    response = suite.plan(**{"distance": 0.16, "duration": 0.76, **fields})
     assert not response.success
     assert field_name in response.message and "must be" in response.message, response.message
-    good = plan(ros_node, client, distance=0.16, duration=0.76)
+    good = suite.plan(distance=0.16, duration=0.76)
     assert good.success, good.message
 
 
-def test_bad_goals_abort_with_the_field_and_the_player_keeps_serving(suite, ros_node):
+def test_bad_goals_abort_with_the_field_and_the_player_keeps_serving(suite):
     from action_msgs.msg import GoalStatus
 
-    _, client, _ = suite("ideal")
+    suite.start("ideal")
     for fields, name in (({"duration": float("nan")}, "duration"),
                          ({"method": "nonsense"}, "method"),
                          ({"settle_time": -2.0}, "settle_time")):
-        status, result, _ = execute(ros_node, client, **{"distance": 0.1, "duration": 0.8,
-                                                         **fields})
+        status, result, _ = suite.execute(**{"distance": 0.1, "duration": 0.8, **fields})
         assert status == GoalStatus.STATUS_ABORTED
         assert name in result.message, result.message
-    status, result, _ = execute(ros_node, client, distance=0.1, duration=0.8)
+    status, result, _ = suite.execute(distance=0.1, duration=0.8)
     assert status == GoalStatus.STATUS_SUCCEEDED, result.message
 
 
-def test_player_without_a_simulator_says_so(suite, ros_node):
+def test_player_without_a_simulator_says_so(suite):
     from action_msgs.msg import GoalStatus
 
-    _, client, _ = suite(nodes=("shaper", "evaluator", "recorder", "player"),
-                         player={"rig_wait": 1.0})
-    status, result, _ = execute(ros_node, client, distance=0.1, duration=0.8)
+    suite.start(nodes=("shaper", "evaluator", "recorder", "player"), player={"rig_wait": 1.0})
+    status, result, _ = suite.execute(distance=0.1, duration=0.8)
     assert status == GoalStatus.STATUS_ABORTED
     assert "no rig" in result.message and "/zvshape/carriage/joint_states" in result.message
     assert result.bag_path == ""
@@ -209,17 +141,17 @@ def _setpoints(bag):
     return run, run.setpoints
 
 
-def test_cancel_mid_move_brings_the_carriage_to_rest_smoothly(suite, ros_node):
+def test_cancel_mid_move_brings_the_carriage_to_rest_smoothly(suite):
     from action_msgs.msg import GoalStatus
 
-    _, client, _ = suite("ideal")
-    status, result, _ = execute(ros_node, client, cancel_after=0.4, distance=0.3, duration=1.5)
+    suite.start("ideal")
+    status, result, _ = suite.execute(cancel_after=0.4, distance=0.3, duration=1.5)
     assert status == GoalStatus.STATUS_CANCELED, result.message
     assert "cancel" in result.message
     bag = Path(result.bag_path)
     assert wait_for(lambda: (bag / "metadata.yaml").is_file(), 10.0)
     run, sp = _setpoints(bag)
-    moving = sp["move_id"] == result.report.move_id
+    moving = (sp["move_id"] == result.move_id) & (sp["phase"] >= 2)   # MOVE and STOP
     pos, vel, acc = sp["position"][moving], sp["velocity"][moving], sp["acceleration"][moving]
     assert abs(vel[-1]) < 1e-9 and abs(acc[-1]) < 1e-6        # at rest at the end
     assert pos.size < 1501                                   # ended before the plan
@@ -228,22 +160,18 @@ def test_cancel_mid_move_brings_the_carriage_to_rest_smoothly(suite, ros_node):
     assert [e["event"] for e in run.events][-1] == 3         # CANCELLED was recorded
 
 
-def test_simulator_restarted_mid_move_aborts_and_the_bag_stays_readable(suite, ros_node):
+def test_simulator_killed_mid_move_aborts_and_the_bag_stays_readable(suite):
     from action_msgs.msg import GoalStatus
 
+    from helpers import wait_future
     from zvshape_ros.analysis.bags import list_topics
 
-    procs, client, _ = suite("ideal")
-    from zvshape_interfaces.action import ExecuteMove
-
-    goal = ExecuteMove.Goal()
-    goal.move.distance, goal.move.duration = 0.2, 2.0
+    suite.start("ideal")
     feedback = []
-    handle = wait_future(ros_node, client.send_goal_async(
-        goal, feedback_callback=lambda fb: feedback.append(fb.feedback)), 20.0)
-    assert spin_until(ros_node, lambda: feedback and feedback[-1].progress > 0.1, 30.0)
-    assert procs["rig_simulator"].stop() == 0
-    response = wait_future(ros_node, handle.get_result_async(), 60.0)
+    handle = suite.send(feedback, distance=0.2, duration=2.0)
+    assert spin_until(suite.node, lambda: feedback and feedback[-1].progress > 0.1, 30.0)
+    suite.procs["rig_simulator"].kill()
+    response = wait_future(suite.node, handle.get_result_async(), 60.0)
     assert response.status == GoalStatus.STATUS_ABORTED
     assert "rig lost" in response.result.message
     bag = Path(response.result.bag_path)
@@ -295,21 +223,24 @@ def test_demo_runs_end_to_end_with_table_plots_and_report(tmp_path, ros_domain):
     assert len(list((out / "bags").iterdir())) == 2
 
 
-def test_a_ready_trajectory_on_the_topic_is_streamed(suite, ros_node):
+def test_a_ready_trajectory_on_the_topic_is_streamed(suite):
     from trajectory_msgs.msg import JointTrajectory
 
     from zvshape_interfaces.msg import MoveEvent, Setpoint
-    from zvshape_ros.nodes.common import LATCHED_QOS, STREAM_QOS, trajectory_to_msg
+    from zvshape_ros.nodes import names, qos
+    from zvshape_ros.nodes.common import trajectory_to_msg
 
-    suite("ideal")
+    suite.start("ideal")
+    ros_node = suite.node
     events, samples = [], []
-    ros_node.create_subscription(MoveEvent, "/zvshape/move_event", events.append, LATCHED_QOS)
-    ros_node.create_subscription(Setpoint, "/zvshape/setpoint",
-                                 lambda m: m.move_id and samples.append(m), STREAM_QOS)
-    pub = ros_node.create_publisher(JointTrajectory, "/zvshape/joint_trajectory", LATCHED_QOS)
+    ros_node.create_subscription(MoveEvent, names.EVENT_TOPIC, events.append, qos.EVENT_QOS)
+    ros_node.create_subscription(Setpoint, names.SETPOINT_TOPIC,
+                                 lambda m: m.move_id and samples.append(m), qos.STREAM_IN_QOS)
+    pub = ros_node.create_publisher(JointTrajectory, names.TRAJECTORY_IN_TOPIC, qos.COMMAND_QOS)
     t = np.linspace(0.0, 0.5, 11)                      # 50 ms points, resampled to 1 kHz
     pos = 0.05 * (1 - np.cos(np.pi * t / 0.5)) / 2
-    msg = trajectory_to_msg(t, pos, np.gradient(pos, t), np.zeros_like(t))
+    vel = 0.05 * np.pi / 1.0 * np.sin(np.pi * t / 0.5)    # exact: at rest at both ends
+    msg = trajectory_to_msg(t, pos, vel, np.zeros_like(t))
     assert spin_until(ros_node, lambda: pub.get_subscription_count() > 0, 10.0)
     pub.publish(msg)
     assert spin_until(ros_node, lambda: any(e.event == MoveEvent.FINISHED for e in events), 20.0)
@@ -319,17 +250,17 @@ def test_a_ready_trajectory_on_the_topic_is_streamed(suite, ros_node):
     assert samples[-1].position == pytest.approx(0.05, abs=1e-12)
 
 
-def test_realtime_clock_rig_holds_setpoints_by_stamp(suite, ros_node):
+def test_realtime_clock_rig_holds_setpoints_by_stamp(suite):
     # The rig ticks on its own 1 kHz clock and applies setpoints by stamp, 0.25 s late: any
     # setpoint the player publishes at most 0.2 s behind its deadline (beyond that it skips)
     # is applied by exactly one tick, so scheduling stalls on a loaded machine do not change
     # the physics (StampHold's own test checks this exactly, in simulated time). With a
     # 2 ms budget (a first default) a loaded CI machine lost 17 % of the ticks.
-    _, client, _ = suite("ideal", rig_simulator={"clock": "realtime", "realtime_delay": 0.25},
-                         player={"max_catch_up": 0.2})
+    suite.start("ideal", clock="realtime", rig_simulator={"realtime_delay": 0.25},
+                player={"max_catch_up": 0.2})
     residual, stats = {}, {}
     for method, distance in (("proposed", 0.16), ("unshaped", -0.16)):
-        _, result, _ = execute(ros_node, client, method=method, distance=distance, duration=0.76)
+        _, result, _ = suite.execute(method=method, distance=distance, duration=0.76)
         assert result.success, result.message
         residual[method] = result.residual_amplitude
         st = result.setpoint_stats

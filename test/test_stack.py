@@ -6,12 +6,10 @@ from pathlib import Path
 
 import pytest
 
-from conftest import executable, spin_until, wait_future, warm_up_action
+from helpers import executable, spin_until, wait_future
 
 NODES = ("shaper", "player", "rig_simulator", "evaluator", "recorder")
-NODE_NAMES = {"shaper": "zvshape_shaper", "player": "zvshape_player",
-              "rig_simulator": "zvshape_rig_simulator", "evaluator": "zvshape_evaluator",
-              "recorder": "zvshape_recorder"}
+from zvshape_ros.nodes.names import NODE_NAMES
 
 
 def test_generated_interfaces_import():
@@ -19,7 +17,12 @@ def test_generated_interfaces_import():
     from zvshape_interfaces.msg import MoveRequest, ResidualReport, Setpoint
     from zvshape_interfaces.srv import PlanMove, Record
 
+    from zvshape_ros.shaping import METHODS
+
     assert MoveRequest.METHOD_PROPOSED == "proposed"
+    # every method the shaper accepts has its constant, and no constant names another
+    constants = {v for k, v in vars(MoveRequest).items() if k.startswith("METHOD_")}
+    assert constants == set(METHODS), constants ^ set(METHODS)
     assert MoveRequest.USE_VELOCITY == "velocity"
     assert Record.Request.STOP == 2
     goal = ExecuteMove.Goal()
@@ -88,6 +91,7 @@ def test_execute_move_goal_feedback_result_between_processes(start_node, ros_nod
     from rclpy.action import ActionClient
 
     from zvshape_interfaces.action import ExecuteMove
+    from zvshape_interfaces.srv import PlanMove
 
     start_node("shaper")
     start_node("rig_simulator", "--ros-args", "-p", "config:=ideal")
@@ -96,7 +100,8 @@ def test_execute_move_goal_feedback_result_between_processes(start_node, ros_nod
     player = start_node("player")
     client = ActionClient(ros_node, ExecuteMove, "/zvshape/execute_move")
     assert spin_until(ros_node, client.server_is_ready, 30.0), player.output()
-    warm_up_action(ros_node, client)
+    plan = ros_node.create_client(PlanMove, "/zvshape/plan_move")
+    assert spin_until(ros_node, plan.service_is_ready, 30.0)
     feedback = []
     goal = ExecuteMove.Goal()
     goal.move.distance = 0.16

@@ -1,0 +1,288 @@
+"""Faults a rig meets: nodes killed and restarted, a full disk, cancels at odd moments.
+
+Each test reproduces a sequence that went wrong on the earlier suite (the issue's
+"today"): a restarted player or rig that moved the carriage, a recorder that kept a dead
+player's bag open, a full disk reported as success, a cancel that ended as SUCCEEDED.
+"""
+
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from helpers import spin_until, tmpfs, wait_for, wait_future
+from zvshape_ros import rosenv
+from zvshape_ros.nodes import names
+
+pytestmark = pytest.mark.ros
+
+
+def _subscribe_setpoints(node):
+    from zvshape_interfaces.msg import Setpoint
+    from zvshape_ros.nodes import qos
+
+    samples = []
+    node.create_subscription(Setpoint, names.SETPOINT_TOPIC, samples.append, qos.STREAM_IN_QOS)
+    return samples
+
+
+def test_a_restarted_player_holds_the_measured_position_and_streams_nothing_before(suite):
+    """Today a player restarted while the carriage rests at 0.0503 m held its
+    start_position 0.0: a 50.3 mm step in one sample."""
+    suite.start("ideal")
+    _, result, _ = suite.execute(distance=0.0503, duration=0.8)
+    assert result.success, result.message
+    suite.procs["player"].kill()
+    samples = _subscribe_setpoints(suite.node)
+    suite.launch("player")
+    assert spin_until(suite.node, lambda: len(samples) > 500, 30.0), "no stream after restart"
+    positions = np.array([s.position for s in samples])
+    assert np.all(np.abs(positions - 0.0503) < 1e-6), (positions.min(), positions.max())
+    assert spin_until(suite.node, suite.action.server_is_ready, 30.0)
+    _, second, _ = suite.execute(distance=-0.0503, duration=0.8)
+    assert second.success, second.message
+
+
+def test_a_player_without_a_rig_streams_nothing(start_node, ros_node):
+    player = start_node("player")
+    samples = _subscribe_setpoints(ros_node)
+    assert spin_until(ros_node, lambda: ros_node.count_publishers(names.SETPOINT_TOPIC) > 0, 30.0)
+    spin_until(ros_node, lambda: samples, 2.0)
+    assert samples == [], "a player that does not know the carriage's position streamed"
+    assert "waiting for /zvshape/carriage/joint_states" in player.output()
+    rig = start_node("rig_simulator", "--ros-args", "-p", "config:=ideal",
+                     "-p", "start_position:=0.02")
+    assert spin_until(ros_node, lambda: samples, 30.0), rig.output()
+    assert {s.position for s in samples} == {0.02}
+
+
+def test_a_restarted_rig_is_brought_to_agreement_before_the_next_move(suite):
+    """Today a rig restarted at 0.0 while the player held 0.1616 m: the next move left
+    6.83 deg instead of about 0.55 deg. Now the rig refuses the 161.6 mm step and holds,
+    the player takes the measured position as its hold, and the next move is clean."""
+    from sensor_msgs.msg import JointState
+
+    from zvshape_ros.nodes import qos
+
+    suite.start("ideal")
+    _, result, _ = suite.execute(distance=0.1616, duration=0.8)
+    assert result.success, result.message
+    suite.procs["rig_simulator"].kill()
+    truth = []
+    suite.node.create_subscription(JointState, names.CARRIAGE_TOPIC,
+                                   lambda m: truth.append(m.position[0]), qos.STREAM_IN_QOS)
+    rig = suite.launch("rig_simulator")
+    assert spin_until(suite.node, lambda: len(truth) > 1000, 30.0), rig.output()
+    assert max(abs(p) for p in truth) < 1e-9, "the restarted rig moved toward the old hold"
+    assert wait_for(lambda: "refused, holding" in rig.output(), 10.0), rig.output()
+    assert wait_for(lambda: "holding the measured position" in suite.procs["player"].output(),
+                    10.0)
+    _, clean, _ = suite.execute(method="proposed", distance=0.1, duration=0.8)
+    assert clean.success, clean.message
+    _, unshaped, _ = suite.execute(method="unshaped", distance=-0.1, duration=0.8)
+    assert clean.residual_amplitude < 0.01 * unshaped.residual_amplitude
+
+
+def test_a_restarted_evaluator_reports_no_old_move(suite):
+    from zvshape_interfaces.msg import ResidualReport
+    from zvshape_ros.nodes import qos
+
+    suite.start("ideal")
+    _, result, _ = suite.execute(distance=0.1, duration=0.8)
+    assert result.success, result.message
+    suite.procs["evaluator"].stop()
+    evaluator = suite.launch("evaluator")
+    reports = []
+    suite.node.create_subscription(ResidualReport, names.REPORT_TOPIC, reports.append,
+                                   qos.STATE_QOS)
+    spin_until(suite.node, lambda: reports, 4.0)
+    assert reports == [], [r.move_id for r in reports]
+    assert "ended" not in evaluator.output()
+
+
+def _kill_mid_move(suite, name):
+    """Start a 3 s move, SIGKILL ``name`` 1 s into it; return (status, result, feedback,
+    seconds from the kill to the first feedback that says what was lost)."""
+    feedback = []
+    handle = suite.send(feedback, distance=0.2, duration=3.0, settle_time=1.0)
+    assert handle.accepted
+    result = handle.get_result_async()
+    assert spin_until(suite.node, lambda: feedback and feedback[-1].elapsed >= 1.0, 30.0)
+    seen = len(feedback)
+    suite.procs[name].kill()
+    killed = time.monotonic()
+    said = [None]
+
+    def told():
+        if said[0] is None and any("lost" in fb.status for fb in feedback[seen:]):
+            said[0] = time.monotonic() - killed
+        return result.done()
+    if name == "player":
+        spin_until(suite.node, lambda: False, 3.0)
+        return None, None, feedback, None
+    assert spin_until(suite.node, told, 60.0), "no result"
+    response = result.result()
+    return response.status, response.result, feedback, said[0]
+
+
+@pytest.mark.parametrize("name", ["shaper", "rig_simulator", "evaluator", "recorder", "player"])
+def test_kill_9_of_a_node_mid_move_is_a_clear_failure_and_the_suite_heals(suite, name):
+    from action_msgs.msg import GoalStatus
+
+    from zvshape_ros.analysis.analyze import analyze_bag
+
+    suite.start("ideal")
+    status, result, feedback, said = _kill_mid_move(suite, name)
+    if name == "shaper":
+        # the trajectory is already in the player: the move completes
+        assert status == GoalStatus.STATUS_SUCCEEDED, result.message
+    elif name == "rig_simulator":
+        assert status == GoalStatus.STATUS_ABORTED and "rig lost at t = 1." in result.message
+        assert said is not None and said < 1.5, said
+    elif name == "evaluator":
+        assert status == GoalStatus.STATUS_ABORTED, result.message
+        assert "the evaluator was lost at t = " in result.message and "not evaluated" in \
+            result.message, result.message
+        assert said is not None and said < 2.0, said
+    elif name == "recorder":
+        assert status == GoalStatus.STATUS_ABORTED, result.message
+        assert "the recorder was lost at t = " in result.message, result.message
+        assert said is not None and said < 2.0, said
+        bag = Path(result.bag_path)
+        assert not (bag / "metadata.yaml").exists()
+        analysis = analyze_bag(bag)
+        move, = analysis.moves
+        assert move.move_id == result.move_id and move.outcome == "incomplete", move
+        assert any("metadata" in w or "recover" in w for w in analysis.warnings), \
+            analysis.warnings
+    else:
+        # the recorder closes the dead player's bag by itself (player_timeout 1 s)
+        recorder = suite.procs["recorder"]
+        assert wait_for(lambda: "player lost" in recorder.output(), 10.0), recorder.output()
+        bag = Path(recorder.output().split("closed ")[1].split(" (move")[0])
+        assert "player lost" in (bag / "metadata.yaml").read_text()
+    # the node comes back and the next move succeeds
+    suite.launch(name)
+    if name == "player":
+        assert spin_until(suite.node, suite.action.server_is_ready, 30.0)
+    status, result, _ = suite.execute(distance=0.05, duration=0.8)
+    assert status == GoalStatus.STATUS_SUCCEEDED, result.message
+    assert result.bag_path and Path(result.bag_path, "metadata.yaml").is_file()
+
+
+def test_zvshape_launch_respawns_a_killed_node(tmp_path, ros_domain, ros_node):
+    import os
+    import signal
+
+    from rclpy.action import ActionClient
+
+    from zvshape_interfaces.action import ExecuteMove
+    from helpers import goal_from
+
+    launch = subprocess.Popen([sys.executable, "-m", "zvshape_ros.cli", "launch", "--rig",
+                               "ideal", "--bag-root", str(tmp_path / "bags"), "--domain",
+                               str(ros_domain)], env=rosenv.child_env(),
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        client = ActionClient(ros_node, ExecuteMove, names.EXECUTE_ACTION)
+        assert spin_until(ros_node, client.server_is_ready, 60.0)
+        assert spin_until(ros_node, lambda: names.EVALUATOR_NODE in ros_node.get_node_names(),
+                          30.0)
+        before = set(int(p) for p in subprocess.run(["pgrep", "-P", str(launch.pid)],
+                                                     capture_output=True, text=True).stdout.split())
+        evaluator = [p for p in before if "evaluator" in Path(f"/proc/{p}/cmdline").read_text()]
+        os.killpg(evaluator[0], signal.SIGKILL)
+        after = lambda: set(int(p) for p in subprocess.run(   # noqa: E731
+            ["pgrep", "-P", str(launch.pid)], capture_output=True, text=True).stdout.split())
+        assert wait_for(lambda: len(after() - before) == 1, 20.0), "not respawned"
+        handle = wait_future(ros_node, client.send_goal_async(goal_from(distance=0.1,
+                                                                        duration=0.8)), 30.0)
+        response = wait_future(ros_node, handle.get_result_async(), 60.0)
+        assert response.result.success, response.result.message
+    finally:
+        launch.send_signal(signal.SIGINT)
+        out, _ = launch.communicate(timeout=30)
+    assert "evaluator exited with -9; respawning" in out, out
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A 6 MiB tmpfs: room for one move's bag, then a full disk for real."""
+    with tmpfs(tmp_path / "disk", "6m") as disk:
+        yield disk
+
+
+def test_a_full_disk_fails_the_recording_not_the_recorder(suite, small_disk):
+    from action_msgs.msg import GoalStatus
+
+    from zvshape_ros.analysis.bags import list_topics
+
+    suite.bag_root = small_disk / "bags"
+    suite.start("ideal")
+    _, first, _ = suite.execute(distance=0.1, duration=0.8)
+    assert first.success, first.message
+    first_topics = list_topics(first.bag_path)
+    filler = small_disk / "filler"
+    with open(filler, "wb") as fh:         # leave about 300 kB: half a second of data
+        free = subprocess.run(["df", "--output=avail", "-B1", str(small_disk)],
+                              capture_output=True, text=True).stdout.split()[-1]
+        fh.write(b"\0" * max(int(free) - 300_000, 0))
+    status, full, _ = suite.execute(distance=-0.1, duration=0.8)
+    assert status == GoalStatus.STATUS_ABORTED
+    assert "disk full while recording to" in full.message, full.message
+    assert suite.procs["recorder"].alive()
+    assert list_topics(first.bag_path) == first_topics          # earlier bag intact
+    filler.unlink()
+    status, again, _ = suite.execute(distance=0.1, duration=0.8)
+    assert status == GoalStatus.STATUS_SUCCEEDED, again.message
+    assert Path(again.bag_path, "metadata.yaml").is_file()
+
+
+def test_a_move_that_would_end_moving_is_refused(suite):
+    """Today use=acceleration moves ended with a velocity step (up to 0.115 m/s -> 0) in the
+    stream. The shaper refuses a velocity change the carriage cannot drop in one sample
+    within max_acceleration; the player refuses any trajectory that does not end at rest."""
+    from action_msgs.msg import GoalStatus
+
+    suite.start("ideal")
+    status, result, _ = suite.execute(use="acceleration", velocity_change=0.1, duration=1.0,
+                                      method="zv")
+    assert status == GoalStatus.STATUS_ABORTED
+    assert "velocity_change = 0.1: must be" in result.message, result.message
+    status, result, _ = suite.execute(use="acceleration", velocity_change=0.01, duration=1.0,
+                                      method="zv")
+    assert status == GoalStatus.STATUS_ABORTED
+    assert "velocity at the end = 0.01 m/s: must be 0" in result.message, result.message
+
+
+def test_a_cancel_in_the_settle_phase_ends_canceled(suite):
+    from action_msgs.msg import GoalStatus
+
+    suite.start("ideal")
+    feedback = []
+    handle = suite.send(feedback, distance=0.1, duration=0.8, settle_time=3.0)
+    assert spin_until(suite.node, lambda: feedback and feedback[-1].status == "settling", 30.0)
+    wait_future(suite.node, handle.cancel_goal_async(), 10.0)
+    response = wait_future(suite.node, handle.get_result_async(), 30.0)
+    assert response.status == GoalStatus.STATUS_CANCELED, response.result.message
+    assert "cancel requested during the settle phase" in response.result.message
+    assert response.result.setpoint_stats.sent == 801
+
+
+def test_a_slow_design_does_not_block_other_clients(suite):
+    """Today a 3-mode proposed_robust design took 28-31 s while the shaper served no one."""
+    from zvshape_interfaces.srv import PlanMove
+
+    suite.start(nodes=("shaper",))
+    slow = PlanMove.Request()
+    slow.move.method, slow.move.distance, slow.move.duration = "proposed_robust", 0.1, 6.0
+    slow.move.mode_frequencies, slow.move.damping_ratios = [1.42, 2.6, 3.9], [0.1, 0.05, 0.02]
+    pending = suite.plan_client.call_async(slow)
+    quick = suite.plan(distance=0.1, duration=0.8)
+    assert quick.success, quick.message
+    answer = wait_future(suite.node, pending, 20.0)
+    assert answer.success or "must be" in answer.message or "design_timeout" in answer.message, \
+        answer.message
