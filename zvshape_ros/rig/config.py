@@ -36,8 +36,8 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
+import scipy
 import yaml
-from scipy.optimize import brentq
 
 from zvshape_ros.shaping.errors import ShapingError
 
@@ -293,7 +293,7 @@ def design_pi_gains(bandwidth_hz, tau, integral_ratio):
         return abs(closed_loop_response(bandwidth_hz, tau, kp, integral_ratio * wb * kp)) - 2 ** -0.5
 
     try:
-        kp = math.exp(brentq(gap, math.log(1e-3 * wb), math.log(1e3 * wb)))
+        kp = math.exp(scipy.optimize.brentq(gap, math.log(1e-3 * wb), math.log(1e3 * wb)))
     except ValueError:
         raise ShapingError("rig.carriage.bandwidth_hz", bandwidth_hz,
                            f"reachable with motor_time_constant {tau} s", "no PI gain found") from None

@@ -8,16 +8,37 @@ ShapingError; for a MoveRequest: plan_request, Limits, Defaults, Plan (``request
 a seeded request fuzzer and its check in ``fuzz``.
 """
 
-from .core import BASES, UNSHAPED, Mode, base_kernel, first_spectral_zero
-from .design import USES, Trajectory, build_kernel, design_move
-from .errors import ShapingError
-from .response import (feasible_slope, laplace_at_poles, model_response, predict,
-                       proposed_slope_eq35, residual_amplitudes, sensitivity, zv_slope_eq31)
-from .shapers import METHODS, Method
-from .request import Defaults, Limits, Plan, plan_request
+import importlib
+
+#: Where each public name lives. Imported on first use (PEP 562), so a node that needs
+#: only ``METHODS`` or ``ShapingError`` does not pay for scipy.optimize and scipy.signal
+#: at start-up (about 1 s of a node's start, several under load).
+_HOME = {
+    "core": ("BASES", "UNSHAPED", "Mode", "base_kernel", "first_spectral_zero"),
+    "design": ("USES", "Trajectory", "build_kernel", "design_move"),
+    "errors": ("ShapingError",),
+    "response": ("feasible_slope", "laplace_at_poles", "model_response", "predict",
+                 "proposed_slope_eq35", "residual_amplitudes", "sensitivity", "zv_slope_eq31"),
+    "shapers": ("METHODS", "Method"),
+    "request": ("Defaults", "Limits", "Plan", "plan_request"),
+}
+_MODULE_OF = {name: module for module, names in _HOME.items() for name in names}
 
 __all__ = ["BASES", "UNSHAPED", "USES", "METHODS", "Method", "Mode", "Trajectory", "ShapingError",
            "Defaults", "Limits", "Plan", "plan_request",
            "base_kernel", "build_kernel", "design_move", "feasible_slope", "first_spectral_zero",
            "laplace_at_poles", "model_response", "predict", "proposed_slope_eq35",
            "residual_amplitudes", "sensitivity", "zv_slope_eq31"]
+
+
+def __getattr__(name):
+    module = _MODULE_OF.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

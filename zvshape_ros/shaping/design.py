@@ -6,7 +6,7 @@ import dataclasses
 import math
 
 import numpy as np
-from scipy.optimize import brentq
+import scipy
 
 from . import core, statespace
 from .core import Mode, as_modes, make_unshaped  # noqa: F401 - Mode: the doctests
@@ -569,4 +569,4 @@ def _fig6_ta(kernel, unshaped, post, dv, dy, min_ta, method, max_ta=None):
     hi = min(max(2 * lo, 1.0), top)
     while ratio(hi) < target:
         hi = min(2 * hi, top)
-    return brentq(lambda x: ratio(x) - target, lo, hi, xtol=1e-13, rtol=1e-14)
+    return scipy.optimize.brentq(lambda x: ratio(x) - target, lo, hi, xtol=1e-13, rtol=1e-14)

@@ -16,7 +16,7 @@ e^(p t)): its amplitude 2 |r eta_N| equals sqrt(x^2 + ((x' + zeta w0 x)/w_d)^2).
 from __future__ import annotations
 
 import numpy as np
-from scipy.signal import lfilter
+import scipy
 
 from .core import Mode, as_modes
 from .errors import ShapingError
@@ -61,7 +61,7 @@ def foh_integral_rows(t, first_moment=False):
 
 def _mode_eta(u, h, p):
     lam, alpha, beta = _foh_coeffs(p, h)
-    eta = lfilter([beta, alpha], [1.0, -lam], u.astype(complex))
+    eta = scipy.signal.lfilter([beta, alpha], [1.0, -lam], u.astype(complex))
     # lfilter starts from eta_0 = beta u_0; the true state at t = 0 is 0.
     if u[0] == 0:
         return eta

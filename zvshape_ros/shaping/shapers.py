@@ -32,7 +32,7 @@ import math
 from typing import Callable
 
 import numpy as np
-from scipy.optimize import fsolve
+import scipy
 
 from .core import base_duration, base_kernel, impulse_kernel
 from .errors import ShapingError
@@ -74,7 +74,7 @@ def _solve_times(mode, amps, guess_periods):
         return [z.real, z.imag]
 
     with np.errstate(all="ignore"):  # wild iterates overflow; judged by the residual
-        x, info, ier, msg = fsolve(eq, guess_periods, full_output=True, xtol=1e-14)
+        x, info, ier, msg = scipy.optimize.fsolve(eq, guess_periods, full_output=True, xtol=1e-14)
         res = max(abs(v) for v in eq(x))
     # judge by the residual: fsolve reports "xtol too small" once it is at rounding level
     if not res <= 1e-11 or not (0 < x[0] < x[1]):
@@ -169,7 +169,7 @@ def _ei_solve(zeta, x0, vtol):
                 zl.real, zl.imag, zh.real, zh.imag]
 
     with np.errstate(all="ignore"):  # wild iterates overflow; judged by the residual
-        x, info, ier, msg = fsolve(eqs, x0, full_output=True, xtol=1e-13)
+        x, info, ier, msg = scipy.optimize.fsolve(eqs, x0, full_output=True, xtol=1e-13)
         res = max(map(abs, eqs(x)))
     return x, (res if np.isfinite(res) else math.inf), " ".join(str(msg).split())
 
