@@ -423,3 +423,19 @@ def test_setpoint_guard_never_follows_a_jump_however_long_it_is_sent():
     for _ in range(3):          # three ticks lost in a gap: 4 x 5 mm allowed
         guard.tick()
     assert guard.accept(0.023, position=0.0) and not guard.accept(0.035, position=0.0)
+
+
+@pytest.mark.parametrize("name", ["ideal", "measured"])
+def test_carriage_left_mid_move_holds_where_a_new_stream_says(name):
+    # a player killed mid-move, then a new one holding the measured carriage: the carriage
+    # must come to rest there, not coast on at the speed it had (the ideal carriage did)
+    sim = RigSimulator(name, seed=0)
+    sp = pulse_setpoints(n=400, t_on=0.6, accel=2.0)
+    for row in sp:
+        sample = sim.step(tuple(row))
+    assert abs(sample.carriage_velocity) > 0.2
+    hold = sample.carriage_position
+    for _ in range(5000):
+        sample = sim.step((hold, 0.0, 0.0))
+    assert abs(sample.carriage_velocity) < 1e-3
+    assert abs(sample.carriage_position - hold) < 2e-3, (sample.carriage_position, hold)

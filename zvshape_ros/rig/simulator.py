@@ -7,7 +7,8 @@ acceleration)`` held for the whole tick:
    updates a discrete PI: ``e = p_sp - y_enc``, ``S += e dt``, ``u = kp e + ki S`` (+ ``v_sp``
    with ``feedforward: velocity``, + ``v_sp + tau a_sp`` with ``full``); ``u`` is held.
 2. RK4 with ``substeps`` sub-steps integrates the coupled state ``(y, v, theta, omega)``:
-   ``v' = (u - v) / tau`` (``model: ideal``: ``v' = a_sp``, exact tracking) and eq. (36),
+   ``v' = (u - v) / tau`` (``model: ideal``: exact tracking, the tick starts from the
+   setpoint's position and velocity and ``v' = a_sp``) and eq. (36),
    ``(m l^2 + I) theta'' + c theta' + m g l sin(theta) = -m l y'' cos(theta)``
    (eq. (37) when ``nonlinear: false``).
 3. The gyro (ADXRS300) sees ``omega`` in deg/s; white noise of density
@@ -225,6 +226,10 @@ class RigSimulator:
             if not (math.isfinite(p_sp) and math.isfinite(v_sp) and math.isfinite(a_sp)):
                 raise ShapingError("setpoint", tuple(setpoint), "finite (position, velocity, acceleration)")
             self._sp = (p_sp, v_sp, a_sp)
+            if not self._pi:
+                # exact tracking: the carriage is where the setpoint says, moving as it
+                # says (else a carriage left moving by a killed player would coast on)
+                self._y, self._v = p_sp, v_sp
         p_sp, v_sp, a_sp = self._sp
         dt, h = self._dt, self._h
         J, cd, mgl, ml, nl = self._J, self._c, self._mgl, self._ml, self._nonlinear
