@@ -1,7 +1,8 @@
 """Evaluator node: pendulum angle from the gyro, and a residual report after each move.
 
 θ is published for every gyro sample (``GyroIntegrator``, bias frozen at the move start).
-The report is made by :func:`zvshape_ros.analysis.report.evaluate_run` on exactly the gyro
+The report is computed on a worker thread, so θ keeps flowing while it is fitted (the
+player takes a θ stream silent for 1 s as a lost evaluator). It is made by :func:`zvshape_ros.analysis.report.evaluate_run` on exactly the gyro
 samples this node received, selected by :func:`zvshape_ros.analysis.report.select_samples`
 -- the same two functions ``zvshape analyze`` applies to a bag, so a bag's numbers equal
 the live report recorded in it.
@@ -9,8 +10,10 @@ the live report recorded in it.
 
 import collections
 import math
+import threading
 import time
 import traceback
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from sensor_msgs.msg import Imu
@@ -39,6 +42,9 @@ class EvaluatorNode(common.SuiteNode):
         self.create_subscription(MoveEvent, names.EVENT_TOPIC, self._on_event, qos.EVENT_QOS)
         # what the rig got of each move (a rig driver without this topic leaves them 0)
         self.rig_stats = collections.OrderedDict()
+        self._stats_lock = threading.Lock()
+        self._reporter = ThreadPoolExecutor(max_workers=1, thread_name_prefix="report")
+        self._reports = []         # futures of the reports submitted
         self.create_subscription(RigMoveStats, names.RIG_STATS_TOPIC, self._on_rig_stats,
                                  qos.EVENT_QOS)
         self._angle = PendulumAngle()
@@ -70,9 +76,10 @@ class EvaluatorNode(common.SuiteNode):
                                    f"after {msg.duration + window:.2f} s of gyro data")
 
     def _on_rig_stats(self, msg):
-        self.rig_stats[msg.move_id] = msg
-        while len(self.rig_stats) > 64:
-            self.rig_stats.popitem(last=False)
+        with self._stats_lock:
+            self.rig_stats[msg.move_id] = msg
+            while len(self.rig_stats) > 64:
+                self.rig_stats.popitem(last=False)
 
     def _on_gyro(self, msg):
         stamp_ns = common.stamp_ns(msg.header.stamp)
@@ -105,43 +112,55 @@ class EvaluatorNode(common.SuiteNode):
             stamps = np.fromiter((s for s, _ in self.gyro), dtype=np.int64, count=len(self.gyro))
             rates = np.fromiter((r for _, r in self.gyro), dtype=float, count=len(self.gyro))
             sel = select_samples(stamps, start_ns, end.duration, window, self.rest_window)
-            msg = ResidualReport()
-            msg.header.stamp = self.get_clock().now().to_msg()
-            msg.move_id = move_id
-            msg.method = end.method
-            msg.duration = end.duration
-            try:
-                report = evaluate_run(stamps[sel], rates[sel], start_ns, end.duration, window,
-                                      rest_window=self.rest_window,
-                                      settling_threshold=self.threshold)
-            except Exception as err:  # noqa: BLE001 - a report must go out, the node must live
-                if not isinstance(err, ShapingError):
-                    self.get_logger().error(traceback.format_exc())
-                msg.message = f"no evaluation from {int(sel.sum())} gyro samples: {err}"
-                for key in ("residual_amplitude", "residual_peak", "peak_transient",
-                            "settling_time", "identified_fd", "identified_zeta"):
-                    setattr(msg, key, math.nan)
-                self.get_logger().error(f"move {move_id}: {msg.message}")
-            else:
-                for key, value in report_to_msg_fields(report).items():
-                    setattr(msg, key, value)
-                if report.gaps:
-                    msg.message = (f"{len(report.gaps)} gap(s) in {names.GYRO_TOPIC}, the "
-                                   f"longest {max(g.duration for g in report.gaps) * 1e3:.1f} ms")
-            msg.setpoint_stats = end.setpoint_stats  # the player's, plus what the rig got:
+            future = self._reporter.submit(self._report, move_id, end, stamps[sel], rates[sel],
+                                           start_ns, window)
+            self._reports = [f for f in self._reports if not f.done()] + [future]
+
+    def _report(self, move_id, end, stamps, rates, start_ns, window):
+        """Evaluate one move and publish its report (on the report thread)."""
+        msg = ResidualReport()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.move_id = move_id
+        msg.method = end.method
+        msg.duration = end.duration
+        try:
+            report = evaluate_run(stamps, rates, start_ns, end.duration, window,
+                                  rest_window=self.rest_window,
+                                  settling_threshold=self.threshold)
+        except Exception as err:  # noqa: BLE001 - a report must go out, the node must live
+            if not isinstance(err, ShapingError):
+                self.get_logger().error(traceback.format_exc())
+            msg.message = f"no evaluation from {len(stamps)} gyro samples: {err}"
+            for key in ("residual_amplitude", "residual_peak", "peak_transient",
+                        "settling_time", "identified_fd", "identified_zeta"):
+                setattr(msg, key, math.nan)
+            self.get_logger().error(f"move {move_id}: {msg.message}")
+        else:
+            for key, value in report_to_msg_fields(report).items():
+                setattr(msg, key, value)
+            if report.gaps:
+                msg.message = (f"{len(report.gaps)} gap(s) in {names.GYRO_TOPIC}, the "
+                               f"longest {max(g.duration for g in report.gaps) * 1e3:.1f} ms")
+        msg.setpoint_stats = end.setpoint_stats  # the player's, plus what the rig got:
+        with self._stats_lock:
             rig = self.rig_stats.pop(move_id, None)
-            if rig is not None:
-                msg.setpoint_stats.received = rig.received
-                msg.setpoint_stats.missing = max(int(end.setpoint_stats.planned) - int(rig.applied), 0)
-            self.report_pub.publish(msg)
-            self.get_logger().info(
-                f"move {move_id} ({end.method}): residual {math.degrees(msg.residual_amplitude):.3f} "
-                f"deg, peak {math.degrees(msg.peak_transient):.3f} deg")
+        if rig is not None:
+            msg.setpoint_stats.received = rig.received
+            msg.setpoint_stats.missing = max(int(end.setpoint_stats.planned) - int(rig.applied), 0)
+        self.report_pub.publish(msg)
+        self.get_logger().info(
+            f"move {move_id} ({end.method}): residual {math.degrees(msg.residual_amplitude):.3f} "
+            f"deg, peak {math.degrees(msg.peak_transient):.3f} deg")
 
     def drained(self):
         # a move still streaming (its stop ramp, on shutdown): its angle must be published
         # as long as the gyro comes
-        return not self.active or time.monotonic() - self._last_gyro > 0.2
+        # as long as the gyro comes; a report being computed goes out
+        streaming = self.active and time.monotonic() - self._last_gyro <= 0.2
+        return not streaming and all(f.done() for f in self._reports)
+
+    def close(self):
+        self._reporter.shutdown(wait=True, cancel_futures=False)
 
 
 def main(args=None):
