@@ -128,17 +128,24 @@ class SuiteUnderTest:
             self.args[name] = ["--ros-args", "--params-file", str(params_file()),
                                *ros_args(params)[1:]]
             self.launch(name)
-        if "player" in nodes:
-            assert spin_until(self.node, self.action.server_is_ready, 30.0), \
-                self.procs["player"].output()
-        if "shaper" in nodes:
-            assert spin_until(self.node, self.plan_client.service_is_ready, 30.0), \
-                self.procs["shaper"].output()
+        for name in nodes:
+            self.wait_serving(name)
         return self
 
     def launch(self, name, *extra):
         self.procs[name] = self._start_node(name, *self.args[name], *extra)
         return self.procs[name]
+
+    def wait_serving(self, name, timeout=30.0):
+        """Wait until the (re)started ``name`` serves and the test node sees it (a dead
+        server's entry can linger in the graph for its lease: the log line is the proof)."""
+        ready = {"player": self.action.server_is_ready,
+                 "shaper": self.plan_client.service_is_ready}.get(name)
+        if ready is None:
+            return
+        proc = self.procs[name]
+        assert spin_until(self.node, lambda: "serving" in proc.output() and ready(), timeout), \
+            proc.output()
 
     def send(self, feedback=None, **fields):
         """Send a goal; return its handle (``feedback`` collects the feedback messages)."""

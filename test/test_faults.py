@@ -41,7 +41,7 @@ def test_a_restarted_player_holds_the_measured_position_and_streams_nothing_befo
     assert spin_until(suite.node, lambda: len(samples) > 500, 30.0), "no stream after restart"
     positions = np.array([s.position for s in samples])
     assert np.all(np.abs(positions - 0.0503) < 1e-6), (positions.min(), positions.max())
-    assert spin_until(suite.node, suite.action.server_is_ready, 30.0)
+    suite.wait_serving("player")
     _, second, _ = suite.execute(distance=-0.0503, duration=0.8)
     assert second.success, second.message
 
@@ -166,8 +166,7 @@ def test_kill_9_of_a_node_mid_move_is_a_clear_failure_and_the_suite_heals(suite,
         assert "player lost" in (bag / "metadata.yaml").read_text()
     # the node comes back and the next move succeeds
     suite.launch(name)
-    if name == "player":
-        assert spin_until(suite.node, suite.action.server_is_ready, 30.0)
+    suite.wait_serving(name)
     status, result, _ = suite.execute(distance=0.05, duration=0.8)
     assert status == GoalStatus.STATUS_SUCCEEDED, result.message
     assert result.bag_path and Path(result.bag_path, "metadata.yaml").is_file()

@@ -143,7 +143,7 @@ def test_move_ids_stay_unique_and_reports_matched_across_a_player_restart(suite)
     assert first.success, first.message
     suite.procs["player"].stop()
     suite.launch("player")
-    assert spin_until(suite.node, suite.action.server_is_ready, 30.0)
+    suite.wait_serving("player")
     _, second, _ = suite.execute(method="proposed", distance=-0.1, duration=0.8)
     assert second.success, second.message
     assert second.move_id > first.move_id > 0
