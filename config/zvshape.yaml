@@ -109,8 +109,8 @@ zvshape_recorder:
     match_wait: 3.0
     # STOP waits this long for the move's report (in [0, 60] s)
     report_wait: 2.0
-    # STOP waits this long for every live stream to reach its end stamp (in [0, 60] s)
-    stream_wait: 2.0
+    # STOP waits this long for every live stream to reach its end stamp (keep report_wait + stream_wait below the player's service_timeout) (in [0, 60] s)
+    stream_wait: 2.5
     # no setpoint for this long while recording: the player is gone and the bag is closed (in [0.05, 60] s)
     player_timeout: 1.0
     # a recording still open after this is closed (in [1, 86400] s)

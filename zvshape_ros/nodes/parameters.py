@@ -169,8 +169,9 @@ RECORDER = (
     Param("match_wait", 3.0, "START waits this long for every topic in the graph to be matched",
           0.0, 60.0, unit="s"),
     Param("report_wait", 2.0, "STOP waits this long for the move's report", 0.0, 60.0, unit="s"),
-    Param("stream_wait", 2.0, "STOP waits this long for every live stream to reach its end stamp",
-          0.0, 60.0, unit="s"),
+    Param("stream_wait", 2.5, "STOP waits this long for every live stream to reach its end stamp "
+          "(keep report_wait + stream_wait below the player's service_timeout)", 0.0, 60.0,
+          unit="s"),
     Param("player_timeout", 1.0, "no setpoint for this long while recording: the player is gone "
           "and the bag is closed", 0.05, 60.0, unit="s"),
     Param("max_recording", 600.0, "a recording still open after this is closed", 1.0, 86400.0,

@@ -270,9 +270,10 @@ class RecorderNode(common.SuiteNode):
 
             def flowing():
                 # written to this bag, and arriving still: a stream whose node died (a lost
-                # rig) is not waited for
+                # rig) is not waited for; one that paused for less than a node's loss
+                # timeout (1 s) on a loaded machine is
                 now = time.monotonic()
-                return [t for t in STREAMS if now - rec.last_arrival.get(t, -1e9) < 0.5]
+                return [t for t in STREAMS if now - rec.last_arrival.get(t, -1e9) < 1.0]
 
             def written():
                 return rec.bag is None or all(rec.last_stamp[t] >= end_ns for t in flowing())
