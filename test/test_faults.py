@@ -128,6 +128,12 @@ def _kill_mid_move(suite, name):
     return response.status, response.result, feedback, said[0]
 
 
+#: How soon the player's feedback names the lost part: rig_timeout 0.5 s, the evaluator's
+#: and recorder's timeouts 1 s (0.75 s gave false losses of a starved recorder under heavy
+#: load), feedback at 20 Hz, plus this test node's own scheduling on a loaded machine.
+SAID_WITHIN = 1.5
+
+
 @pytest.mark.parametrize("name", ["shaper", "rig_simulator", "evaluator", "recorder", "player"])
 def test_kill_9_of_a_node_mid_move_is_a_clear_failure_and_the_suite_heals(suite, name):
     from action_msgs.msg import GoalStatus
@@ -141,16 +147,16 @@ def test_kill_9_of_a_node_mid_move_is_a_clear_failure_and_the_suite_heals(suite,
         assert status == GoalStatus.STATUS_SUCCEEDED, result.message
     elif name == "rig_simulator":
         assert status == GoalStatus.STATUS_ABORTED and "rig lost at t = 1." in result.message
-        assert said is not None and said < 1.5, said
+        assert said is not None and said < SAID_WITHIN, said
     elif name == "evaluator":
         assert status == GoalStatus.STATUS_ABORTED, result.message
         assert "the evaluator was lost at t = " in result.message and "not evaluated" in \
             result.message, result.message
-        assert said is not None and said < 2.0, said
+        assert said is not None and said < SAID_WITHIN, said
     elif name == "recorder":
         assert status == GoalStatus.STATUS_ABORTED, result.message
         assert "the recorder was lost at t = " in result.message, result.message
-        assert said is not None and said < 2.0, said
+        assert said is not None and said < SAID_WITHIN, said
         bag = Path(result.bag_path)
         assert not (bag / "metadata.yaml").exists()
         analysis = analyze_bag(bag)

@@ -164,9 +164,15 @@ def test_a_restarted_player_never_executes_a_stale_trajectory(suite):
 
     suite.start("ideal")
     node = suite.node
-    events, samples = [], []
+    events, samples, restart_ns = [], [], [None]
+
+    def on_setpoint(sample):
+        # only the new player's (the old one's may still be in our reader): counted as they
+        # come, so the wait below costs O(1) per callback on a loaded machine
+        if restart_ns[0] is not None and stamp_ns(sample.header.stamp) > restart_ns[0]:
+            samples.append(sample)
     node.create_subscription(MoveEvent, names.EVENT_TOPIC, events.append, qos.EVENT_QOS)
-    node.create_subscription(Setpoint, names.SETPOINT_TOPIC, samples.append, qos.STREAM_IN_QOS)
+    node.create_subscription(Setpoint, names.SETPOINT_TOPIC, on_setpoint, qos.STREAM_IN_QOS)
     pub = node.create_publisher(JointTrajectory, names.TRAJECTORY_IN_TOPIC, qos.COMMAND_QOS)
     ready = suite.plan(method="zv", distance=0.05, duration=0.5)   # consistent, 501 points
     assert ready.success, ready.message
@@ -174,11 +180,9 @@ def test_a_restarted_player_never_executes_a_stale_trajectory(suite):
     pub.publish(ready.trajectory)
     assert spin_until(node, lambda: any(e.event == MoveEvent.FINISHED for e in events), 20.0)
     suite.procs["player"].stop()
-    restart_ns = time.time_ns()     # the old player's samples may still be in our reader
+    restart_ns[0] = time.time_ns()
     suite.launch("player")
-    fresh = lambda: [s for s in samples if stamp_ns(s.header.stamp) > restart_ns]  # noqa: E731
-    assert spin_until(node, lambda: len(fresh()) > 3000, 30.0), "the new player never streamed"
-    samples = fresh()
+    assert spin_until(node, lambda: len(samples) > 3000, 30.0), "the new player never streamed"
     moving = [(s.seq, s.move_id, s.phase, s.move_sample) for s in samples if s.move_id]
     assert not moving, f"the stale trajectory was streamed again: {moving[:3]} ... {len(moving)}"
     positions = np.array([s.position for s in samples])
