@@ -190,7 +190,10 @@ def test_zvshape_launch_respawns_a_killed_node(tmp_path, ros_domain, ros_node):
     launch = subprocess.Popen([sys.executable, "-m", "zvshape_ros.cli", "launch", "--rig",
                                "ideal", "--bag-root", str(tmp_path / "bags"), "--domain",
                                str(ros_domain)], env=rosenv.child_env(),
-                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                              start_new_session=True,
+                              # as a script's background job: SIGINT inherited ignored
+                              preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
     try:
         client = ActionClient(ros_node, ExecuteMove, names.EXECUTE_ACTION)
         assert spin_until(ros_node, client.server_is_ready, 60.0)
@@ -209,7 +212,13 @@ def test_zvshape_launch_respawns_a_killed_node(tmp_path, ros_domain, ros_node):
         assert response.result.success, response.result.message
     finally:
         launch.send_signal(signal.SIGINT)
-        out, _ = launch.communicate(timeout=30)
+        try:
+            out, _ = launch.communicate(timeout=30)
+        except subprocess.TimeoutExpired:
+            os.killpg(launch.pid, signal.SIGKILL)   # never leave a suite behind for the next test
+            out, _ = launch.communicate(timeout=10)
+            pytest.fail(f"zvshape launch did not stop within 30 s of SIGINT:\n{out}")
+    assert launch.returncode == 0, out
     assert "evaluator exited with -9; respawning" in out, out
 
 

@@ -37,6 +37,9 @@ def run(args):
     def interrupt(signum, frame):
         raise KeyboardInterrupt
 
+    # SIGINT explicitly too: a process started in the background by a script inherits
+    # SIGINT ignored, and Python then leaves it ignored (the suite would not stop)
+    signal.signal(signal.SIGINT, interrupt)
     signal.signal(signal.SIGTERM, interrupt)
     suite = Suite(run_parameters(args.rig, args.clock, args.bag_root), nodes=args.nodes,
                   respawn=args.respawn).start()
