@@ -70,7 +70,8 @@ def fuzz_service(root, loaded):
     from rclpy.executors import SingleThreadedExecutor
 
     from zvshape_interfaces.srv import PlanMove
-    from zvshape_ros.nodes import names, qos
+    from zvshape_ros import names
+    from zvshape_ros.nodes import qos
     from zvshape_ros.nodes.launcher import Suite
     from zvshape_ros.shaping import fuzz
 

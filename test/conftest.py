@@ -106,7 +106,8 @@ class SuiteUnderTest:
 
         from zvshape_interfaces.action import ExecuteMove
         from zvshape_interfaces.srv import PlanMove
-        from zvshape_ros.nodes import names, qos
+        from zvshape_ros import names
+        from zvshape_ros.nodes import qos
 
         self._start_node, self.node, self.tmp = start_node, ros_node, tmp_path
         self.bag_root = tmp_path / "bags"

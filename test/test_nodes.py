@@ -227,7 +227,8 @@ def test_a_ready_trajectory_on_the_topic_is_streamed(suite):
     from trajectory_msgs.msg import JointTrajectory
 
     from zvshape_interfaces.msg import MoveEvent, Setpoint
-    from zvshape_ros.nodes import names, qos
+    from zvshape_ros import names
+    from zvshape_ros.nodes import qos
     from zvshape_ros.nodes.common import trajectory_to_msg
 
     suite.start("ideal")

@@ -17,8 +17,7 @@ import numpy as np
 import pytest
 
 from helpers import Busy, spin_until, wait_for, wait_future
-from zvshape_ros import rosenv
-from zvshape_ros.nodes import names
+from zvshape_ros import names, rosenv
 
 pytestmark = pytest.mark.ros
 

@@ -50,7 +50,8 @@ def test_unknown_topic_lists_the_bags_topics(tmp_path, capsys):
 @pytest.mark.timeout(120)
 def test_replay_feeds_a_live_evaluator(tmp_path, start_node, ros_node):
     from zvshape_interfaces.msg import ResidualReport
-    from zvshape_ros.nodes import names, qos
+    from zvshape_ros import names
+    from zvshape_ros.nodes import qos
 
     bag = make_bag(tmp_path, seconds=6.0)
     expected = A.analyze_bag(bag).moves[0].fields

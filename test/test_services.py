@@ -12,7 +12,8 @@ import os
 import pytest
 
 from helpers import SOAK, Busy, spin_until
-from zvshape_ros.nodes import names, qos
+from zvshape_ros import names
+from zvshape_ros.nodes import qos
 
 pytestmark = pytest.mark.ros
 

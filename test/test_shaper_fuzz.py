@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from helpers import SOAK, spin_until
+from zvshape_ros import names
 from zvshape_ros.nodes.parameters import defaults
-from zvshape_ros.nodes import names
 
 pytestmark = [pytest.mark.ros, pytest.mark.fuzz]
 

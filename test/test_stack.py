@@ -9,7 +9,7 @@ import pytest
 from helpers import executable, spin_until, wait_future
 
 NODES = ("shaper", "player", "rig_simulator", "evaluator", "recorder")
-from zvshape_ros.nodes.names import NODE_NAMES
+from zvshape_ros.names import NODE_NAMES
 
 
 def test_generated_interfaces_import():

@@ -19,8 +19,8 @@ import signal
 import threading
 import time
 
-from zvshape_ros import rosenv
-from zvshape_ros.nodes import names, qos
+from zvshape_ros import names, rosenv
+from zvshape_ros.nodes import qos
 
 #: The player publishes feedback at 20 Hz from the goal's start to its answer. None for
 #: PLAYER_SILENT_AFTER is reported at once (a warning); none for PLAYER_LOST_AFTER ends the

@@ -26,7 +26,7 @@ from rclpy.node import Node
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from zvshape_ros import rosenv
-from zvshape_ros.nodes.names import JOINT
+from zvshape_ros.names import JOINT
 from zvshape_ros.nodes.parameters import ConfigError
 
 #: Longest a node keeps working after SIGINT/SIGTERM [s] (then it exits regardless).

@@ -19,10 +19,11 @@ import numpy as np
 from sensor_msgs.msg import Imu
 
 from zvshape_interfaces.msg import MoveEvent, PendulumAngle, ResidualReport, RigMoveStats
+from zvshape_ros import names
 from zvshape_ros.analysis.report import (evaluate_run, report_to_msg_fields, select_samples,
                                           window_for)
 from zvshape_ros.analysis.theta import GyroIntegrator
-from zvshape_ros.nodes import common, names, qos
+from zvshape_ros.nodes import common, qos
 from zvshape_ros.nodes.parameters import Parameters
 from zvshape_ros.shaping.errors import ShapingError
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from zvshape_ros.nodes import names
+from zvshape_ros import names
 
 
 class ConfigError(ValueError):

@@ -27,8 +27,8 @@ from zvshape_interfaces.action import ExecuteMove
 from zvshape_interfaces.msg import (MoveEvent, MovePlan, PendulumAngle, RecorderStatus,
                                     ResidualReport, Setpoint)
 from zvshape_interfaces.srv import PlanMove, Record
-from zvshape_ros import shaping
-from zvshape_ros.nodes import common, names, qos
+from zvshape_ros import names, shaping
+from zvshape_ros.nodes import common, qos
 from zvshape_ros.nodes.parameters import Parameters
 from zvshape_ros.nodes.player_move import MoveFailed, MoveRun
 from zvshape_ros.nodes.stream import SetpointStream

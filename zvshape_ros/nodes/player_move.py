@@ -16,8 +16,8 @@ import numpy as np
 from zvshape_interfaces.action import ExecuteMove
 from zvshape_interfaces.msg import MoveEvent, MovePlan
 from zvshape_interfaces.srv import Record
-from zvshape_ros import shaping
-from zvshape_ros.nodes import common, names
+from zvshape_ros import names, shaping
+from zvshape_ros.nodes import common
 from zvshape_ros.nodes.stream import MoveProgram, program_stats
 
 

@@ -29,8 +29,9 @@ from sensor_msgs.msg import Imu, JointState
 from zvshape_interfaces.msg import (MoveEvent, MovePlan, PendulumAngle, RecorderStatus,
                                     ResidualReport, RigMoveStats, Setpoint)
 from zvshape_interfaces.srv import Record
+from zvshape_ros import names
 from zvshape_ros.analysis.bags import BagError, BagRecorder, qos_profile
-from zvshape_ros.nodes import common, names, qos
+from zvshape_ros.nodes import common, qos
 from zvshape_ros.nodes.parameters import Parameters
 
 #: 1 kHz streams: topic -> (rclpy type, bag type name, the QoS their publishers offer)

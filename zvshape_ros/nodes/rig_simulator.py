@@ -28,7 +28,8 @@ import time
 from sensor_msgs.msg import Imu, JointState
 
 from zvshape_interfaces.msg import RigMoveStats, Setpoint
-from zvshape_ros.nodes import common, names, qos
+from zvshape_ros import names
+from zvshape_ros.nodes import common, qos
 from zvshape_ros.nodes.parameters import ConfigError, Parameters
 from zvshape_ros.rig import (MoveTally, RigSimulator, SetpointGuard, StampHold, load_rig_config,
                             move_seed)

@@ -17,7 +17,8 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.task import Future
 
 from zvshape_interfaces.srv import PlanMove
-from zvshape_ros.nodes import common, names, qos
+from zvshape_ros import names
+from zvshape_ros.nodes import common, qos
 from zvshape_ros.nodes.design_pool import DesignPool
 from zvshape_ros.nodes.parameters import ConfigError, Parameters
 

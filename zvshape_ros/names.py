@@ -1,6 +1,8 @@
 """Every ROS name of the suite, defined once: nodes, topics, services, the action, the joint.
 
-Nodes, the recorder, the CLI and the tests import these; nothing else spells a name.
+Nodes, the recorder, the bag loader, the analysis, the CLI and the tests import these;
+nothing else spells a name. This module imports nothing, so it stands below every floor
+(``zvshape_ros.bag`` reads bags by these names without importing rclpy or the nodes).
 """
 
 # --- node names (parameter blocks in config/zvshape.yaml use them) ---
