@@ -66,7 +66,7 @@ def stream_gaps(bag):
     """'' if the bag's gyro stream has no gap, else the analysis' warning text."""
     from zvshape_ros.analysis.analyze import stream_gap_warnings
     from zvshape_ros.analysis.analyze import analyze_bag
-    from zvshape_ros.analysis.bags import load_run
+    from zvshape_ros.bag.run import load_run
     text = "; ".join(stream_gap_warnings(load_run(bag), "/zvshape/gyro"))
     for m in analyze_bag(bag).moves:  # and the evaluator must have had every sample too
         if m.live is None or m.fields is None or m.fields["gyro_samples"] != m.live["gyro_samples"]:

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Benchmark of zvshape_ros.analysis.bags: recorder writes and load_run vs plain rosbags.
+"""Benchmark of zvshape_ros.bag: recorder writes and load_run vs plain rosbags.
 
 Builds a 60 s bag with three 1 kHz topics (sensor_msgs/Imu gyro, sensor_msgs/JointState
 carriage, zvshape Setpoint; 180 000 messages) in a temporary folder, then times
@@ -24,12 +24,14 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from zvshape_ros.analysis import bags  # noqa: E402
+from zvshape_ros.bag.run import load_run  # noqa: E402
+from zvshape_ros.bag.types import IMU, JOINT_STATE, PHASE_MOVE, SETPOINT, typestore  # noqa: E402
+from zvshape_ros.bag.writer import BAG_VERSION, FLUSH_INTERVAL, BagRecorder  # noqa: E402
 
 
 def messages(seconds, rate=1000):
     """CDR bytes of ``seconds`` of the three streams: list of (imu, joint_state, setpoint)."""
-    ts = bags.typestore()
+    ts = typestore()
     T = ts.types
     hdr = lambda i: T["std_msgs/msg/Header"](  # noqa: E731
         stamp=T["builtin_interfaces/msg/Time"](sec=1_700_000_000 + i // rate, nanosec=(i % rate) * (10**9 // rate)),
@@ -39,20 +41,20 @@ def messages(seconds, rate=1000):
     n = int(seconds * rate)
     raws = []
     for i in range(n):
-        imu = T[bags.IMU](header=hdr(i), orientation=q(x=0.0, y=0.0, z=0.0, w=1.0), orientation_covariance=cov,
+        imu = T[IMU](header=hdr(i), orientation=q(x=0.0, y=0.0, z=0.0, w=1.0), orientation_covariance=cov,
                           angular_velocity=v3(x=0.0, y=0.0, z=np.sin(i / 100)), angular_velocity_covariance=cov,
                           linear_acceleration=v3(x=0.0, y=0.0, z=9.81), linear_acceleration_covariance=cov)
-        js = T[bags.JOINT_STATE](header=hdr(i), name=["carriage"], position=np.array([i * 1e-5]),
+        js = T[JOINT_STATE](header=hdr(i), name=["carriage"], position=np.array([i * 1e-5]),
                                  velocity=np.array([0.01]), effort=np.zeros(0))
-        sp = T[bags.SETPOINT](header=hdr(i), seq=i, move_id=1, move_sample=i, phase=bags.PHASE_MOVE,
+        sp = T[SETPOINT](header=hdr(i), seq=i, move_id=1, move_sample=i, phase=PHASE_MOVE,
                               position=i * 1e-5, velocity=0.01, acceleration=0.0, last=False)
-        raws.append((ts.serialize_cdr(imu, bags.IMU), ts.serialize_cdr(js, bags.JOINT_STATE),
-                     ts.serialize_cdr(sp, bags.SETPOINT)))
+        raws.append((ts.serialize_cdr(imu, IMU), ts.serialize_cdr(js, JOINT_STATE),
+                     ts.serialize_cdr(sp, SETPOINT)))
     return raws
 
 
-TOPICS = {"/zvshape/gyro": bags.IMU, "/zvshape/carriage/joint_states": bags.JOINT_STATE,
-          "/zvshape/setpoint": bags.SETPOINT}
+TOPICS = {"/zvshape/gyro": IMU, "/zvshape/carriage/joint_states": JOINT_STATE,
+          "/zvshape/setpoint": SETPOINT}
 
 
 def _timed_writes(write, raws):
@@ -69,7 +71,7 @@ def _timed_writes(write, raws):
 
 def record(root, raws, name="bench", **kw):
     """Write ``raws`` with a BagRecorder(**kw); return (path, seconds in write, chunks)."""
-    with bags.BagRecorder(root, name, TOPICS, **kw) as rec:
+    with BagRecorder(root, name, TOPICS, **kw) as rec:
         t_write = _timed_writes(rec.write, raws)
     return rec.path, t_write, len(rec._storage.chunks)
 
@@ -77,9 +79,9 @@ def record(root, raws, name="bench", **kw):
 def record_plain_rosbags(root, raws):
     """The same with the rosbags Writer behind a lock: BagRecorder.write before the bound."""
     from rosbags.rosbag2 import StoragePlugin, Writer
-    writer = Writer(Path(root) / "plain", version=bags.BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
+    writer = Writer(Path(root) / "plain", version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
     writer.open()
-    store, lock = bags.typestore(), threading.Lock()
+    store, lock = typestore(), threading.Lock()
     conns = {t: writer.add_connection(t, m, typestore=store) for t, m in TOPICS.items()}
 
     def write(topic, t, data):
@@ -151,8 +153,8 @@ def main(argv=None):
         path, t_write, writes = build(tmp, args.seconds)
         size = sum(f.stat().st_size for f in path.iterdir())
         t_plain, n = best(lambda: plain(path), args.repeat)
-        t_load, run = best(lambda: bags.load_run(path), args.repeat)
-        t_slow, _ = best(lambda: bags.load_run(path, fast=False), 1)
+        t_load, run = best(lambda: load_run(path), args.repeat)
+        t_slow, _ = best(lambda: load_run(path, fast=False), 1)
         assert run.gyro_t.size + run.carriage_t.size + run.setpoints["t"].size == n
     print(f"bag: {args.seconds:g} s, {n} messages, {size / 1e6:.1f} MB")
     print(f"recorder write:               {t_write / writes * 1e6:8.2f} us/message")
@@ -161,8 +163,8 @@ def main(argv=None):
     print(f"  rosbags Writer + lock (before):      {costs['plain']:6.2f}  {chunks['plain']:4d}  "
           f"(SIGKILL loses up to 1 MiB, about {2**20 / (size / args.seconds):.1f} s)")
     print(f"  BagRecorder, 1 MiB chunks:           {costs['1mib']:6.2f}  {chunks['1mib']:4d}")
-    print(f"  BagRecorder, {bags.FLUSH_INTERVAL:g} s chunks (after):  {costs['bounded']:6.2f}  "
-          f"{chunks['bounded']:4d}  (SIGKILL loses at most {bags.FLUSH_INTERVAL:g} s; "
+    print(f"  BagRecorder, {FLUSH_INTERVAL:g} s chunks (after):  {costs['bounded']:6.2f}  "
+          f"{chunks['bounded']:4d}  (SIGKILL loses at most {FLUSH_INTERVAL:g} s; "
           f"{costs['bounded'] / costs['plain']:.2f}x before)")
     print(f"(a) rosbags read+deserialize: {t_plain:8.3f} s  {n / t_plain:10.0f} msg/s")
     print(f"(b) load_run (fast path):     {t_load:8.3f} s  {n / t_load:10.0f} msg/s")

@@ -35,7 +35,7 @@ def stop(procs):
 
 
 def lost_samples(root):
-    from zvshape_ros.analysis.bags import load_run
+    from zvshape_ros.bag.run import load_run
     from zvshape_ros.nodes.client import MoveClient
     from zvshape_ros.nodes.launcher import Suite, run_parameters
 

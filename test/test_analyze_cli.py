@@ -15,7 +15,9 @@ import numpy as np
 import pytest
 
 from zvshape_ros.analysis import analyze as A
-from zvshape_ros.analysis import bags
+from zvshape_ros.bag.run import load_run
+from zvshape_ros.bag.types import IMU, JOINT_STATE, PLAN, SETPOINT, typestore
+from zvshape_ros.bag.writer import BagRecorder
 from zvshape_ros.analysis.report import moves_from_run
 from zvshape_ros.cli import main
 
@@ -49,7 +51,7 @@ FINISHED, CANCELLED, ABORTED, STOPPED = 2, 3, 4, 5  # MoveEvent constants
 HOLD, PREROLL, MOVING, STOP = 0, 1, 2, 3  # Setpoint.phase
 
 
-def make_bag(root, *, seconds=6.0, events=True, drop=(), gyro_type=bags.IMU, name="synthetic",
+def make_bag(root, *, seconds=6.0, events=True, drop=(), gyro_type=IMU, name="synthetic",
              gyro_topic="/zvshape/gyro", bias=0.01, amp=AMP, noise=0.0, move_id=1,
              end_event=FINISHED, tf=TF, planned_tf=None, stop_time=math.nan, reason="",
              bump=0.0, plan=False, preroll=0.5, custom_data=None, abandon=False):
@@ -66,7 +68,7 @@ def make_bag(root, *, seconds=6.0, events=True, drop=(), gyro_type=bags.IMU, nam
     unclosed and the bag is what a SIGKILL leaves (a copy taken after a flush); the
     BagRecorder is then closed in a copy of its own.
     """
-    store = bags.typestore()
+    store = typestore()
     T = store.types
     n = int(seconds * 1000)
     t = np.arange(n) * 1e-3
@@ -78,19 +80,19 @@ def make_bag(root, *, seconds=6.0, events=True, drop=(), gyro_type=bags.IMU, nam
             sec=T0 + i // 1000, nanosec=(i % 1000) * 1_000_000), frame_id="gyro")
     v3, q = T["geometry_msgs/msg/Vector3"], T["geometry_msgs/msg/Quaternion"]
     cov = np.zeros(9)
-    topics = {gyro_topic: gyro_type, "/zvshape/carriage/joint_states": bags.JOINT_STATE,
-              "/zvshape/setpoint": bags.SETPOINT}
+    topics = {gyro_topic: gyro_type, "/zvshape/carriage/joint_states": JOINT_STATE,
+              "/zvshape/setpoint": SETPOINT}
     if events:
         topics["/zvshape/move_event"] = "zvshape_interfaces/msg/MoveEvent"
     if plan:
-        topics["/zvshape/move_plan"] = bags.PLAN
+        topics["/zvshape/move_plan"] = PLAN
     # offered QoS as the suite's recorder stores it: the plan latched
     topics = [(k, v, {"durability": "transient_local", "depth": 1} if k.endswith("move_plan") else None)
               for k, v in topics.items()]
     pos = np.clip((t - START) / tf, 0, 1) * 0.16
     i_start, i_end = int(round(START * 1000)), int(round((START + tf) * 1000))
     i_stop = int(round((START + stop_time) * 1000)) if math.isfinite(stop_time) else n + 1
-    rec = bags.BagRecorder(root, name, topics, custom_data=custom_data)
+    rec = BagRecorder(root, name, topics, custom_data=custom_data)
     if plan:
         req = T["zvshape_interfaces/msg/MoveRequest"](
             distance=0.16, velocity_change=0.0, duration=planned_tf, unshaped_duration=0.0,
@@ -102,15 +104,15 @@ def make_bag(root, *, seconds=6.0, events=True, drop=(), gyro_type=bags.IMU, nam
             effort=np.zeros(0), time_from_start=dur(sec=int(tt), nanosec=int(round((tt % 1) * 1e9))))
             for tt, x in ((0.0, 0.0), (planned_tf, 0.16))]
         traj = T["trajectory_msgs/msg/JointTrajectory"](header=hdr(0), joint_names=["carriage"], points=pts)
-        rec.write_message("/zvshape/move_plan", T0 * 10**9, T[bags.PLAN](
+        rec.write_message("/zvshape/move_plan", T0 * 10**9, T[PLAN](
             header=hdr(0), move_id=move_id, request=req, trajectory=traj,
             mode_frequencies=np.array([FD]), damping_ratios=np.array([ZETA]),
             predicted_peak=0.0, predicted_residual=0.0))
     for i in range(n):
         log = (T0 * 1000 + i) * 1_000_000 + 200_000
         if not (drop and drop[0] <= t[i] < drop[1]):
-            if gyro_type == bags.IMU:
-                msg = T[bags.IMU](header=hdr(i), orientation=q(x=0.0, y=0.0, z=0.0, w=1.0),
+            if gyro_type == IMU:
+                msg = T[IMU](header=hdr(i), orientation=q(x=0.0, y=0.0, z=0.0, w=1.0),
                                   orientation_covariance=cov,
                                   angular_velocity=v3(x=0.0, y=0.0, z=float(rate[i])),
                                   angular_velocity_covariance=cov,
@@ -120,13 +122,13 @@ def make_bag(root, *, seconds=6.0, events=True, drop=(), gyro_type=bags.IMU, nam
                 msg = T[gyro_type](header=hdr(i), name=["x"], position=np.array([rate[i]]),
                                    velocity=np.zeros(0), effort=np.zeros(0))
             rec.write_message(gyro_topic, log, msg)
-        rec.write_message("/zvshape/carriage/joint_states", log, T[bags.JOINT_STATE](
+        rec.write_message("/zvshape/carriage/joint_states", log, T[JOINT_STATE](
             header=hdr(i), name=["carriage"], position=np.array([pos[i]]),
             velocity=np.array([0.0]), effort=np.zeros(0)))
         moving = i_start <= i <= i_end
         phase = (STOP if i >= i_stop else MOVING) if moving else (
             PREROLL if i_start - preroll * 1000 <= i < i_start else HOLD)
-        rec.write_message("/zvshape/setpoint", log, T[bags.SETPOINT](
+        rec.write_message("/zvshape/setpoint", log, T[SETPOINT](
             header=hdr(i), seq=i, move_id=move_id if phase != HOLD else 0,
             move_sample=i - i_start if moving else 0, phase=phase, position=float(pos[i]),
             velocity=0.16 / tf if moving else 0.0, acceleration=0.0, last=i == i_end))
@@ -266,7 +268,7 @@ def test_truncated_mcap_is_recovered_and_loss_reported(synthetic, tmp_path, caps
 
 
 def test_bag_without_needed_topics_lists_what_it_has(tmp_path, capsys):
-    with bags.BagRecorder(tmp_path, "chatter", [("/chatter", "std_msgs/msg/String")]) as rec:
+    with BagRecorder(tmp_path, "chatter", [("/chatter", "std_msgs/msg/String")]) as rec:
         rec.write_message("/chatter", 1, rec.types["std_msgs/msg/String"](data="hi"))
     rc = main(["analyze", str(rec.path)])
     err = capsys.readouterr().err
@@ -275,7 +277,7 @@ def test_bag_without_needed_topics_lists_what_it_has(tmp_path, capsys):
 
 
 def test_gyro_topic_of_wrong_type(tmp_path, capsys):
-    bag = make_bag(tmp_path, seconds=2.0, gyro_type=bags.JOINT_STATE, gyro_topic="/gyro_js")
+    bag = make_bag(tmp_path, seconds=2.0, gyro_type=JOINT_STATE, gyro_topic="/gyro_js")
     rc = main(["analyze", str(bag), "--gyro-topic", "/gyro_js"])
     err = capsys.readouterr().err
     assert rc == 2
@@ -321,7 +323,7 @@ def test_normal_move_of_the_new_layout_equals_the_evaluator_bit_for_bit(tmp_path
     """MovePlan, pre-roll and uint64 id: analyze's numbers are the evaluator's own call's."""
     from zvshape_ros.analysis.report import evaluate_run, report_to_msg_fields, select_samples, window_for
     bag = make_bag(tmp_path, move_id=MOVE_ID, plan=True, noise=1e-3, bump=BUMP)
-    run = bags.load_run(bag)
+    run = load_run(bag)
     (ev,) = [e for e in run.events if e["event"] == FINISHED]
     start = ev["header"]["stamp"]["sec"] * 10**9 + ev["header"]["stamp"]["nanosec"]
     window = window_for(ev["settle_time"], 3.0)  # the evaluator node, as it calls them
@@ -375,7 +377,7 @@ def test_stopped_move_with_part_of_its_window_is_fitted_over_that_part(tmp_path)
     assert m.fields["residual_amplitude"] == pytest.approx(AMP, rel=2e-3)
     assert m.fields["identified_fd"] == pytest.approx(FD, rel=2e-3)
     # a longer minimum is refused with the reason
-    (strict,) = moves_from_run(bags.load_run(bag), min_residual=2.0)
+    (strict,) = moves_from_run(load_run(bag), min_residual=2.0)
     assert math.isnan(strict.report.evaluation.residual_amplitude)
     assert strict.note.endswith("the fit needs >= 2.00 s (as asked)")
 
@@ -409,7 +411,7 @@ def test_recorder_error_and_missing_start_duration(tmp_path, capsys):
     out = capsys.readouterr().out
     assert f"recorder error: {error}" in out and "recorded outcome: aborted: disk full" in out
     # t_f from the MovePlan when the STARTED event has none
-    run = bags.load_run(bag)
+    run = load_run(bag)
     run.events[0]["duration"] = 0.0
     (m,) = moves_from_run(run)
     assert m.outcome == "incomplete" and m.duration == pytest.approx(2.0)

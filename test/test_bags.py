@@ -1,4 +1,4 @@
-"""Tests of zvshape_ros.analysis.bags: round trips through real rosbag2/MCAP files.
+"""Tests of zvshape_ros.bag: round trips through real rosbag2/MCAP files.
 
 Messages are serialised by rclpy (the real rmw), as a raw subscription would deliver
 them, or by the rosbags typestore; no node is created. Bags are read back with rosbags
@@ -13,6 +13,7 @@ import subprocess
 import sys
 import textwrap
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +21,12 @@ import pytest
 import yaml
 
 from helpers import tmpfs
-from zvshape_ros.analysis import bags
+from zvshape_ros.bag.errors import BagError, BagWriteError
+from zvshape_ros.bag.reader import list_topics, open_bag, read_messages
+from zvshape_ros.bag.run import find_gaps, load_run
+from zvshape_ros.bag.types import (ANGLE, IMU, JOINT_STATE, PHASE_HOLD, PHASE_MOVE, PHASE_PREROLL,
+                                   PHASE_STOP, PLAN, SETPOINT, deserialize, typestore)
+from zvshape_ros.bag.writer import FLUSH_INTERVAL, BagRecorder, qos_profile
 
 rclpy_ser = pytest.importorskip("rclpy.serialization")
 from sensor_msgs.msg import Imu, JointState  # noqa: E402
@@ -31,8 +37,8 @@ ser = rclpy_ser.serialize_message
 T0 = 1_700_000_000  # [s] epoch of the synthetic run
 REPO = Path(__file__).resolve().parent.parent
 # the layout of bags recorded before MovePlan: request and planned trajectory on topics of their own
-TOPICS = {"/zvshape/gyro": bags.IMU, "/zvshape/carriage/joint_states": bags.JOINT_STATE,
-          "/zvshape/setpoint": bags.SETPOINT, "/zvshape/request": "zvshape_interfaces/msg/MoveRequest",
+TOPICS = {"/zvshape/gyro": IMU, "/zvshape/carriage/joint_states": JOINT_STATE,
+          "/zvshape/setpoint": SETPOINT, "/zvshape/request": "zvshape_interfaces/msg/MoveRequest",
           "/zvshape/report": "zvshape_interfaces/msg/ResidualReport",
           "/zvshape/planned_trajectory": "trajectory_msgs/msg/JointTrajectory"}
 
@@ -88,7 +94,7 @@ def trajectory():
 
 def record(root, n=10, name="run", **kw):
     """A bag of n samples per 1 kHz topic plus one request, trajectory, report."""
-    with bags.BagRecorder(root, name, TOPICS, **kw) as rec:
+    with BagRecorder(root, name, TOPICS, **kw) as rec:
         t = T0 * 10**9
         rec.write("/zvshape/request", t, ser(request()))
         rec.write("/zvshape/planned_trajectory", t, ser(trajectory()))
@@ -116,7 +122,7 @@ def test_metadata_is_rosbag2_jazzy(tmp_path):
 def test_round_trip_rosbags(tmp_path):
     path = record(tmp_path)
     got = {}
-    for topic, t, msg in bags.read_messages(path):
+    for topic, t, msg in read_messages(path):
         got.setdefault(topic, []).append((t, msg))
     assert {k: len(v) for k, v in got.items()} == {**{k: 10 for k in TOPICS}, **dict.fromkeys(
         ["/zvshape/request", "/zvshape/report", "/zvshape/planned_trajectory"], 1)}
@@ -161,13 +167,13 @@ def test_round_trip_mcap_library(tmp_path):
 
 def test_constants_without_comments():
     # rosbags keeps '# ...' in string constants; we strip comments as rosidl does
-    store = bags.typestore()
+    store = typestore()
     assert store.types["zvshape_interfaces/msg/MoveRequest"].METHOD_ZV == MoveRequest.METHOD_ZV == "zv"
 
 
 def test_never_overwrites(tmp_path, monkeypatch):
-    monkeypatch.setattr(bags.time, "strftime", lambda fmt: "20260101-000000")
-    recs = [bags.BagRecorder(tmp_path, "same") for _ in range(3)]
+    monkeypatch.setattr(time, "strftime", lambda fmt: "20260101-000000")
+    recs = [BagRecorder(tmp_path, "same") for _ in range(3)]
     for r in recs:
         r.close()
     assert [r.path.name for r in recs] == ["20260101-000000_same", "20260101-000000_same_2",
@@ -177,52 +183,52 @@ def test_never_overwrites(tmp_path, monkeypatch):
 
 def test_closes_on_exception(tmp_path):
     with pytest.raises(RuntimeError, match="move failed"):
-        with bags.BagRecorder(tmp_path, "fail", {"/zvshape/gyro": bags.IMU}) as rec:
+        with BagRecorder(tmp_path, "fail", {"/zvshape/gyro": IMU}) as rec:
             rec.write("/zvshape/gyro", 5, ser(imu(0)))
             raise RuntimeError("move failed")
-    assert rec.closed and bags.list_topics(rec.path) == {"/zvshape/gyro": (bags.IMU, 1)}
+    assert rec.closed and list_topics(rec.path) == {"/zvshape/gyro": (IMU, 1)}
     rec.close()  # idempotent
     assert rec.write("/zvshape/gyro", 6, ser(imu(1))) is False and rec.dropped == 1
 
 
 def test_recorder_errors(tmp_path):
-    with bags.BagRecorder(tmp_path, "e", {"/a": bags.IMU}) as rec:
-        with pytest.raises(bags.BagError, match="topic /b was not added"):
+    with BagRecorder(tmp_path, "e", {"/a": IMU}) as rec:
+        with pytest.raises(BagError, match="topic /b was not added"):
             rec.write("/b", 0, b"")
-        with pytest.raises(bags.BagError, match="topic /a added twice"):
-            rec.add_topic("/a", bags.IMU)
-        with pytest.raises(bags.BagError, match="unknown message type 'no/msg/Such'"):
+        with pytest.raises(BagError, match="topic /a added twice"):
+            rec.add_topic("/a", IMU)
+        with pytest.raises(BagError, match="unknown message type 'no/msg/Such'"):
             rec.add_topic("/c", "no/msg/Such")
 
 
 def test_threads_write_concurrently(tmp_path):
     raw = ser(imu(0))
-    with bags.BagRecorder(tmp_path, "mt", {f"/t{k}": bags.IMU for k in range(4)}) as rec:
+    with BagRecorder(tmp_path, "mt", {f"/t{k}": IMU for k in range(4)}) as rec:
         def work(k):
             for i in range(500):
                 rec.write(f"/t{k}", i, raw)
         threads = [threading.Thread(target=work, args=(k,)) for k in range(4)]
         [t.start() for t in threads]
         [t.join() for t in threads]
-    assert bags.list_topics(rec.path) == {f"/t{k}": (bags.IMU, 500) for k in range(4)}
+    assert list_topics(rec.path) == {f"/t{k}": (IMU, 500) for k in range(4)}
 
 
 def test_qos_profile_from_rclpy():
     from rclpy.qos import qos_profile_sensor_data
-    q = bags.qos_profile(qos_profile_sensor_data)
+    q = qos_profile(qos_profile_sensor_data)
     assert (q.reliability.name, q.history.name, q.depth) == ("BEST_EFFORT", "KEEP_LAST", 5)
-    assert bags.qos_profile({"reliability": "best_effort"}).reliability.name == "BEST_EFFORT"
+    assert qos_profile({"reliability": "best_effort"}).reliability.name == "BEST_EFFORT"
 
 
 def test_single_mcap_and_folder_without_metadata(tmp_path):
     path = record(tmp_path, custom_data={"move_id": 2**40 + 7, "outcome": "finished"})
     mcap = path / (path.name + ".mcap")
-    assert bags.list_topics(mcap)["/zvshape/gyro"] == (bags.IMU, 10)
-    run = bags.load_run(mcap)  # a single file: nothing is missing
+    assert list_topics(mcap)["/zvshape/gyro"] == (IMU, 10)
+    run = load_run(mcap)  # a single file: nothing is missing
     assert not run.warnings and run.has_metadata is None and run.custom_data["outcome"] == "finished"
     (path / "metadata.yaml").unlink()  # as when the recorder could not write it
     with pytest.warns(RuntimeWarning, match="no metadata.yaml"):
-        run = bags.load_run(path)
+        run = load_run(path)
     (w,) = run.warnings
     assert run.gyro_t.size == 10 and w.kind == "no_metadata" and run.has_metadata is False
     assert not run.recovered and "custom data read from the MCAP" in str(w)
@@ -231,7 +237,7 @@ def test_single_mcap_and_folder_without_metadata(tmp_path):
 
 
 def test_load_run(tmp_path):
-    run = bags.load_run(record(tmp_path))
+    run = load_run(record(tmp_path))
     np.testing.assert_array_equal(run.gyro_stamp_ns, T0 * 10**9 + np.arange(10) * 1_000_000)
     np.testing.assert_array_equal(run.gyro_rate, np.sin(np.arange(10) / 50))
     assert run.gyro_t.dtype == np.float64 and run.gyro_t[1] - run.gyro_t[0] == pytest.approx(1e-3, abs=1e-6)
@@ -245,23 +251,23 @@ def test_load_run(tmp_path):
     assert len(run.trajectories[0]["points"]) == 3 and run.events == [] and run.angle["t"].size == 0
     assert run.plans == [] and "move_id" not in run.requests[0]
     assert sp["phase"].tolist() == [0] * 10  # rclpy's default: PHASE_HOLD
-    x = bags.load_run(record(tmp_path, name="x"), gyro_axis="x")
+    x = load_run(record(tmp_path, name="x"), gyro_axis="x")
     np.testing.assert_array_equal(x.gyro_rate, 0.1 * np.arange(10))
 
 
 def test_fast_path_equals_deserialize(tmp_path):
     """Mixed frame_id lengths, joint lists, an empty velocity and big-endian CDR."""
-    store = bags.typestore()
-    with bags.BagRecorder(tmp_path, "mixed", {"/g": bags.IMU, "/j": bags.JOINT_STATE,
-                                              "/s": bags.SETPOINT}) as rec:
+    store = typestore()
+    with BagRecorder(tmp_path, "mixed", {"/g": IMU, "/j": JOINT_STATE,
+                                              "/s": SETPOINT}) as rec:
         for i in range(60):
             rec.write("/g", i, ser(imu(i, frame="g" * (i % 7))))
             rec.write("/j", i, ser(joint(i, names=("carriage", "hook")[: 1 + i % 2][::-1], vel=i % 5 > 0)))
             rec.write("/s", i, ser(setpoint(i)))
-        be = store.deserialize_cdr(ser(imu(99)), bags.IMU)  # a big-endian message too
-        rec.write("/g", 99, store.serialize_cdr(be, bags.IMU, little_endian=False))
+        be = store.deserialize_cdr(ser(imu(99)), IMU)  # a big-endian message too
+        rec.write("/g", 99, store.serialize_cdr(be, IMU, little_endian=False))
     kw = dict(gyro_topic="/g", carriage_topic="/j", setpoint_topic="/s")
-    fast, slow = bags.load_run(rec.path, **kw), bags.load_run(rec.path, fast=False, **kw)
+    fast, slow = load_run(rec.path, **kw), load_run(rec.path, fast=False, **kw)
     for f in ("gyro_stamp_ns", "gyro_t", "gyro_rate", "carriage_t", "carriage_position", "carriage_velocity"):
         np.testing.assert_array_equal(getattr(fast, f), getattr(slow, f), err_msg=f)
     for k in slow.setpoints:
@@ -272,7 +278,7 @@ def test_fast_path_equals_deserialize(tmp_path):
 
 def test_rmw_padding_tolerated():
     raw = ser(joint(1, vel=False))  # rmw_fastrtps adds padding rosbags' strict check refuses
-    msg = bags.deserialize(bags.typestore(), raw, bags.JOINT_STATE)
+    msg = deserialize(typestore(), raw, JOINT_STATE)
     assert msg.position.tolist() == [1e-4] and msg.velocity.size == 0
 
 
@@ -282,13 +288,13 @@ def test_truncated_mcap_recovers(tmp_path):
     whole = mcap.read_bytes()
     mcap.write_bytes(whole[: int(len(whole) * 0.6)])
     with pytest.warns(RuntimeWarning, match="truncated"):
-        bag = bags.open_bag(path)
+        bag = open_bag(path)
     (w,) = bag.warnings
     assert bag.recovered and w.messages_expected == 18003 and w.kind == "truncated"
     assert 9000 < w.messages_recovered < 18003 and w.bytes_recovered + w.bytes_lost == len(whole) * 6 // 10
     assert f"recovered {w.messages_recovered} messages of 18003" in str(w) and str(mcap) in str(w)
     with pytest.warns(RuntimeWarning):
-        run = bags.load_run(path)
+        run = load_run(path)
     n = run.gyro_t.size
     assert 3000 < n < 6000 and run.warnings
     np.testing.assert_array_equal(run.gyro_rate, np.sin(np.arange(n) / 50))  # the first n, intact
@@ -296,40 +302,40 @@ def test_truncated_mcap_recovers(tmp_path):
 
 
 def test_bad_paths(tmp_path):
-    with pytest.raises(bags.BagError, match="nothere: no such file"):
-        bags.open_bag(tmp_path / "nothere")
+    with pytest.raises(BagError, match="nothere: no such file"):
+        open_bag(tmp_path / "nothere")
     (tmp_path / "notabag").mkdir()
     (tmp_path / "notabag" / "readme.txt").write_text("x")
-    with pytest.raises(bags.BagError, match=r"notabag: not a bag .*readme.txt"):
-        bags.open_bag(tmp_path / "notabag")
+    with pytest.raises(BagError, match=r"notabag: not a bag .*readme.txt"):
+        open_bag(tmp_path / "notabag")
     junk = tmp_path / "junk.mcap"
     junk.write_bytes(b"hello world, not an mcap")
-    with pytest.raises(bags.BagError, match="junk.mcap: not an MCAP file"):
-        bags.open_bag(junk)
+    with pytest.raises(BagError, match="junk.mcap: not an MCAP file"):
+        open_bag(junk)
 
 
 def test_missing_topic_lists_topics(tmp_path):
     path = record(tmp_path)
-    with pytest.raises(bags.BagError, match=r"topic /imu not found; the bag has .*/zvshape/gyro \[sensor_msgs/msg/Imu, 10\]"):
-        bags.load_run(path, gyro_topic="/imu")
-    run = bags.load_run(path, setpoint_topic="/absent")  # optional topics may be absent
+    with pytest.raises(BagError, match=r"topic /imu not found; the bag has .*/zvshape/gyro \[sensor_msgs/msg/Imu, 10\]"):
+        load_run(path, gyro_topic="/imu")
+    run = load_run(path, setpoint_topic="/absent")  # optional topics may be absent
     assert run.setpoints["seq"].size == 0 and run.setpoints["seq"].dtype == np.uint64
 
 
 def test_wrong_gyro_type(tmp_path):
     path = record(tmp_path)
-    with pytest.raises(bags.BagError, match=str(path) + r".*topic /zvshape/setpoint has type "
+    with pytest.raises(BagError, match=str(path) + r".*topic /zvshape/setpoint has type "
                        r"zvshape_interfaces/msg/Setpoint, expected sensor_msgs/msg/Imu"):
-        bags.load_run(path, gyro_topic="/zvshape/setpoint")
+        load_run(path, gyro_topic="/zvshape/setpoint")
 
 
 def test_find_gaps():
     t = np.arange(100) * 1e-3
     t[50:] += 0.0025  # one step of 3.5 periods
-    assert bags.find_gaps(t, 1e-3).tolist() == [49]
-    assert bags.find_gaps(t, 1e-3, factor=4).size == 0
+    assert find_gaps(t, 1e-3).tolist() == [49]
+    assert find_gaps(t, 1e-3, factor=4).size == 0
     with pytest.raises(ValueError, match="nominal_period"):
-        bags.find_gaps(t, 0)
+        find_gaps(t, 0)
 
 
 # ---------------------------------------------------------------------------- new interfaces
@@ -338,21 +344,21 @@ MOVE_ID = 1_765_432_100_123_456  # [us since the epoch], as the player makes the
 
 
 def test_typestore_has_the_new_interfaces():
-    store = bags.typestore()
+    store = typestore()
     fields = lambda t: dict(store.fielddefs[t][1])  # noqa: E731
     assert {"MovePlan", "RecorderStatus"} <= {t.rsplit("/", 1)[1] for t in store.fielddefs
                                               if t.startswith("zvshape_interfaces/")}
-    assert fields(bags.SETPOINT)["phase"] == (1, ("uint8", 0))
+    assert fields(SETPOINT)["phase"] == (1, ("uint8", 0))
     for t in ("Setpoint", "MoveEvent", "MovePlan", "ResidualReport", "RigMoveStats", "RecorderStatus"):
         assert fields(f"zvshape_interfaces/msg/{t}")["move_id"] == (1, ("uint64", 0)), t
     assert fields("zvshape_interfaces/msg/MoveEvent")["stop_time"] == (1, ("float64", 0))
-    assert store.types[bags.SETPOINT].PHASE_STOP == bags.PHASE_STOP == 3
+    assert store.types[SETPOINT].PHASE_STOP == PHASE_STOP == 3
     assert store.types["zvshape_interfaces/msg/MoveEvent"].STOPPED == 5
 
 
 def new_layout_bag(root, n=20):
     """MovePlan, phased setpoints with a uint64 id, the evaluator's /zvshape/theta."""
-    store = bags.typestore()
+    store = typestore()
     T = store.types
     hdr = lambda i: T["std_msgs/msg/Header"](  # noqa: E731
         stamp=T["builtin_interfaces/msg/Time"](sec=T0, nanosec=i * 1_000_000), frame_id="")
@@ -363,28 +369,28 @@ def new_layout_bag(root, n=20):
     pt = T["trajectory_msgs/msg/JointTrajectoryPoint"](
         positions=np.array([0.05]), velocities=np.zeros(1), accelerations=np.zeros(1),
         effort=np.zeros(0), time_from_start=T["builtin_interfaces/msg/Duration"](sec=0, nanosec=0))
-    plan = T[bags.PLAN](header=hdr(0), move_id=MOVE_ID, request=req,
+    plan = T[PLAN](header=hdr(0), move_id=MOVE_ID, request=req,
                         trajectory=T["trajectory_msgs/msg/JointTrajectory"](
                             header=hdr(0), joint_names=["carriage"], points=[pt, pt]),
                         mode_frequencies=np.array([1.42]), damping_ratios=np.array([0.15]),
                         predicted_peak=0.01, predicted_residual=1e-6)
-    phases = [bags.PHASE_HOLD] * 2 + [bags.PHASE_PREROLL] * 5 + [bags.PHASE_MOVE] * 8 + [bags.PHASE_STOP] * 5
-    with bags.BagRecorder(root, "new", {"/zvshape/move_plan": bags.PLAN, "/zvshape/setpoint": bags.SETPOINT,
-                                        "/zvshape/theta": bags.ANGLE}) as rec:
+    phases = [PHASE_HOLD] * 2 + [PHASE_PREROLL] * 5 + [PHASE_MOVE] * 8 + [PHASE_STOP] * 5
+    with BagRecorder(root, "new", {"/zvshape/move_plan": PLAN, "/zvshape/setpoint": SETPOINT,
+                                        "/zvshape/theta": ANGLE}) as rec:
         rec.write_message("/zvshape/move_plan", T0 * 10**9, plan)
         for i in range(n):
             ph = phases[i]
-            rec.write_message("/zvshape/setpoint", T0 * 10**9 + i, T[bags.SETPOINT](
+            rec.write_message("/zvshape/setpoint", T0 * 10**9 + i, T[SETPOINT](
                 header=hdr(i), seq=2**33 + i, move_id=MOVE_ID if ph else 0,
-                move_sample=max(i - 7, 0) if ph >= bags.PHASE_MOVE else 0, phase=ph,
+                move_sample=max(i - 7, 0) if ph >= PHASE_MOVE else 0, phase=ph,
                 position=0.05 + 1e-3 * i, velocity=0.1, acceleration=0.0, last=i == n - 1))
-            rec.write_message("/zvshape/theta", T0 * 10**9 + i, T[bags.ANGLE](
+            rec.write_message("/zvshape/theta", T0 * 10**9 + i, T[ANGLE](
                 header=hdr(i), angle=1e-3 * i, rate=0.5, bias=0.01))
     return rec.path
 
 
 def test_move_plan_phases_and_uint64_ids(tmp_path):
-    run = bags.load_run(new_layout_bag(tmp_path), require=())
+    run = load_run(new_layout_bag(tmp_path), require=())
     (plan,) = run.plans
     assert plan["move_id"] == MOVE_ID and plan["predicted_peak"] == 0.01
     # the plan is the request and the planned trajectory of its move
@@ -404,25 +410,26 @@ def test_move_plan_phases_and_uint64_ids(tmp_path):
 CHILD = textwrap.dedent("""
     import sys, time
     import numpy as np
-    from zvshape_ros.analysis import bags
+    from zvshape_ros.bag.types import IMU, JOINT_STATE, SETPOINT, typestore
+    from zvshape_ros.bag.writer import BagRecorder
     root, n, flush = sys.argv[1], int(sys.argv[2]), sys.argv[3] == "flush"
-    st = bags.typestore()
+    st = typestore()
     T = st.types
     v3, cov = T["geometry_msgs/msg/Vector3"], np.zeros(9)
     def hdr(i):
         return T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](
             sec=1_700_000_000 + i // 1000, nanosec=(i % 1000) * 1_000_000), frame_id="gyro")
-    rec = bags.BagRecorder(root, "killed", {"/g": bags.IMU, "/j": bags.JOINT_STATE, "/s": bags.SETPOINT})
+    rec = BagRecorder(root, "killed", {"/g": IMU, "/j": JOINT_STATE, "/s": SETPOINT})
     for i in range(n):  # three 1 kHz streams, as the suite records them
         log = (1_700_000_000_000 + i) * 1_000_000
-        rec.write_message("/g", log, T[bags.IMU](
+        rec.write_message("/g", log, T[IMU](
             header=hdr(i), orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
             orientation_covariance=cov, angular_velocity=v3(x=0.0, y=0.0, z=float(i)),
             angular_velocity_covariance=cov, linear_acceleration=v3(x=0.0, y=0.0, z=9.81),
             linear_acceleration_covariance=cov))
-        rec.write_message("/j", log, T[bags.JOINT_STATE](header=hdr(i), name=["carriage"],
+        rec.write_message("/j", log, T[JOINT_STATE](header=hdr(i), name=["carriage"],
             position=np.array([i * 1e-5]), velocity=np.zeros(1), effort=np.zeros(0)))
-        rec.write_message("/s", log, T[bags.SETPOINT](header=hdr(i), seq=i, move_id=7, move_sample=i,
+        rec.write_message("/s", log, T[SETPOINT](header=hdr(i), seq=i, move_id=7, move_sample=i,
             phase=2, position=i * 1e-5, velocity=0.01, acceleration=0.0, last=False))
     if flush:  # the node's timer, 0.3 s after the streams stopped
         rec.flush((1_700_000_000_000 + n - 1) * 1_000_000 + 300_000_000)
@@ -451,7 +458,7 @@ def test_sigkill_loses_at_most_the_flush_interval(tmp_path, mode):
     path = killed_bag(tmp_path, n, mode)
     assert sorted(p.name for p in path.iterdir()) == [path.name + ".mcap"]  # no metadata.yaml
     with pytest.warns(RuntimeWarning, match="no metadata.yaml"):
-        run = bags.load_run(path, "/g", "/j", "/s")
+        run = load_run(path, "/g", "/j", "/s")
     kinds = [w.kind for w in run.warnings]
     assert kinds == ["no_metadata", "no_summary"] and run.recovered and run.has_metadata is False
     assert "MCAP without summary" in str(run.warnings[1]) and run.warnings[1].bytes_lost == 0
@@ -462,7 +469,7 @@ def test_sigkill_loses_at_most_the_flush_interval(tmp_path, mode):
     if mode == "write":
         # the bound: a write closes the pending chunk once its oldest message is 0.25 s old,
         # so at most 0.25 s of each stream was still in memory
-        assert all(0 < x <= bags.FLUSH_INTERVAL * 1000 + 1 for x in lost), lost
+        assert all(0 < x <= FLUSH_INTERVAL * 1000 + 1 for x in lost), lost
     else:
         assert lost == [0, 0, 0]  # the timer's flush put the quiet tail on disk
 
@@ -489,20 +496,20 @@ def write_until_full(rec, limit=100_000):
     for i in range(limit):
         try:
             rec.write("/zvshape/gyro", T0 * 10**9 + i * 1_000_000, raw)
-        except bags.BagWriteError as err:
+        except BagWriteError as err:
             return err, i + 1
     pytest.fail(f"{limit} writes and no BagWriteError")
 
 
 def test_full_disk_fails_once_then_drops_and_closes_what_it_can(small_disk):
     earlier = record(small_disk, n=200, name="earlier")
-    before = bags.list_topics(earlier)
+    before = list_topics(earlier)
     fill(small_disk, 300_000)
-    rec = bags.BagRecorder(small_disk, "full", {"/zvshape/gyro": bags.IMU}, custom_data={"move_id": MOVE_ID})
+    rec = BagRecorder(small_disk, "full", {"/zvshape/gyro": IMU}, custom_data={"move_id": MOVE_ID})
     err, n = write_until_full(rec)
     assert re.fullmatch(rf"disk full while recording to {re.escape(str(rec.path))}: "
                         rf"\[Errno 28\] No space left on device", str(err))
-    assert isinstance(err, bags.BagError) and err.os_error.errno == 28 and rec.failed
+    assert isinstance(err, BagError) and err.os_error.errno == 28 and rec.failed
     assert rec.error == str(err) and rec.message_count == n
     # failed-closed: dropped and counted, never raised again
     assert rec.write("/zvshape/gyro", 1, ser(imu(1))) is False
@@ -513,7 +520,7 @@ def test_full_disk_fails_once_then_drops_and_closes_what_it_can(small_disk):
     assert any("the MCAP has no summary" in f for f in rec.failures), rec.failures
     # what was written before the failure is readable: whole chunks, then nothing
     with pytest.warns(RuntimeWarning):
-        bag = bags.open_bag(rec.path)
+        bag = open_bag(rec.path)
     assert bag.recovered and bag.warnings[-1].kind == "no_summary"
     got = bag.topics["/zvshape/gyro"][1]
     assert 0 < got < n
@@ -529,26 +536,26 @@ def test_full_disk_fails_once_then_drops_and_closes_what_it_can(small_disk):
             f.write(b"\0" * 65536)
             f.flush()
     names = sorted(p.name for p in small_disk.iterdir())
-    with pytest.raises(bags.BagWriteError, match="disk full while recording to"):
-        bags.BagRecorder(small_disk, "nospace", {"/zvshape/gyro": bags.IMU})
+    with pytest.raises(BagWriteError, match="disk full while recording to"):
+        BagRecorder(small_disk, "nospace", {"/zvshape/gyro": IMU})
     assert sorted(p.name for p in small_disk.iterdir()) == names
     # space back: earlier bags are intact, the next recording is normal
     (small_disk / "filler").unlink()
     (small_disk / "filler2").unlink()
-    assert bags.list_topics(earlier) == before and not bags.open_bag(earlier).warnings
+    assert list_topics(earlier) == before and not open_bag(earlier).warnings
     nxt = record(small_disk, n=200, name="next")
-    assert bags.list_topics(nxt) == before and not bags.open_bag(nxt).warnings
+    assert list_topics(nxt) == before and not open_bag(nxt).warnings
 
 
 def test_full_disk_then_space_back_before_close_finishes_the_bag(small_disk):
     filler = fill(small_disk, 300_000)
-    rec = bags.BagRecorder(small_disk, "full", {"/zvshape/gyro": bags.IMU})
+    rec = BagRecorder(small_disk, "full", {"/zvshape/gyro": IMU})
     err, n = write_until_full(rec)
     assert rec.write("/zvshape/gyro", 1, ser(imu(1))) is False
     filler.unlink()
     rec.close()
     assert rec.mcap_complete and rec.metadata_written and rec.failures == [str(err)]
-    bag = bags.open_bag(rec.path)  # read by rosbags, no recovery needed
+    bag = open_bag(rec.path)  # read by rosbags, no recovery needed
     assert not bag.warnings and not bag.recovered
     assert bag.topics["/zvshape/gyro"][1] == n  # everything up to the failing write
     assert bag.custom_data == {"error": str(err), "dropped_messages": "1"}
@@ -558,16 +565,16 @@ def test_full_disk_then_space_back_before_close_finishes_the_bag(small_disk):
 
 
 def test_recorder_arguments_are_checked(tmp_path):
-    with pytest.raises(bags.BagError, match=r"flush_interval = 0: must be a number > 0 \[s\] or None"):
-        bags.BagRecorder(tmp_path, "x", flush_interval=0)
-    with pytest.raises(bags.BagError, match="chunk_bytes = 1.5: must be an integer > 0"):
-        bags.BagRecorder(tmp_path, "x", chunk_bytes=1.5)
-    rec = bags.BagRecorder(tmp_path, "x", {"/g": bags.IMU}, flush_interval=None)
+    with pytest.raises(BagError, match=r"flush_interval = 0: must be a number > 0 \[s\] or None"):
+        BagRecorder(tmp_path, "x", flush_interval=0)
+    with pytest.raises(BagError, match="chunk_bytes = 1.5: must be an integer > 0"):
+        BagRecorder(tmp_path, "x", chunk_bytes=1.5)
+    rec = BagRecorder(tmp_path, "x", {"/g": IMU}, flush_interval=None)
     rec.write("/g", 0, ser(imu(0)))
     assert rec.flush(10**18) is False  # no age limit: only rosbags' 1 MiB, or a forced flush
     assert rec.flush(force=True) is True
     rec.set_custom_data("outcome", "cancelled")
     rec.close()
-    with pytest.raises(bags.BagError, match="recorder is closed, cannot set custom data 'error'"):
+    with pytest.raises(BagError, match="recorder is closed, cannot set custom data 'error'"):
         rec.set_custom_data("error", "late")
-    assert bags.open_bag(rec.path).custom_data == {"outcome": "cancelled"}
+    assert open_bag(rec.path).custom_data == {"outcome": "cancelled"}

@@ -216,7 +216,7 @@ def small_disk(tmp_path):
 def test_a_full_disk_fails_the_recording_not_the_recorder(suite, small_disk):
     from action_msgs.msg import GoalStatus
 
-    from zvshape_ros.analysis.bags import list_topics
+    from zvshape_ros.bag.reader import list_topics
 
     suite.bag_root = small_disk / "bags"
     suite.start("ideal")

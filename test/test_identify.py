@@ -91,8 +91,8 @@ def test_identify_needs_bag_or_excite(capsys):
 
 
 def test_identify_bag_without_gyro(tmp_path, capsys):
-    from zvshape_ros.analysis import bags
-    with bags.BagRecorder(tmp_path, "chatter", [("/chatter", "std_msgs/msg/String")]) as rec:
+    from zvshape_ros.bag.writer import BagRecorder
+    with BagRecorder(tmp_path, "chatter", [("/chatter", "std_msgs/msg/String")]) as rec:
         rec.write_message("/chatter", 1, rec.types["std_msgs/msg/String"](data="hi"))
     assert main(["identify", str(rec.path)]) == 1
     assert "topic /zvshape/gyro not found" in capsys.readouterr().err

@@ -46,7 +46,7 @@ def test_bags_open_with_rosbags_and_the_mcap_reader(suite):
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
-    from zvshape_ros.analysis.bags import typestore
+    from zvshape_ros.bag.types import typestore
 
     suite.start("ideal")
     _, result, _ = suite.execute(method="zv", distance=0.1, duration=0.8)
@@ -135,7 +135,7 @@ def test_player_without_a_simulator_says_so(suite):
 
 
 def _setpoints(bag):
-    from zvshape_ros.analysis.bags import load_run
+    from zvshape_ros.bag.run import load_run
 
     run = load_run(bag, require=())
     return run, run.setpoints
@@ -164,7 +164,7 @@ def test_simulator_killed_mid_move_aborts_and_the_bag_stays_readable(suite):
     from action_msgs.msg import GoalStatus
 
     from helpers import wait_future
-    from zvshape_ros.analysis.bags import list_topics
+    from zvshape_ros.bag.reader import list_topics
 
     suite.start("ideal")
     feedback = []
@@ -185,7 +185,7 @@ def _children_of(pattern):
 
 
 def test_ctrl_c_of_the_demo_leaves_no_process_and_readable_bags(tmp_path, ros_domain):
-    from zvshape_ros.analysis.bags import list_topics
+    from zvshape_ros.bag.reader import list_topics
 
     out = tmp_path / "demo"
     demo = subprocess.Popen([sys.executable, "-m", "zvshape_ros.cli", "demo", "--out", str(out),

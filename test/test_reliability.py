@@ -53,7 +53,7 @@ def test_sigint_mid_move_stops_on_the_ramp_answers_the_goal_and_exits_within_3_s
 
     from zvshape_interfaces.action import ExecuteMove
     from zvshape_interfaces.msg import Setpoint
-    from zvshape_ros.analysis.bags import load_run
+    from zvshape_ros.bag.run import load_run
     from helpers import goal_from
 
     launch = subprocess.Popen([sys.executable, "-m", "zvshape_ros.cli", "launch", "--rig",
@@ -109,7 +109,7 @@ def test_sigint_mid_move_stops_on_the_ramp_answers_the_goal_and_exits_within_3_s
 
 def test_each_bag_holds_its_own_move_and_a_late_joiner_gets_the_newest_report(suite):
     from zvshape_interfaces.msg import ResidualReport
-    from zvshape_ros.analysis.bags import list_topics
+    from zvshape_ros.bag.reader import list_topics
     from zvshape_ros.nodes import qos
 
     suite.start("ideal")
@@ -265,7 +265,7 @@ def test_config_yaml_is_generated_from_the_parameter_table():
 
 def _theta_record(suite, distance):
     """One lockstep move on a fresh suite: (report, relative gyro stamps, rates)."""
-    from zvshape_ros.analysis.bags import load_run
+    from zvshape_ros.bag.run import load_run
 
     _, result, _ = suite.execute(method="proposed", distance=distance, duration=0.76)
     assert result.success, result.message
@@ -301,7 +301,7 @@ def test_no_sample_is_lost_in_a_bag_beside_two_busy_loops(suite, busy):
     subscribed afresh at each START. Now every stream is in the bag without a gap from the
     pre-roll to the end of the settle time."""
     from zvshape_interfaces.msg import Setpoint
-    from zvshape_ros.analysis.bags import load_run
+    from zvshape_ros.bag.run import load_run
 
     suite.start("ideal")
     for distance in (0.1, -0.1):

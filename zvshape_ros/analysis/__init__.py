@@ -1,4 +1,4 @@
-"""Analysis floor: angle from gyro, residual evaluation, identification, bags and reports.
+"""Analysis floor: angle from gyro, residual evaluation, identification and reports.
 
 Import the submodule you need; this package imports nothing at import time, so loading
 ``zvshape_ros.analysis.theta`` in the 1 kHz evaluator does not pull in scipy or bag code.
@@ -7,5 +7,4 @@ Import the submodule you need; this package imports nothing at import time, so l
   shared by the live evaluator and bag analysis.
 - :mod:`zvshape_ros.analysis.residual`: ``evaluate_move`` -> ``MoveEvaluation``.
 - :mod:`zvshape_ros.analysis.identify`: ``identify_free_oscillation``, ``write_modes_yaml``.
-- :mod:`zvshape_ros.analysis.bags`: rosbag2 / MCAP reading and writing.
 """

@@ -31,10 +31,12 @@ from pathlib import Path
 
 import numpy as np
 
-from zvshape_ros.analysis import bags as _bags
 from zvshape_ros.analysis import report as _report
 from zvshape_ros.analysis.report import (evaluate_run, moves_from_run, report_to_msg_fields,
                                          select_samples)
+from zvshape_ros.bag.errors import BagError
+from zvshape_ros.bag.run import find_gaps, load_run
+from zvshape_ros.bag.types import PHASE_MOVE, PHASE_STOP
 
 SCHEMA = "zvshape.analyze/1"
 #: ResidualReport fields that are angles [rad]; the live comparison is over these.
@@ -150,7 +152,7 @@ def setpoint_statistics(run, move_id=None, t_lo=None, t_hi=None, event=None):
 
     Parameters
     ----------
-    run : zvshape_ros.analysis.bags.Run
+    run : zvshape_ros.bag.run.Run
     move_id : int, optional
         Setpoints carrying this ``move_id`` in phase PHASE_MOVE or PHASE_STOP (not its
         pre-roll); None: those with stamps in ``[t_lo, t_hi]`` [ns].
@@ -170,13 +172,13 @@ def setpoint_statistics(run, move_id=None, t_lo=None, t_hi=None, event=None):
     """
     sp = run.setpoints
     if move_id is not None:
-        sel = (sp["move_id"] == move_id) & np.isin(sp["phase"], (_bags.PHASE_MOVE, _bags.PHASE_STOP))
+        sel = (sp["move_id"] == move_id) & np.isin(sp["phase"], (PHASE_MOVE, PHASE_STOP))
     elif t_lo is not None:
         sel = (sp["stamp_ns"] >= t_lo) & (sp["stamp_ns"] <= t_hi)
     else:
         sel = np.zeros(sp["t"].size, bool)
     n = int(sel.sum())
-    out = {"count": n, "stop_count": int((sel & (sp["phase"] == _bags.PHASE_STOP)).sum()),
+    out = {"count": n, "stop_count": int((sel & (sp["phase"] == PHASE_STOP)).sum()),
            "missing": None, "mean_period": None, "max_period": None,
            "distance": None, "max_velocity": None, "max_acceleration": None}
     if n:
@@ -222,7 +224,7 @@ def stream_gap_warnings(run, topic, factor=3.0):
     if t.size < 3:
         return []
     period = float(np.median(np.diff(t)))
-    idx = _bags.find_gaps(t, period, factor)
+    idx = find_gaps(t, period, factor)
     if not idx.size:
         return []
     longest = float(np.max(t[idx + 1] - t[idx]))
@@ -274,7 +276,7 @@ def free_oscillation(run, t_start=None, t_end=None, rest_window=0.5, max_modes=2
 
     Parameters
     ----------
-    run : zvshape_ros.analysis.bags.Run
+    run : zvshape_ros.bag.run.Run
     t_start, t_end : float, optional
         Span analysed [s after the first gyro sample]; default: from the largest |theta|
         in the first half of the record (the start of the free decay) to the end.
@@ -339,7 +341,7 @@ def identify_bag(path, *, gyro_topic="/zvshape/gyro", gyro_axis="z",
 
     Raises
     ------
-    zvshape_ros.analysis.bags.BagError
+    zvshape_ros.bag.errors.BagError
         Unreadable bag, missing or mistyped gyro topic.
     zvshape_ros.shaping.errors.ShapingError
         Too short a free oscillation.
@@ -350,10 +352,10 @@ def identify_bag(path, *, gyro_topic="/zvshape/gyro", gyro_axis="z",
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        run = _bags.load_run(path, gyro_topic, carriage_topic, None, gyro_axis=gyro_axis,
+        run = load_run(path, gyro_topic, carriage_topic, None, gyro_axis=gyro_axis,
                              angle_topic=None, require=("gyro",))
     if run.gyro_t.size == 0:
-        raise _bags.BagError(f"{path}: topic {gyro_topic} has no message")
+        raise BagError(f"{path}: topic {gyro_topic} has no message")
     notes = [str(w) for w in run.warnings] + stream_gap_warnings(run, gyro_topic)
     ends = [e for e in run.events if int(e["event"]) in TERMINAL_EVENTS]
     if ends and t_start is None:
@@ -413,7 +415,7 @@ def analyze_bag(path, *, gyro_topic="/zvshape/gyro", carriage_topic="/zvshape/ca
 
     Raises
     ------
-    zvshape_ros.analysis.bags.BagError
+    zvshape_ros.bag.errors.BagError
         Unreadable bag, missing topic or wrong type (the message names file and topic),
         no gyro sample.
     ValueError
@@ -426,11 +428,11 @@ def analyze_bag(path, *, gyro_topic="/zvshape/gyro", carriage_topic="/zvshape/ca
                          "the first gyro sample] and its t_f [s])")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # recoveries are in run.warnings
-        run = _bags.load_run(path, gyro_topic, carriage_topic,
+        run = load_run(path, gyro_topic, carriage_topic,
                              setpoint_topic if setpoint_topic else None, gyro_axis=gyro_axis,
                              angle_topic=None)  # theta is recomputed, the evaluator's is not read
     if run.gyro_t.size == 0:
-        raise _bags.BagError(f"{path}: topic {gyro_topic} has no message")
+        raise BagError(f"{path}: topic {gyro_topic} has no message")
     notes = [str(w) for w in run.warnings] + stream_gap_warnings(run, gyro_topic)
     moves = []
     if move_start is not None:
@@ -494,7 +496,7 @@ def streams_ending_early(run, moves, topics):
 
     Parameters
     ----------
-    run : zvshape_ros.analysis.bags.Run
+    run : zvshape_ros.bag.run.Run
     moves : list of MoveSummary
     topics : dict
         ``{"gyro": topic, "carriage": topic, "setpoint": topic or None}`` (None: not read).

@@ -235,7 +235,7 @@ def _stop_from_setpoints(run, move_id, start_ns):
 
 def moves_from_run(run, *, rest_window=0.5, residual_window=3.0,
                    settling_threshold=math.radians(0.5), min_residual=None):
-    """Re-evaluate every move of a loaded bag (:func:`zvshape_ros.analysis.bags.load_run`).
+    """Re-evaluate every move of a loaded bag (:func:`zvshape_ros.bag.run.load_run`).
 
     Uses the move events the player recorded (start stamp, t_f, settle time) and the same
     sample selection and evaluation as the live evaluator node: for a move whose gyro
@@ -249,7 +249,7 @@ def moves_from_run(run, *, rest_window=0.5, residual_window=3.0,
 
     Parameters
     ----------
-    run : zvshape_ros.analysis.bags.Run
+    run : zvshape_ros.bag.run.Run
     rest_window, residual_window, settling_threshold
         As the evaluator node's parameters ([s], [s], [rad]).
     min_residual : float, optional

@@ -85,7 +85,7 @@ def run(args):
     import json
 
     from zvshape_ros.analysis import analyze as A
-    from zvshape_ros.analysis.bags import BagError
+    from zvshape_ros.bag.errors import BagError
 
     if (args.move_start is None) != (args.duration is None):
         print("zvshape analyze: error: --move-start and --duration go together", file=sys.stderr)

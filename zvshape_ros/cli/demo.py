@@ -64,8 +64,8 @@ def _fmt(x, digits=3):
 
 def run(args):
     from zvshape_ros.analysis import plots
-    from zvshape_ros.analysis.bags import load_run
     from zvshape_ros.analysis.report import moves_from_run
+    from zvshape_ros.bag.run import load_run
     from zvshape_ros.nodes.client import MoveClient
     from zvshape_ros.nodes.common import trajectory_from_msg
     from zvshape_ros.nodes.launcher import Suite, run_parameters

@@ -115,8 +115,8 @@ def excite(args):
 
 def run(args):
     from zvshape_ros.analysis import analyze as A
-    from zvshape_ros.analysis.bags import BagError
     from zvshape_ros.analysis.identify import write_modes_yaml
+    from zvshape_ros.bag.errors import BagError
     from zvshape_ros.shaping.errors import ShapingError
 
     if args.excite == bool(args.bag):

@@ -35,12 +35,12 @@ def load_messages(path, topics=None, exclude=()):
 
     Raises
     ------
-    zvshape_ros.analysis.bags.BagError
+    zvshape_ros.bag.errors.BagError
         Unreadable bag, or an unknown topic in ``topics`` (the message lists the bag's).
     """
     import warnings
 
-    from zvshape_ros.analysis.bags import open_bag
+    from zvshape_ros.bag.reader import open_bag
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         bag = open_bag(path)
@@ -52,7 +52,7 @@ def load_messages(path, topics=None, exclude=()):
 
 
 def run(args):
-    from zvshape_ros.analysis.bags import BagError
+    from zvshape_ros.bag.errors import BagError
 
     try:
         topics, messages, warns = load_messages(args.bag, args.topics, args.exclude)

@@ -30,7 +30,8 @@ from zvshape_interfaces.msg import (MoveEvent, MovePlan, PendulumAngle, Recorder
                                     ResidualReport, RigMoveStats, Setpoint)
 from zvshape_interfaces.srv import Record
 from zvshape_ros import names
-from zvshape_ros.analysis.bags import BagError, BagRecorder, qos_profile
+from zvshape_ros.bag.errors import BagError
+from zvshape_ros.bag.writer import BagRecorder, qos_profile
 from zvshape_ros.nodes import common, qos
 from zvshape_ros.nodes.parameters import Parameters
 
