@@ -1,112 +1,163 @@
 """Recovery of a damaged MCAP: what a killed writer (no summary) or a truncated file holds.
 
-Read by :func:`zvshape_ros.bag.reader.open_bag` when rosbags cannot open a file.
+Read by :func:`zvshape_ros.bag.reader.open_bag` when rosbags cannot open a file. The
+records are read one by one by the mcap library's
+:class:`~mcap.stream_reader.StreamReader`, which also decompresses the chunks, from a view
+of the file that refuses a read past its end, so that reading stops at the first record
+the file does not hold whole. Only a partly written uncompressed chunk, which
+StreamReader reads whole or not at all, is opened here, to read the records it does hold.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import struct
 from pathlib import Path
 
+from mcap.exceptions import McapError
+from mcap.opcode import Opcode
+from mcap.records import Channel, Chunk, Footer, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader, breakup_chunk
+
 from zvshape_ros.bag.errors import BagError, BagWarning
 
-
-_U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
 _MAGIC = b"\x89MCAP0\r\n"
+#: a chunk's fixed fields before its compression string: start and end time, size, crc
+_CHUNK_TIMES_SIZE_CRC = 8 + 8 + 8 + 4
 
 
-def _decompress(kind, data):
-    if not kind:
-        return data
-    if kind == "zstd":
-        import zstandard
-        return zstandard.ZstdDecompressor().decompress(data)
-    if kind == "lz4":
-        import lz4.frame
-        return lz4.frame.decompress(data)
-    raise ValueError(f"unsupported chunk compression {kind!r}")
+class _Cut(Exception):
+    """A read went past the end of the data: the record being read is not whole."""
 
 
-class _Scan:
-    """Sequential MCAP record parser that stops cleanly at the first damaged record."""
+class _View:
+    """``data[pos:end]`` read as a stream whose reads are whole or raise :class:`_Cut`.
 
-    def __init__(self, buf):
-        self.buf, self.schemas, self.channels, self.messages = buf, {}, {}, []
-        self.metadata, self.channel_metadata, self.footer = {}, {}, False
+    StreamReader takes a short read for the rest of a record; this makes the end of the
+    data the end of the last whole record.
+    """
 
-    def _str(self, b, p):
-        n = _U32.unpack_from(b, p)[0]
-        return b[p + 4:p + 4 + n].decode(), p + 4 + n
+    def __init__(self, data, pos, end=None):
+        self.data, self.pos, self.end = data, pos, len(data) if end is None else min(end, len(data))
 
-    def _map(self, b, p):
-        end, p, values = p + 4 + _U32.unpack_from(b, p)[0], p + 4, {}
-        while p < end:
-            k, p = self._str(b, p)
-            values[k], p = self._str(b, p)
-        return values, end
+    def read(self, n):
+        if self.pos + n > self.end:
+            raise _Cut
+        self.pos += n
+        return self.data[self.pos - n:self.pos]
 
-    def records(self, b, pos, end):
-        """Parse records in ``b[pos:end]``; return the end of the last complete one."""
-        while pos + 9 <= end:
-            op, n = b[pos], _U64.unpack_from(b, pos + 1)[0]
-            body, nxt = pos + 9, pos + 9 + n
-            if op == 0x06:  # chunk: a partial uncompressed chunk is parsed as far as it goes
-                kind, p = self._str(b, body + 28)
-                size = _U64.unpack_from(b, p)[0] if p + 8 <= end else 0
-                if nxt > end:
-                    if not kind and p + 8 <= end:
-                        self.records(b, p + 8, min(end, p + 8 + size))
-                    return pos
-                inner = bytes(_decompress(kind, b[p + 8:p + 8 + size]))
-                _Scan.records(self, inner, 0, len(inner))
-            elif nxt > end:
-                return pos
-            elif op == 0x03:
-                sid = _U16.unpack_from(b, body)[0]
-                name, p = self._str(b, body + 2)
-                enc, p = self._str(b, p)
-                self.schemas[sid] = (name, enc, bytes(b[p + 4:p + 4 + _U32.unpack_from(b, p)[0]]).decode())
-            elif op == 0x04:
-                cid, sid = _U16.unpack_from(b, body)[0], _U16.unpack_from(b, body + 2)[0]
-                topic, p = self._str(b, body + 4)
-                _, p = self._str(b, p)  # message encoding
-                self.channel_metadata[topic], _ = self._map(b, p)
-                self.channels[cid] = (topic, sid)
-            elif op == 0x05:
-                self.messages.append((_U16.unpack_from(b, body)[0], _U64.unpack_from(b, body + 6)[0],
-                                      bytes(b[body + 22:nxt])))
-            elif op == 0x0C:  # metadata record (rosbags: "rosbag2", written at close)
-                name, p = self._str(b, body)
-                self.metadata[name], _ = self._map(b, p)
-            elif op == 0x02:  # footer: file complete
-                self.footer = True
-                return nxt
-            pos = nxt
-        return pos
+
+@dataclasses.dataclass
+class Recovered:
+    """The records read from a damaged MCAP, in file order.
+
+    Attributes
+    ----------
+    schemas : dict
+        schema id -> (name, encoding, definition text).
+    channels : dict
+        channel id -> (topic, schema id).
+    channel_metadata : dict
+        topic -> the channel's metadata (rosbag2: ``offered_qos_profiles``).
+    messages : list
+        (channel id, log time [ns], CDR bytes).
+    metadata : dict
+        name -> metadata record (rosbags writes "rosbag2" at close).
+    footer : bool
+        The file's footer was read (the file is complete).
+    """
+
+    schemas: dict = dataclasses.field(default_factory=dict)
+    channels: dict = dataclasses.field(default_factory=dict)
+    channel_metadata: dict = dataclasses.field(default_factory=dict)
+    messages: list = dataclasses.field(default_factory=list)
+    metadata: dict = dataclasses.field(default_factory=dict)
+    footer: bool = False
+
+    def add(self, record):
+        if isinstance(record, Message):
+            self.messages.append((record.channel_id, record.log_time, record.data))
+        elif isinstance(record, Chunk):
+            for inner in breakup_chunk(record):
+                self.add(inner)
+        elif isinstance(record, Schema):
+            self.schemas[record.id] = (record.name, record.encoding, record.data.decode())
+        elif isinstance(record, Channel):
+            self.channel_metadata[record.topic] = record.metadata
+            self.channels[record.id] = (record.topic, record.schema_id)
+        elif isinstance(record, Metadata):
+            self.metadata[record.name] = record.metadata
+        elif isinstance(record, Footer):
+            self.footer = True
+
+
+def _read_records(view, found):
+    """Add the whole records of ``view`` to ``found``; return where the last one ends."""
+    good = view.pos
+    try:
+        for record in StreamReader(view, skip_magic=True, emit_chunks=True).records:
+            found.add(record)
+            good = view.pos
+            if found.footer:
+                break
+    except _Cut:
+        pass
+    return good
+
+
+def _read_partial_chunk(data, pos, found):
+    """Add the whole records of the uncompressed chunk record cut short at ``data[pos:]``."""
+    head = _View(data, pos + 9 + _CHUNK_TIMES_SIZE_CRC)  # after opcode and record length
+    try:
+        compression = head.read(struct.unpack("<I", head.read(4))[0])
+        size = struct.unpack("<Q", head.read(8))[0]
+    except _Cut:
+        return
+    if not compression:  # a compressed chunk cut short cannot be decompressed
+        _read_records(_View(data, head.pos, head.pos + size), found)
 
 
 def recover_mcap(path, expected=None):
-    """Read what is readable of a damaged MCAP; return (scan, BagWarning)."""
-    buf = Path(path).read_bytes()
-    if buf[:8] != _MAGIC:
+    """Read what is readable of a damaged MCAP.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The ``.mcap`` file.
+    expected : int or None
+        Message count of metadata.yaml, for the warning.
+
+    Returns
+    -------
+    (Recovered, BagWarning)
+
+    Raises
+    ------
+    BagError
+        If the file is not an MCAP (bad magic).
+    """
+    data = Path(path).read_bytes()
+    if data[:8] != _MAGIC:
         raise BagError(f"{path}: not an MCAP file (bad magic)")
-    scan = _Scan(buf)
+    found = Recovered()
     try:
-        good = scan.records(buf, 8, len(buf))
-    except (struct.error, UnicodeDecodeError, ValueError, ImportError) as err:
-        good = 8 if not scan.messages else len(buf)  # unknown point of failure
+        good = _read_records(_View(data, len(_MAGIC)), found)
+        if good < len(data) and not found.footer and data[good] == Opcode.CHUNK:
+            _read_partial_chunk(data, good, found)
+    except (McapError, struct.error, ValueError, ImportError) as err:
+        good = 8 if not found.messages else len(data)  # unknown point of failure
         note = f" (stopped: {err})"
     else:
         note = ""
-    lost = len(buf) - good
+    lost = len(data) - good
     exp = f" of {expected} in metadata.yaml" if expected is not None else ""
-    if not note and good == len(buf) and not scan.footer:
+    if not note and good == len(data) and not found.footer:
         kind = "no_summary"
         msg = (f"{path}: MCAP without summary (its writer never closed it: killed, or the disk "
-               f"was full); recovered {len(scan.messages)} messages{exp} from its {good} bytes "
+               f"was full); recovered {len(found.messages)} messages{exp} from its {good} bytes "
                f"of whole chunks; what the writer held in memory then is lost")
     else:
         kind = "damaged" if note else "truncated"
-        msg = (f"{path}: damaged or truncated MCAP{note}; recovered {len(scan.messages)} messages{exp} "
-               f"from the first {good} bytes, lost {lost} of {len(buf)} bytes")
-    return scan, BagWarning(str(path), msg, len(scan.messages), good, lost, expected, kind)
+        msg = (f"{path}: damaged or truncated MCAP{note}; recovered {len(found.messages)} messages{exp} "
+               f"from the first {good} bytes, lost {lost} of {len(data)} bytes")
+    return found, BagWarning(str(path), msg, len(found.messages), good, lost, expected, kind)
