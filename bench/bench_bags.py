@@ -1,10 +1,11 @@
 #!/usr/bin/env python3
-"""Benchmark of zvshape_ros.bag: recorder writes and load_run vs plain rosbags.
+"""Benchmark of zvshape_ros.bag's writer: us per recorder write, and the bag the others read.
 
 Builds a 60 s bag with three 1 kHz topics (sensor_msgs/Imu gyro, sensor_msgs/JointState
-carriage, zvshape Setpoint; 180 000 messages) in a temporary folder, then times
-(a) a plain rosbags AnyReader loop that deserialises every message with deserialize_cdr
-and (b) load_run, and prints messages/s for both, their ratio, and us per recorder write.
+carriage, zvshape Setpoint; 180 000 messages) in a temporary folder as the recorder node
+writes it and prints us per write. :func:`build` and :func:`plain` (the baseline read: a
+rosbags AnyReader loop that deserialises every message) serve bench_decode.py (load_run
+against that read) and bench_analyze.py.
 
 Writes are timed in the same run three ways, on the same messages and log times:
 the rosbags Writer behind a lock (what BagRecorder was before it bounded the loss of a
@@ -24,7 +25,6 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from zvshape_ros.bag.run import load_run  # noqa: E402
 from zvshape_ros.bag.types import IMU, JOINT_STATE, PHASE_MOVE, SETPOINT, typestore  # noqa: E402
 from zvshape_ros.bag.writer import BAG_VERSION, FLUSH_INTERVAL, BagRecorder  # noqa: E402
 
@@ -152,11 +152,7 @@ def main(argv=None):
     with tempfile.TemporaryDirectory() as tmp:
         path, t_write, writes = build(tmp, args.seconds)
         size = sum(f.stat().st_size for f in path.iterdir())
-        t_plain, n = best(lambda: plain(path), args.repeat)
-        t_load, run = best(lambda: load_run(path), args.repeat)
-        t_slow, _ = best(lambda: load_run(path, fast=False), 1)
-        assert run.gyro_t.size + run.carriage_t.size + run.setpoints["t"].size == n
-    print(f"bag: {args.seconds:g} s, {n} messages, {size / 1e6:.1f} MB")
+    print(f"bag: {args.seconds:g} s, {writes} messages, {size / 1e6:.1f} MB")
     print(f"recorder write:               {t_write / writes * 1e6:8.2f} us/message")
     s = min(args.seconds, 20.0)
     print(f"writes, {s:g} s of 3 streams, best of {args.repeat} (us/message, chunks):")
@@ -166,10 +162,6 @@ def main(argv=None):
     print(f"  BagRecorder, {FLUSH_INTERVAL:g} s chunks (after):  {costs['bounded']:6.2f}  "
           f"{chunks['bounded']:4d}  (SIGKILL loses at most {FLUSH_INTERVAL:g} s; "
           f"{costs['bounded'] / costs['plain']:.2f}x before)")
-    print(f"(a) rosbags read+deserialize: {t_plain:8.3f} s  {n / t_plain:10.0f} msg/s")
-    print(f"(b) load_run (fast path):     {t_load:8.3f} s  {n / t_load:10.0f} msg/s")
-    print(f"    load_run (fast=False):    {t_slow:8.3f} s  {n / t_slow:10.0f} msg/s")
-    print(f"ratio load_run / plain:       {t_load / t_plain:8.2f}  (aim <= 1.5, and < 10 s)")
 
 
 if __name__ == "__main__":
