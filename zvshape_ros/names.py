@@ -36,4 +36,8 @@ CARRIAGE_TOPIC = "/zvshape/carriage/joint_states"
 TRUTH_TOPIC = "/zvshape/rig/pendulum_truth"
 THETA_TOPIC = "/zvshape/theta"
 
+# --- topics of bags recorded before MovePlan replaced them (read from bags, never published) ---
+LEGACY_REQUEST_TOPIC = "/zvshape/request"
+LEGACY_TRAJECTORY_TOPIC = "/zvshape/planned_trajectory"
+
 JOINT = "carriage"

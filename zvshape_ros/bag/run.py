@@ -16,6 +16,9 @@ from zvshape_ros.bag.errors import BagError
 from zvshape_ros.bag.reader import open_bag
 from zvshape_ros.bag.types import (ANGLE, IMU, JOINT_STATE, PHASE_HOLD, PHASE_MOVE, PLAN, SETPOINT,
                                    deserialize, to_dict, typestore)
+from zvshape_ros.names import (CARRIAGE_TOPIC, EVENT_TOPIC, GYRO_TOPIC, JOINT, LEGACY_REQUEST_TOPIC,
+                               LEGACY_TRAJECTORY_TOPIC, PLAN_TOPIC, REPORT_TOPIC, SETPOINT_TOPIC,
+                               THETA_TOPIC)
 
 
 def _stamp_fields(msg):
@@ -51,7 +54,8 @@ class Run:
         acceleration, last``. Bags recorded before ``Setpoint.phase`` existed get
         ``phase`` = PHASE_MOVE where ``move_id`` is set, else PHASE_HOLD.
     angle : dict of ndarray
-        Evaluator's PendulumAngle stream: ``stamp_ns, t, angle, rate, bias``.
+        Evaluator's PendulumAngle stream (``/zvshape/theta``): ``stamp_ns, t, angle,
+        rate, bias``.
     events, reports, plans : list of dict
         MoveEvent, ResidualReport and MovePlan messages as nested dicts, each with an
         added ``"log_time_ns"`` (bag receive time).
@@ -128,13 +132,15 @@ def _flat_stream(raws, msgtype, store, fast, squeeze=False):
     return d
 
 
-def load_run(path, gyro_topic="/zvshape/gyro", carriage_topic="/zvshape/carriage/joint_states",
-             setpoint_topic="/zvshape/setpoint", *, gyro_axis="z", carriage_joint=None,
-             angle_topic="/zvshape/theta", event_topic="/zvshape/move_event",
-             report_topic="/zvshape/report", plan_topic="/zvshape/move_plan",
-             request_topic="/zvshape/request", trajectory_topic="/zvshape/planned_trajectory",
+def load_run(path, gyro_topic=GYRO_TOPIC, carriage_topic=CARRIAGE_TOPIC,
+             setpoint_topic=SETPOINT_TOPIC, *, gyro_axis="z", carriage_joint=None,
+             angle_topic=THETA_TOPIC, event_topic=EVENT_TOPIC,
+             report_topic=REPORT_TOPIC, plan_topic=PLAN_TOPIC,
+             request_topic=LEGACY_REQUEST_TOPIC, trajectory_topic=LEGACY_TRAJECTORY_TOPIC,
              require=("gyro", "carriage"), fast=True):
     """Load the streams of one run into numpy arrays.
+
+    The topics default to those the node suite publishes (:mod:`zvshape_ros.names`).
 
     Parameters
     ----------
@@ -152,8 +158,8 @@ def load_run(path, gyro_topic="/zvshape/gyro", carriage_topic="/zvshape/carriage
         axis), so a planar swing appears only on z. Choose another for bags whose gyro
         is mounted otherwise.
     carriage_joint : str or None
-        Joint name in the JointState; None takes ``"carriage"`` if present, else the
-        first joint.
+        Joint name in the JointState; None takes the suite's (``"carriage"``,
+        :data:`zvshape_ros.names.JOINT`) if present, else the first joint.
     angle_topic, event_topic, report_topic, plan_topic : str or None
         Optional topics (None or absent: empty result): the evaluator's PendulumAngle,
         MoveEvent, ResidualReport and the player's MovePlan.
@@ -163,8 +169,9 @@ def load_run(path, gyro_topic="/zvshape/gyro", carriage_topic="/zvshape/carriage
     require : tuple of {"gyro", "carriage", "setpoint"}
         Streams that must be present.
     fast : bool
-        Decode the 1 kHz streams from the CDR bytes at computed offsets (exact, with
-        per-message fallback to ``deserialize_cdr``); False deserialises every message.
+        Decode the 1 kHz streams with :mod:`zvshape_ros.bag.columns`, from the CDR bytes
+        at computed offsets (exact, with per-message fallback to ``deserialize_cdr``);
+        False deserialises every message, at about 5x the time (bench/bench_decode.py).
 
     Returns
     -------
@@ -205,7 +212,7 @@ def load_run(path, gyro_topic="/zvshape/gyro", carriage_topic="/zvshape/carriage
     joint, car = None, None
     if raws["carriage"]:
         names = list(deserialize(store, raws["carriage"][0], JOINT_STATE).name)
-        joint = carriage_joint or ("carriage" if "carriage" in names else (names[0] if names else None))
+        joint = carriage_joint or (JOINT if JOINT in names else (names[0] if names else None))
         if carriage_joint and carriage_joint not in names:
             raise BagError(f"{path}: topic {carriage_topic}: no joint {carriage_joint!r}, it has {names}")
 
