@@ -19,12 +19,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_bags import best, build, parse_args, plain  # noqa: E402
 
 from zvshape_ros.analysis import analyze as A  # noqa: E402
+from zvshape_ros.analysis import render  # noqa: E402
 
 
 def analysis(path):
     a = A.analyze_bag(path)
-    json.dumps(A.to_json([a]))
-    A.format_text([a])
+    json.dumps(render.to_json([a]))
+    render.format_text([a])
     return a
 
 

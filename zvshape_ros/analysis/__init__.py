@@ -7,4 +7,8 @@ Import the submodule you need; this package imports nothing at import time, so l
   shared by the live evaluator and bag analysis.
 - :mod:`zvshape_ros.analysis.residual`: ``evaluate_move`` -> ``MoveEvaluation``.
 - :mod:`zvshape_ros.analysis.identify`: ``identify_free_oscillation``, ``write_modes_yaml``.
+- :mod:`zvshape_ros.analysis.report`: one move's report from gyro samples (live and from bags).
+- :mod:`zvshape_ros.analysis.analyze`: what ``zvshape analyze`` computes from bags.
+- :mod:`zvshape_ros.analysis.render`: its text, Markdown tables and report, and JSON.
+- :mod:`zvshape_ros.analysis.plots`: every figure of the project (matplotlib, lazily).
 """

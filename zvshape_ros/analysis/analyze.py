@@ -1,6 +1,7 @@
-"""What ``zvshape analyze`` computes from recorded bags: per-move summaries, tables, reports.
+"""What ``zvshape analyze`` computes from recorded bags: per-move summaries and identification.
 
-ROS-free (numpy, the bag reader, matplotlib only when plotting, with the Agg backend).
+ROS-free (numpy and the bag reader). The text, Markdown and JSON of the results are written
+by :mod:`zvshape_ros.analysis.render`, their figures drawn by :mod:`zvshape_ros.analysis.plots`.
 Every number about a move comes from :func:`zvshape_ros.analysis.report.moves_from_run`,
 i.e. from :func:`~zvshape_ros.analysis.report.select_samples` and
 :func:`~zvshape_ros.analysis.report.evaluate_run`, the functions the live evaluator node
@@ -23,9 +24,7 @@ Three kinds of bag are handled:
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
-import os
 import warnings
 from pathlib import Path
 
@@ -38,7 +37,6 @@ from zvshape_ros.bag.errors import BagError
 from zvshape_ros.bag.run import find_gaps, load_run
 from zvshape_ros.bag.types import PHASE_MOVE, PHASE_STOP
 
-SCHEMA = "zvshape.analyze/1"
 #: ResidualReport fields that are angles [rad]; the live comparison is over these.
 ANGLE_FIELDS = ("residual_amplitude", "residual_peak", "peak_transient")
 #: Fields compared with the live report (angles [rad], times [s], fd [Hz], zeta, bias, count).
@@ -112,6 +110,12 @@ class MoveSummary:
     stop_time: float | None = None
     data_end: float | None = None
     note: str = ""
+
+    @property
+    def label(self):
+        """``<bag name>#<move id>``, or the bag's name for a move without an id."""
+        name = Path(self.bag.rstrip("/")).name
+        return f"{name}#{self.move_id}" if self.move_id is not None else name
 
     @property
     def live_max_angle_diff(self):
@@ -531,343 +535,5 @@ def streams_ending_early(run, moves, topics):
     return out
 
 
-# ---------------------------------------------------------------------------- text output
-
-def _deg(x):
-    return "-" if x is None or not math.isfinite(x) else f"{math.degrees(x):.4f}"
-
-
-def _f(x, fmt):
-    return "-" if x is None or (isinstance(x, float) and not math.isfinite(x)) else format(x, fmt)
-
-
-ROWS = (  # (label, getter) for the per-run block and the side-by-side table
-    ("method", lambda m: m.method or "-"),
-    ("outcome", lambda m: m.outcome),
-    ("t_f [s]", lambda m: _f(m.duration, ".3f")),
-    ("stop ramp from [s]", lambda m: _f(m.stop_time, ".3f")),
-    ("gyro data until [s]", lambda m: _f(m.data_end, ".3f")),
-    ("residual amplitude [deg]", lambda m: _deg((m.fields or {}).get("residual_amplitude"))),
-    ("residual peak [deg]", lambda m: _deg((m.fields or {}).get("residual_peak"))),
-    ("peak transient |theta| [deg]", lambda m: _deg((m.fields or {}).get("peak_transient"))),
-    ("settling time [s]", lambda m: _f((m.fields or {}).get("settling_time"), ".3f")),
-    ("identified f_d [Hz]", lambda m: _f((m.fields or {}).get("identified_fd"), ".4f")),
-    ("identified zeta", lambda m: _f((m.fields or {}).get("identified_zeta"), ".4f")),
-    ("gyro samples", lambda m: _f((m.fields or {}).get("gyro_samples"), "d")),
-    ("gyro gaps", lambda m: str(len(m.gaps))),
-    ("setpoints (missing)", lambda m: f"{m.setpoints['count']} ({_f(m.setpoints['missing'], 'd')})"),
-    ("setpoint mean/max period [ms]", lambda m: (
-        f"{_f(m.setpoints['mean_period'] and m.setpoints['mean_period'] * 1e3, '.3f')}/"
-        f"{_f(m.setpoints['max_period'] and m.setpoints['max_period'] * 1e3, '.2f')}")),
-    ("setpoint distance [m]", lambda m: _f(m.setpoints["distance"], ".4f")),
-    ("max |v|, |a| setpoint", lambda m: (f"{_f(m.setpoints['max_velocity'], '.3f')} m/s, "
-                                         f"{_f(m.setpoints['max_acceleration'], '.2f')} m/s^2")),
-    ("player late/missed", lambda m: (f"{m.setpoints.get('player_late', '-')}/"
-                                      f"{m.setpoints.get('player_missed', '-')}")),
-    ("|analysis - live| max [rad]", lambda m: (_f(m.live_max_angle_diff, ".2e")
-                                               if m.live_diff is not None else
-                                               ("not compared" if m.live else "no live report"))),
-)
-
-
-def _label(m):
-    name = Path(m.bag.rstrip("/")).name
-    return f"{name}#{m.move_id}" if m.move_id is not None else name
-
-
-def format_text(analyses):
-    """Human-readable summary: a block per move, then a side-by-side table if several.
-
-    Parameters
-    ----------
-    analyses : list of BagAnalysis
-
-    Returns
-    -------
-    str
-    """
-    lines = []
-    moves = [m for a in analyses for m in a.moves]
-    for a in analyses:
-        lines.append(f"== {a.path}")
-        lines += [f"   {line}" for line in recording_lines(a)]
-        for w in a.warnings:
-            if w not in a.lost:
-                lines.append(f"   warning: {w}")
-        for m in a.moves:
-            lines.append(f"-- move {m.move_id if m.move_id is not None else '-'} ({m.outcome})")
-            if m.reason:
-                lines.append(f"   reason: {m.reason}")
-            if m.error:
-                lines.append(f"   not evaluated: {m.error}")
-            if m.note:
-                lines.append(f"   note: {m.note}")
-            if m.outcome == "free" and m.identification is not None:
-                lines += ["   " + s for s in format_identification(m.identification).splitlines()]
-                continue
-            width = max(len(r[0]) for r in ROWS)
-            lines += [f"   {label:<{width}}  {get(m)}" for label, get in ROWS]
-    if len(moves) > 1:
-        lines.append("")
-        lines.append(markdown_table(moves))
-    return "\n".join(lines)
-
-
-def recording_lines(a):
-    """What the recorder stored about a bag and what the bag lost (list of str)."""
-    cd = a.custom_data
-    out = []
-    if "outcome" in cd:
-        out.append(f"recorded outcome: {cd['outcome']}")
-    if cd.get("error"):
-        out.append(f"recorder error: {cd['error']}")
-    out += [f"lost: {x}" for x in a.lost]
-    return out
-
-
-def _md(text):
-    return str(text).replace("|", "\\|")
-
-
-def markdown_table(moves):
-    """Side-by-side Markdown table, one column per move."""
-    head = "| | " + " | ".join(_md(_label(m)) for m in moves) + " |"
-    sep = "|---|" + "---|" * len(moves)
-    body = [f"| {_md(label)} | " + " | ".join(_md(get(m)) for m in moves) + " |" for label, get in ROWS]
-    return "\n".join([head, sep, *body])
-
-
-def format_identification(ident):
-    """Text lines of an :class:`~zvshape_ros.analysis.identify.Identification`."""
-    lines = [f"span {ident.t_start:.3f}..{ident.t_end:.3f} s, {ident.n_samples} samples, "
-             f"fit rms {math.degrees(ident.rms_residual):.3g} deg"]
-    for i, m in enumerate(sorted(ident.modes, key=lambda m: m.fd), 1):
-        lines.append(f"mode {i} (fit):  f_d = {m.fd:.5f} +- {m.fd_std:.2g} Hz, "
-                     f"zeta = {m.zeta:.5f} +- {m.zeta_std:.2g}, amplitude {math.degrees(m.amplitude):.3f} deg")
-    d = ident.log_decrement
-    if d is not None:
-        lines.append(f"log decrement ({ident.n_extrema} extrema): f_d = {d.fd:.5f} +- {d.fd_std:.2g} Hz, "
-                     f"zeta = {d.zeta:.5f} +- {d.zeta_std:.2g}")
-    else:
-        lines.append(f"log decrement: not available ({ident.n_extrema} clear extrema)")
-    return "\n".join(lines)
-
-
-# ---------------------------------------------------------------------------- JSON
-
-def _clean(x):
-    if isinstance(x, dict):
-        return {str(k): _clean(v) for k, v in x.items() if not str(k).startswith("__")}
-    if isinstance(x, (list, tuple)):
-        return [_clean(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _clean(x.tolist())
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, (float, np.floating)):
-        return float(x) if math.isfinite(x) else None
-    return x
-
-
-def identification_to_dict(ident):
-    """JSON-ready dict of an Identification."""
-    mode = lambda m: None if m is None else {  # noqa: E731
-        "fd": m.fd, "fd_std": m.fd_std, "zeta": m.zeta, "zeta_std": m.zeta_std,
-        "amplitude": m.amplitude, "amplitude_std": m.amplitude_std}
-    return _clean({"fd": ident.fd, "fd_std": ident.fd_std, "zeta": ident.zeta,
-                   "zeta_std": ident.zeta_std, "modes": [mode(m) for m in ident.modes],
-                   "log_decrement": mode(ident.log_decrement), "n_extrema": ident.n_extrema,
-                   "t_start": ident.t_start, "t_end": ident.t_end, "n_samples": ident.n_samples,
-                   "rms_residual": ident.rms_residual, "clear": ident.clear,
-                   "warnings": list(ident.warnings)})
-
-
-def to_json(analyses):
-    """The ``--json`` document (schema :data:`SCHEMA`); NaN and inf become null.
-
-    Angles are in rad, times in s, frequencies in Hz, stamps in ns since the epoch.
-    """
-    out = {"schema": SCHEMA, "bags": []}
-    for a in analyses:
-        moves = []
-        for m in a.moves:
-            d = {"move_id": m.move_id, "method": m.method, "outcome": m.outcome,
-                 "reason": m.reason, "start_ns": m.start_ns, "duration": m.duration,
-                 "window": m.window, "stop_time": m.stop_time, "data_end": m.data_end,
-                 "report": m.fields, "note": m.note, "setpoints": m.setpoints, "gaps": m.gaps,
-                 "live": m.live, "live_diff": m.live_diff, "error": m.error}
-            if m.identification is not None:
-                d["identification"] = identification_to_dict(m.identification)
-            moves.append(d)
-        out["bags"].append({"path": a.path, "gyro_topic": a.gyro_topic,
-                            "carriage_topic": a.carriage_topic,
-                            "topics": {t: {"type": v[0], "count": v[1]} for t, v in a.topics.items()},
-                            "custom_data": a.custom_data,
-                            "recorded_outcome": a.custom_data.get("outcome"),
-                            "recorder_error": a.custom_data.get("error"),
-                            "recovered": bool(getattr(a.run, "recovered", False)),
-                            "has_metadata": getattr(a.run, "has_metadata", None),
-                            "lost": a.lost, "warnings": a.warnings, "moves": moves})
-    return _clean(out)
-
-
-def write_json(path, analyses):
-    """Write :func:`to_json` to ``path`` ("-" for stdout is handled by the CLI)."""
-    Path(path).write_text(json.dumps(to_json(analyses), indent=2) + "\n")
-
-
-# ---------------------------------------------------------------------------- plots
-
-def _pyplot():
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
-
-
-def _series(a, m):
-    """Command, carriage and angle of a move, times relative to its start [s]."""
-    run, t0 = a.run, m.start_ns
-    sp = run.setpoints
-    sel = sp["move_id"] == m.move_id if m.move_id is not None else np.ones(sp["t"].size, bool)
-    lo = t0 - int(1e9)
-    tf = m.duration if math.isfinite(m.duration) else 0.0
-    hi = t0 + int((tf + max(m.window, 0.5) + 0.5) * 1e9)
-    sel &= (sp["stamp_ns"] >= lo) & (sp["stamp_ns"] <= hi)
-    csel = (run.carriage_stamp_ns >= lo) & (run.carriage_stamp_ns <= hi)
-    return {"sp_t": (sp["stamp_ns"][sel] - t0) * 1e-9, "sp_pos": sp["position"][sel],
-            "sp_vel": sp["velocity"][sel],
-            "car_t": (run.carriage_stamp_ns[csel] - t0) * 1e-9,
-            "car_pos": run.carriage_position[csel]}
-
-
-def plot_move(a, m, path):
-    """PNG of one move: command, carriage motion and theta(t) with the residual window.
-
-    Parameters
-    ----------
-    a : BagAnalysis
-    m : MoveSummary
-    path : str or os.PathLike
-        PNG file written.
-
-    Returns
-    -------
-    pathlib.Path
-    """
-    plt = _pyplot()
-    s = _series(a, m)
-    fig, ax = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
-    try:
-        ax[0].plot(s["sp_t"], s["sp_vel"], label="setpoint velocity")
-        ax[0].set_ylabel("command v [m/s]")
-        ax[1].plot(s["sp_t"], s["sp_pos"], "--", label="setpoint")
-        ax[1].plot(s["car_t"], s["car_pos"], label="carriage (encoder)")
-        ax[1].set_ylabel("position [m]")
-        ax[1].legend(loc="lower right")
-        if m.report is not None:
-            ax[2].plot(m.report.t, np.degrees(m.report.theta), lw=0.8, label="theta (from gyro)")
-        elif m.identification is not None:
-            t = (a.run.gyro_stamp_ns - m.start_ns) * 1e-9
-            ax[2].plot(t, np.degrees(np.cumsum(a.run.gyro_rate) * 1e-3), lw=0.8, label="integrated rate")
-        if m.fields and m.outcome != "free":
-            ws, we = _num(m.fields.get("window_start")), _num(m.fields.get("window_end"))
-            if ws is not None and we is not None and we > ws:
-                ax[2].axvspan(ws, we, color="orange", alpha=0.2, label="residual window")
-        for g0, g1 in m.gaps:
-            ax[2].axvspan(g0, g1, color="red", alpha=0.4)
-        for x in ax:
-            x.axvline(0.0, color="grey", lw=0.5)
-            if m.duration and math.isfinite(m.duration):
-                x.axvline(m.duration, color="grey", lw=0.5, ls=":")
-            if m.stop_time is not None:
-                x.axvline(m.stop_time, color="red", lw=0.5, ls="--")
-            x.grid(alpha=0.3)
-        ax[2].set_ylabel("theta [deg]")
-        ax[2].set_xlabel("time from move start [s]")
-        ax[2].legend(loc="upper right")
-        ax[0].set_title(f"{_label(m)}: {m.method or m.outcome}")
-        fig.tight_layout()
-        fig.savefig(path, dpi=90)
-    finally:
-        plt.close(fig)
-    return Path(path)
-
-
-def plot_overlay(analyses, path):
-    """PNG overlaying command and theta(t) of all evaluated moves (relative to their start)."""
-    plt = _pyplot()
-    fig, ax = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-    try:
-        for a in analyses:
-            for m in a.moves:
-                if m.report is None:
-                    continue
-                s = _series(a, m)
-                ax[0].plot(s["sp_t"], s["sp_vel"], label=_label(m))
-                ax[1].plot(m.report.t, np.degrees(m.report.theta), lw=0.8, label=_label(m))
-        ax[0].set_ylabel("command v [m/s]")
-        ax[1].set_ylabel("theta [deg]")
-        ax[1].set_xlabel("time from move start [s]")
-        for x in ax:
-            x.grid(alpha=0.3)
-        ax[1].legend(fontsize="small")
-        fig.tight_layout()
-        fig.savefig(path, dpi=90)
-    finally:
-        plt.close(fig)
-    return Path(path)
-
-
-def _slug(m):
-    return "".join(c if c.isalnum() or c in "-_." else "-" for c in _label(m))
-
-
-def write_report(analyses, out_dir, plots=True):
-    """Write ``report.md`` (and PNGs unless ``plots`` is False) into ``out_dir``.
-
-    Returns
-    -------
-    list of pathlib.Path
-        Files written.
-    """
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    written, lines = [], ["# zvshape analyze report", ""]
-    moves = [m for a in analyses for m in a.moves]
-    if len(moves) > 1:
-        lines += ["## Side by side", "", markdown_table(moves), ""]
-        if plots and any(m.report is not None for m in moves):
-            written.append(plot_overlay(analyses, out / "overlay.png"))
-            lines += ["![overlay](overlay.png)", ""]
-    for a in analyses:
-        lines += [f"## {a.path}", "", f"gyro `{a.gyro_topic}`, carriage `{a.carriage_topic}`; "
-                  f"{sum(n for _, n in a.topics.values())} messages on {len(a.topics)} topics", ""]
-        lines += [f"- {x}" for x in recording_lines(a)]
-        lines += [f"- warning: {w}" for w in a.warnings if w not in a.lost]
-        for m in a.moves:
-            lines += ["", f"### {_label(m)} ({m.outcome})", ""]
-            if m.reason:
-                lines.append(f"Reason: {m.reason}")
-            if m.error:
-                lines.append(f"Not evaluated: {m.error}")
-            if m.note:
-                lines.append(f"Note: {m.note}")
-            if m.identification is not None:
-                lines += ["```", format_identification(m.identification), "```"]
-            else:
-                lines += ["| | |", "|---|---|"] + [f"| {_md(label)} | {_md(get(m))} |" for label, get in ROWS]
-            if plots and (m.report is not None or m.identification is not None):
-                png = plot_move(a, m, out / f"{_slug(m)}.png")
-                written.append(png)
-                lines += ["", f"![{_label(m)}]({png.name})"]
-    md = out / "report.md"
-    md.write_text("\n".join(lines) + "\n")
-    return [md, *written]
-
-
-__all__ = ["ANGLE_FIELDS", "BagAnalysis", "MoveSummary", "SCHEMA", "analyze_bag", "format_text",
-           "free_oscillation", "identify_bag", "markdown_table", "plot_move", "plot_overlay",
-           "recording_lines", "setpoint_statistics", "streams_ending_early", "to_json", "write_json",
-           "write_report"]
-del os
+__all__ = ["ANGLE_FIELDS", "BagAnalysis", "MoveSummary", "analyze_bag", "decimate", "free_oscillation",
+           "identify_bag", "setpoint_statistics", "stream_gap_warnings", "streams_ending_early"]

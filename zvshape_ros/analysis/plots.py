@@ -1,9 +1,17 @@
-"""Plots and Markdown tables of recorded moves (matplotlib, Agg backend, imported lazily)."""
+"""Every figure of the project (matplotlib, Agg backend, imported on first use).
+
+The demo's commands and angles (the paper's Figs. 16-17), the paper's x_max curves
+(Figs. 10 and 12) of ``zvshape compare``, and the moves of ``zvshape analyze`` (one
+move, or all overlaid). Each function takes the data and the PNG path and returns the
+path; nothing here computes a result.
+"""
 
 from __future__ import annotations
 
 import math
 from pathlib import Path
+
+import numpy as np
 
 
 def _pyplot():
@@ -65,20 +73,118 @@ def plot_angles(series, path, title, window=None):
     return _finish(plt, fig, ax, path, title, "t from move start [s]", "theta [deg]")
 
 
-def markdown_table(columns, rows):
-    """A GitHub Markdown table of ``rows`` (sequences of cells) under ``columns``."""
-    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
-    lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
-    return "\n".join(lines)
+def plot_curves(curves, path, title, xlabel, ylabel):
+    """Black curves on one axis, told apart by line style (the paper's Figs. 10 and 12).
+
+    Parameters
+    ----------
+    curves : list of (label, x, y, style)
+        ``style`` is a matplotlib format string ("--", ":", "-.", "-").
+    path : path of the PNG written
+    title, xlabel, ylabel : str
+    """
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for label, x, y, style in curves:
+        ax.plot(x, y, style, color="k", label=label)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return Path(path)
 
 
-def text_table(columns, rows):
-    """A fixed-width text table for terminals."""
-    cells = [list(map(str, columns))] + [[str(c) for c in row] for row in rows]
-    widths = [max(len(r[i]) for r in cells) for i in range(len(columns))]
-    out = []
-    for k, row in enumerate(cells):
-        out.append("  ".join(c.ljust(w) for c, w in zip(row, widths)).rstrip())
-        if k == 0:
-            out.append("  ".join("-" * w for w in widths))
-    return "\n".join(out)
+def _series(a, m):
+    """Command, carriage and angle of a move, times relative to its start [s]."""
+    run, t0 = a.run, m.start_ns
+    sp = run.setpoints
+    sel = sp["move_id"] == m.move_id if m.move_id is not None else np.ones(sp["t"].size, bool)
+    lo = t0 - int(1e9)
+    tf = m.duration if math.isfinite(m.duration) else 0.0
+    hi = t0 + int((tf + max(m.window, 0.5) + 0.5) * 1e9)
+    sel &= (sp["stamp_ns"] >= lo) & (sp["stamp_ns"] <= hi)
+    csel = (run.carriage_stamp_ns >= lo) & (run.carriage_stamp_ns <= hi)
+    return {"sp_t": (sp["stamp_ns"][sel] - t0) * 1e-9, "sp_pos": sp["position"][sel],
+            "sp_vel": sp["velocity"][sel],
+            "car_t": (run.carriage_stamp_ns[csel] - t0) * 1e-9,
+            "car_pos": run.carriage_position[csel]}
+
+
+def plot_move(a, m, path):
+    """PNG of one move: command, carriage motion and theta(t) with the residual window.
+
+    Parameters
+    ----------
+    a : zvshape_ros.analysis.analyze.BagAnalysis
+    m : zvshape_ros.analysis.analyze.MoveSummary
+    path : str or os.PathLike
+        PNG file written.
+
+    Returns
+    -------
+    pathlib.Path
+    """
+    plt = _pyplot()
+    s = _series(a, m)
+    fig, ax = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+    try:
+        ax[0].plot(s["sp_t"], s["sp_vel"], label="setpoint velocity")
+        ax[0].set_ylabel("command v [m/s]")
+        ax[1].plot(s["sp_t"], s["sp_pos"], "--", label="setpoint")
+        ax[1].plot(s["car_t"], s["car_pos"], label="carriage (encoder)")
+        ax[1].set_ylabel("position [m]")
+        ax[1].legend(loc="lower right")
+        if m.report is not None:
+            ax[2].plot(m.report.t, np.degrees(m.report.theta), lw=0.8, label="theta (from gyro)")
+        elif m.identification is not None:
+            t = (a.run.gyro_stamp_ns - m.start_ns) * 1e-9
+            ax[2].plot(t, np.degrees(np.cumsum(a.run.gyro_rate) * 1e-3), lw=0.8, label="integrated rate")
+        if m.fields and m.outcome != "free":
+            ws, we = m.fields.get("window_start"), m.fields.get("window_end")
+            if ws is not None and we is not None and math.isfinite(ws) and math.isfinite(we) and we > ws:
+                ax[2].axvspan(ws, we, color="orange", alpha=0.2, label="residual window")
+        for g0, g1 in m.gaps:
+            ax[2].axvspan(g0, g1, color="red", alpha=0.4)
+        for x in ax:
+            x.axvline(0.0, color="grey", lw=0.5)
+            if m.duration and math.isfinite(m.duration):
+                x.axvline(m.duration, color="grey", lw=0.5, ls=":")
+            if m.stop_time is not None:
+                x.axvline(m.stop_time, color="red", lw=0.5, ls="--")
+            x.grid(alpha=0.3)
+        ax[2].set_ylabel("theta [deg]")
+        ax[2].set_xlabel("time from move start [s]")
+        ax[2].legend(loc="upper right")
+        ax[0].set_title(f"{m.label}: {m.method or m.outcome}")
+        fig.tight_layout()
+        fig.savefig(path, dpi=90)
+    finally:
+        plt.close(fig)
+    return Path(path)
+
+
+def plot_overlay(analyses, path):
+    """PNG overlaying command and theta(t) of all evaluated moves (relative to their start)."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    try:
+        for a in analyses:
+            for m in a.moves:
+                if m.report is None:
+                    continue
+                s = _series(a, m)
+                ax[0].plot(s["sp_t"], s["sp_vel"], label=m.label)
+                ax[1].plot(m.report.t, np.degrees(m.report.theta), lw=0.8, label=m.label)
+        ax[0].set_ylabel("command v [m/s]")
+        ax[1].set_ylabel("theta [deg]")
+        ax[1].set_xlabel("time from move start [s]")
+        for x in ax:
+            x.grid(alpha=0.3)
+        ax[1].legend(fontsize="small")
+        fig.tight_layout()
+        fig.savefig(path, dpi=90)
+    finally:
+        plt.close(fig)
+    return Path(path)

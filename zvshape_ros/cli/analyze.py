@@ -85,6 +85,7 @@ def run(args):
     import json
 
     from zvshape_ros.analysis import analyze as A
+    from zvshape_ros.analysis import render
     from zvshape_ros.bag.errors import BagError
 
     if (args.move_start is None) != (args.duration is None):
@@ -110,13 +111,13 @@ def run(args):
             failed.append(path)
         analyses.append(a)
     if analyses and not args.quiet and args.json != "-":
-        print(A.format_text(analyses))
+        print(render.format_text(analyses))
     if args.json == "-":
-        print(json.dumps(A.to_json(analyses), indent=2))
+        print(json.dumps(render.to_json(analyses), indent=2))
     elif args.json:
-        A.write_json(args.json, analyses)
+        render.write_json(args.json, analyses)
     if args.out and analyses:
-        files = A.write_report(analyses, args.out, plots=not args.no_plots)
+        files = render.write_report(analyses, args.out, plots=not args.no_plots)
         if not args.quiet:
             print(f"wrote {len(files)} file(s) to {args.out}: " + ", ".join(f.name for f in files))
     if not failed:

@@ -30,40 +30,26 @@ def _fmt(v):
 
 def _plots(out, scan):
     import numpy as np
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
+    from zvshape_ros.analysis.plots import plot_curves
     from zvshape_ros.shaping import paper
 
     os.makedirs(out, exist_ok=True)
     styles = {"zv": "--", "zv_negative": ":", "oat": "-.", "proposed": "-"}
     names = {"zv": "positive ZV", "zv_negative": "negative ZV", "oat": "OAT filter", "proposed": "proposed"}
     ta = np.round(np.arange(0.2, 1.0001, 0.04), 10)
-    fig, ax = plt.subplots(figsize=(6, 4))
-    for m in paper.COMPARED:
-        ax.plot(ta, [paper.xmax(m, 0.2, "velocity", "versine", 250.0, unshaped_duration=v) for v in ta],
-                styles[m], color="k", label=names[m])
-    ax.set_xlabel("unshaped command duration t_a [s]")
-    ax.set_ylabel("|x_max| [m]")
-    ax.set_title("Fig. 10: velocity, versine, zeta = 0.2")
-    ax.legend()
-    files = [os.path.join(out, "fig10_xmax_vs_ta.png")]
-    fig.savefig(files[0], dpi=120)
-    plt.close(fig)
+    curves = [(names[m], ta, [paper.xmax(m, 0.2, "velocity", "versine", 250.0, unshaped_duration=v)
+                              for v in ta], styles[m]) for m in paper.COMPARED]
+    files = [plot_curves(curves, os.path.join(out, "fig10_xmax_vs_ta.png"),
+                         "Fig. 10: velocity, versine, zeta = 0.2", "unshaped command duration t_a [s]",
+                         "|x_max| [m]")]
     if scan:
-        _, _, grid, curves = paper.lower_up_to(0.2, "velocity", "versine")
-        fig, ax = plt.subplots(figsize=(6, 4))
-        for m in paper.COMPARED:
-            ax.plot(grid, curves[m], styles[m], color="k", label=names[m])
-        ax.set_xlabel("total input duration t_f [s]")
-        ax.set_ylabel("|x_max| [m]")
-        ax.set_title("Fig. 12: velocity, versine, zeta = 0.2")
-        ax.legend()
-        files.append(os.path.join(out, "fig12_xmax_vs_duration.png"))
-        fig.savefig(files[-1], dpi=120)
-        plt.close(fig)
-    return files
+        _, _, grid, xmax = paper.lower_up_to(0.2, "velocity", "versine")
+        curves = [(names[m], grid, xmax[m], styles[m]) for m in paper.COMPARED]
+        files.append(plot_curves(curves, os.path.join(out, "fig12_xmax_vs_duration.png"),
+                                 "Fig. 12: velocity, versine, zeta = 0.2", "total input duration t_f [s]",
+                                 "|x_max| [m]"))
+    return [str(f) for f in files]
 
 
 def run(args):

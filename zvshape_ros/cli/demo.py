@@ -63,7 +63,7 @@ def _fmt(x, digits=3):
 
 
 def run(args):
-    from zvshape_ros.analysis import plots
+    from zvshape_ros.analysis import plots, render
     from zvshape_ros.analysis.report import moves_from_run
     from zvshape_ros.bag.run import load_run
     from zvshape_ros.nodes.client import MoveClient
@@ -143,7 +143,7 @@ def run(args):
 
     (out / "results.json").write_text(json.dumps(
         [dict(zip(COLUMNS, row)) for row in rows], indent=1))
-    table = plots.text_table(COLUMNS, rows)
+    table = render.text_table(COLUMNS, rows)
     print("\n" + table + "\n")
     figures = []
     for exp, title in ((1, "Experiment 1: t_f = 0.9 s, 220 mm (Fig. 16)"),
@@ -161,7 +161,7 @@ def run(args):
         "Ratio: peak |theta| during the move relative to the proposed design of the same "
         "experiment; paper ratio: measured on the real rig (Sec. 5); predicted ratio: from the "
         "shaper's linear model.", "",
-        plots.markdown_table(COLUMNS, rows), "",
+        render.markdown_table(COLUMNS, rows), "",
         *[f"![{f.stem}]({f.name})" for f in figures], ""]))
     print(f"report: {report}\nplots: {', '.join(str(f) for f in figures)}")
     return 0 if all(r[4].success for r in results) and results else 1

@@ -115,6 +115,7 @@ def excite(args):
 
 def run(args):
     from zvshape_ros.analysis import analyze as A
+    from zvshape_ros.analysis import render
     from zvshape_ros.analysis.identify import write_modes_yaml
     from zvshape_ros.bag.errors import BagError
     from zvshape_ros.shaping.errors import ShapingError
@@ -146,7 +147,7 @@ def run(args):
     ident = res["identification"]
     if args.json != "-":
         print(f"{path}: {res['span']}")
-        print(A.format_identification(ident))
+        print(render.format_identification(ident))
     written = None
     if args.write and (ident.clear or args.force):
         written = write_modes_yaml(args.write, ident, source=str(path))
@@ -157,7 +158,7 @@ def run(args):
               f"identify (excite the pendulum, choose the span with --start/--end, or --force)",
               file=sys.stderr)
     doc = {"schema": "zvshape.identify/1", "bag": str(path), "span": res["span"],
-           "warnings": res["warnings"], "identification": A.identification_to_dict(ident),
+           "warnings": res["warnings"], "identification": render.identification_to_dict(ident),
            "written": None if written is None else str(written)}
     if args.json == "-":
         print(json.dumps(doc, indent=2))
