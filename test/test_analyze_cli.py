@@ -234,6 +234,13 @@ def test_foreign_bag_free_oscillation(tmp_path):
     assert m.outcome == "free" and any("no move events" in w for w in a.warnings)
     assert m.identification.fd == pytest.approx(FD, rel=1e-2)
     assert m.identification.zeta == pytest.approx(ZETA, rel=5e-2)
+    # what its plot draws: the analysis' theta, the gyro bias (0.01 rad/s) removed
+    t, theta = m.angle
+    ok = np.isfinite(theta)
+    assert t[ok][0] == pytest.approx(0.5)  # from the end of the rest window on
+    # within one sample of the rate's jump at t_f (the trapezoid over it); the bias
+    # left in would be 0.05 rad by the end
+    np.testing.assert_allclose(theta[ok], theta_true(t[ok]), atol=AMP * 2 * math.pi * FD * 1e-3)
 
 
 # ---------------------------------------------------------------------------- bad input

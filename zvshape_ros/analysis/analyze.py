@@ -80,6 +80,9 @@ class MoveSummary:
         Angle series (not written to JSON).
     identification : object or None
         :class:`~zvshape_ros.analysis.identify.Identification` (free oscillations).
+    angle : (ndarray, ndarray) or None
+        A free oscillation's ``(t, theta)``: [s from ``start_ns``], [rad], the angle its
+        identification used (gyro bias removed; not written to JSON).
     reason : str
         The terminal event's message (why it was cancelled, aborted, stopped).
     stop_time : float or None
@@ -110,6 +113,7 @@ class MoveSummary:
     stop_time: float | None = None
     data_end: float | None = None
     note: str = ""
+    angle: tuple | None = None
 
     @property
     def label(self):
@@ -481,7 +485,7 @@ def analyze_bag(path, *, gyro_topic="/zvshape/gyro", carriage_topic="/zvshape/ca
                       "gyro_samples": int(t.size)}
             moves.append(MoveSummary(str(path), None, "", "free", int(run.gyro_stamp_ns[0]), 0.0,
                                      float(t[-1]), fields, setpoint_statistics(run), [],
-                                     identification=ident))
+                                     identification=ident, angle=(t, theta)))
             notes += [f"{path}: {w}" for w in ident.warnings]
     for m in moves:
         if m.gaps:

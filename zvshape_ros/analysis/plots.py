@@ -138,9 +138,8 @@ def plot_move(a, m, path):
         ax[1].legend(loc="lower right")
         if m.report is not None:
             ax[2].plot(m.report.t, np.degrees(m.report.theta), lw=0.8, label="theta (from gyro)")
-        elif m.identification is not None:
-            t = (a.run.gyro_stamp_ns - m.start_ns) * 1e-9
-            ax[2].plot(t, np.degrees(np.cumsum(a.run.gyro_rate) * 1e-3), lw=0.8, label="integrated rate")
+        elif m.angle is not None:  # a free oscillation: the angle its identification used
+            ax[2].plot(m.angle[0], np.degrees(m.angle[1]), lw=0.8, label="theta (from gyro)")
         if m.fields and m.outcome != "free":
             ws, we = m.fields.get("window_start"), m.fields.get("window_end")
             if ws is not None and we is not None and math.isfinite(ws) and math.isfinite(we) and we > ws:
