@@ -23,6 +23,8 @@ from pathlib import Path
 
 import yaml
 
+from zvshape_ros import names
+
 HERE = Path(__file__).resolve().parent
 # (bag name, rig config, method, distance [m], t_f [s], settle [s]); what each shows is in README.md
 EXAMPLES = (
@@ -32,9 +34,8 @@ EXAMPLES = (
 )
 # the analysis needs gyro, carriage, setpoints and the per-move messages; the evaluator's
 # /zvshape/theta and the simulator's truth are left out to keep a clone small
-KEEP = ("/zvshape/gyro", "/zvshape/carriage/joint_states", "/zvshape/setpoint",
-        "/zvshape/move_event", "/zvshape/report", "/zvshape/move_plan",
-        "/zvshape/rig/pendulum_truth", "/zvshape/rig/move_stats")
+KEEP = (names.GYRO_TOPIC, names.CARRIAGE_TOPIC, names.SETPOINT_TOPIC, names.EVENT_TOPIC,
+        names.REPORT_TOPIC, names.PLAN_TOPIC, names.TRUTH_TOPIC, names.RIG_STATS_TOPIC)
 
 
 def record(rig, method, distance, duration, settle, root, log_dir):
@@ -64,10 +65,9 @@ def record(rig, method, distance, duration, settle, root, log_dir):
 
 def stream_gaps(bag):
     """'' if the bag's gyro stream has no gap, else the analysis' warning text."""
-    from zvshape_ros.analysis.analyze import stream_gap_warnings
-    from zvshape_ros.analysis.analyze import analyze_bag
+    from zvshape_ros.analysis.analyze import analyze_bag, stream_gap_warnings
     from zvshape_ros.bag.run import load_run
-    text = "; ".join(stream_gap_warnings(load_run(bag), "/zvshape/gyro"))
+    text = "; ".join(stream_gap_warnings(load_run(bag), names.GYRO_TOPIC))
     for m in analyze_bag(bag).moves:  # and the evaluator must have had every sample too
         if m.live is None or m.fields is None or m.fields["gyro_samples"] != m.live["gyro_samples"]:
             text += (f"; move {m.move_id}: live report used "

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from zvshape_ros import names  # noqa: E402
 from zvshape_ros.bag.types import IMU, JOINT_STATE, PHASE_MOVE, SETPOINT, typestore  # noqa: E402
 from zvshape_ros.bag.writer import BAG_VERSION, FLUSH_INTERVAL, BagRecorder  # noqa: E402
 
@@ -53,8 +54,7 @@ def messages(seconds, rate=1000):
     return raws
 
 
-TOPICS = {"/zvshape/gyro": IMU, "/zvshape/carriage/joint_states": JOINT_STATE,
-          "/zvshape/setpoint": SETPOINT}
+TOPICS = {names.GYRO_TOPIC: IMU, names.CARRIAGE_TOPIC: JOINT_STATE, names.SETPOINT_TOPIC: SETPOINT}
 
 
 def _timed_writes(write, raws):
@@ -62,9 +62,9 @@ def _timed_writes(write, raws):
     for i, (a, b, c) in enumerate(raws):
         t = 1_700_000_000_000_000_000 + i * 1_000_000  # log times 1 ms apart, as received
         t0 = time.perf_counter()
-        write("/zvshape/gyro", t, a)
-        write("/zvshape/carriage/joint_states", t, b)
-        write("/zvshape/setpoint", t, c)
+        write(names.GYRO_TOPIC, t, a)
+        write(names.CARRIAGE_TOPIC, t, b)
+        write(names.SETPOINT_TOPIC, t, c)
         t_write += time.perf_counter() - t0
     return t_write
 

@@ -36,6 +36,7 @@ from zvshape_ros.analysis.report import (evaluate_run, moves_from_run, report_to
 from zvshape_ros.bag.errors import BagError
 from zvshape_ros.bag.run import find_gaps, load_run
 from zvshape_ros.bag.types import PHASE_MOVE, PHASE_STOP
+from zvshape_ros.names import CARRIAGE_TOPIC, EVENT_TOPIC, GYRO_TOPIC, SETPOINT_TOPIC
 
 #: ResidualReport fields that are angles [rad]; the live comparison is over these.
 ANGLE_FIELDS = ("residual_amplitude", "residual_peak", "peak_transient")
@@ -318,8 +319,8 @@ def free_oscillation(run, t_start=None, t_end=None, rest_window=0.5, max_modes=2
     return t, g.theta, ident
 
 
-def identify_bag(path, *, gyro_topic="/zvshape/gyro", gyro_axis="z",
-                 carriage_topic="/zvshape/carriage/joint_states", rest_window=0.5,
+def identify_bag(path, *, gyro_topic=GYRO_TOPIC, gyro_axis="z", carriage_topic=CARRIAGE_TOPIC,
+                 rest_window=0.5,
                  t_start=None, t_end=None, after=0.3, max_modes=2):
     """Identify f_d and zeta from the free oscillation in a bag.
 
@@ -390,8 +391,8 @@ def identify_bag(path, *, gyro_topic="/zvshape/gyro", gyro_axis="z",
     return {"identification": ident, "span": span, "warnings": notes, "t": t, "theta": theta}
 
 
-def analyze_bag(path, *, gyro_topic="/zvshape/gyro", carriage_topic="/zvshape/carriage/joint_states",
-                setpoint_topic="/zvshape/setpoint", gyro_axis="z", move_start=None, duration=None,
+def analyze_bag(path, *, gyro_topic=GYRO_TOPIC, carriage_topic=CARRIAGE_TOPIC,
+                setpoint_topic=SETPOINT_TOPIC, gyro_axis="z", move_start=None, duration=None,
                 window=3.0, rest_window=0.5, settling_threshold=math.radians(0.5)):
     """Analyse one bag.
 
@@ -472,7 +473,7 @@ def analyze_bag(path, *, gyro_topic="/zvshape/gyro", carriage_topic="/zvshape/ca
         if not moves:
             notes.append(f"{path}: the move events in the bag hold no started or ended move")
     else:
-        notes.append(f"{path}: no move events (topic /zvshape/move_event); analysing the free "
+        notes.append(f"{path}: no move events (topic {EVENT_TOPIC}); analysing the free "
                      f"oscillation of {gyro_topic} (give --move-start and --duration for a move)")
         try:
             t, theta, ident = free_oscillation(run, rest_window=rest_window)

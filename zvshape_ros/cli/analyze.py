@@ -28,6 +28,8 @@ import argparse
 import math
 import sys
 
+from zvshape_ros import names
+
 
 def nonneg_float(text):
     """argparse type: a float >= 0 (ros2cli style validator)."""
@@ -50,13 +52,13 @@ def positive_float(text):
 
 def add_topic_arguments(parser):
     """The topic options shared by ``analyze`` and ``identify``."""
-    parser.add_argument("--gyro-topic", default="/zvshape/gyro",
+    parser.add_argument("--gyro-topic", default=names.GYRO_TOPIC,
                         help="sensor_msgs/msg/Imu topic of the pendulum gyro (default %(default)s)")
     parser.add_argument("--gyro-axis", choices=("x", "y", "z"), default="z",
                         help="angular_velocity component that is the pendulum rate (default z)")
-    parser.add_argument("--carriage-topic", default="/zvshape/carriage/joint_states",
+    parser.add_argument("--carriage-topic", default=names.CARRIAGE_TOPIC,
                         help="sensor_msgs/msg/JointState topic of the carriage (default %(default)s)")
-    parser.add_argument("--setpoint-topic", default="/zvshape/setpoint",
+    parser.add_argument("--setpoint-topic", default=names.SETPOINT_TOPIC,
                         help="zvshape_interfaces/msg/Setpoint topic, optional (default %(default)s)")
     parser.add_argument("--rest-window", type=positive_float, default=0.5,
                         help="gyro bias window before the move start [s] (default 0.5, as the evaluator)")
