@@ -35,7 +35,7 @@ def stop(procs):
 
 
 def lost_samples(root):
-    from zvshape_ros.analysis.bags import load_run
+    from zvshape_ros.bag.run import load_run
     from zvshape_ros.nodes.client import MoveClient
     from zvshape_ros.nodes.launcher import Suite, run_parameters
 
@@ -70,7 +70,8 @@ def fuzz_service(root, loaded):
     from rclpy.executors import SingleThreadedExecutor
 
     from zvshape_interfaces.srv import PlanMove
-    from zvshape_ros.nodes import names, qos
+    from zvshape_ros import names
+    from zvshape_ros.nodes import qos
     from zvshape_ros.nodes.launcher import Suite
     from zvshape_ros.shaping import fuzz
 

@@ -14,8 +14,7 @@ import numpy as np
 import pytest
 
 from helpers import spin_until, tmpfs, wait_for, wait_future
-from zvshape_ros import rosenv
-from zvshape_ros.nodes import names
+from zvshape_ros import names, rosenv
 
 pytestmark = pytest.mark.ros
 
@@ -232,7 +231,7 @@ def small_disk(tmp_path):
 def test_a_full_disk_fails_the_recording_not_the_recorder(suite, small_disk):
     from action_msgs.msg import GoalStatus
 
-    from zvshape_ros.analysis.bags import list_topics
+    from zvshape_ros.bag.reader import list_topics
 
     suite.bag_root = small_disk / "bags"
     suite.start("ideal")
