@@ -185,7 +185,9 @@ def test_zvshape_launch_respawns_a_killed_node(tmp_path, ros_domain, ros_node):
     from rclpy.action import ActionClient
 
     from zvshape_interfaces.action import ExecuteMove
+    from zvshape_interfaces.msg import PendulumAngle
     from helpers import goal_from
+    from zvshape_ros.nodes import qos
 
     launch = subprocess.Popen([sys.executable, "-m", "zvshape_ros.cli", "launch", "--rig",
                                "ideal", "--bag-root", str(tmp_path / "bags"), "--domain",
@@ -206,6 +208,12 @@ def test_zvshape_launch_respawns_a_killed_node(tmp_path, ros_domain, ros_node):
         after = lambda: set(int(p) for p in subprocess.run(   # noqa: E731
             ["pgrep", "-P", str(launch.pid)], capture_output=True, text=True).stdout.split())
         assert wait_for(lambda: len(after() - before) == 1, 20.0), "not respawned"
+        # rejoined: the respawned evaluator publishes theta again (it may take seconds to
+        # start on a loaded machine; a goal sent before that is refused, "no evaluator")
+        angles = []
+        ros_node.create_subscription(PendulumAngle, names.THETA_TOPIC, angles.append,
+                                     qos.STREAM_IN_QOS)
+        assert spin_until(ros_node, lambda: len(angles) > 10, 60.0), "no theta after respawn"
         handle = wait_future(ros_node, client.send_goal_async(goal_from(distance=0.1,
                                                                         duration=0.8)), 30.0)
         response = wait_future(ros_node, handle.get_result_async(), 60.0)
