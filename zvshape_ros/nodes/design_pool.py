@@ -29,8 +29,8 @@ MEMORY_LIMIT = 3 << 30
 def _worker_main(fd, memory_limit):
     """Worker process: design each job received on socket ``fd``; send the outcome back.
 
-    It ignores SIGINT/SIGTERM (a Ctrl-C reaches the whole process group; the node stops
-    its workers itself) and dies with its node (``PR_SET_PDEATHSIG``, and EOF on the socket).
+    It runs in a process group of its own and ignores SIGINT/SIGTERM (the node stops its
+    workers itself) and dies with its node (``PR_SET_PDEATHSIG``, and EOF on the socket).
     """
     import ctypes
     import resource
@@ -65,7 +65,10 @@ class _Worker:
         env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1")
         self.proc = subprocess.Popen(
             [sys.executable, "-m", __name__, str(child.fileno()), str(int(memory_limit))],
-            pass_fds=(child.fileno(),), env=env, stdin=subprocess.DEVNULL)
+            pass_fds=(child.fileno(),), env=env, stdin=subprocess.DEVNULL,
+            # a group of its own: a Ctrl-C to the node's group must not reach a worker
+            # still importing, before it ignores SIGINT (the node stops its workers)
+            process_group=0)
         child.close()
         self.conn = Connection(parent.detach())
         self.ready = False

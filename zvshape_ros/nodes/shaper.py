@@ -12,6 +12,8 @@ request queue never overflows silently) and wait for their design without holdin
 executor.
 """
 
+import time
+
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.task import Future
@@ -65,8 +67,13 @@ class ShaperNode(common.SuiteNode):
         self._closing = False
         # advertised once a design process can answer: a client that sees the service
         # gets its answer promptly (a design process loads the library in about 1 s)
-        if not self.pool.wait_ready(60.0):
-            raise ConfigError("the design processes did not start within 60 s")
+        deadline = time.monotonic() + 60.0
+        while not self.pool.wait_ready(0.1):
+            # (the workers die with this process: PR_SET_PDEATHSIG, EOF on their sockets)
+            if common.stop_requested():      # Ctrl-C while starting: exit cleanly, now
+                raise KeyboardInterrupt
+            if time.monotonic() > deadline:
+                raise ConfigError("the design processes did not start within 60 s")
         self._cb = ReentrantCallbackGroup()
         self.srv = self.create_service(PlanMove, names.PLAN_SERVICE, self.on_plan,
                                        qos_profile=qos.SERVICE_QOS, callback_group=self._cb)
