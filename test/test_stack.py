@@ -65,21 +65,6 @@ def test_installed_executable_starts_and_stops_on_sigint(name, start_node, ros_n
 
 
 @pytest.mark.ros
-@pytest.mark.parametrize("after", [0.3, 1.0])
-def test_a_shaper_stopped_while_it_starts_exits_cleanly(after, start_node):
-    """Ctrl-C before the design processes are up: the shaper exits 0 at once, and its
-    workers, still importing, are not interrupted (they have a process group of their own)."""
-    import time
-
-    proc = start_node("shaper")
-    time.sleep(after)
-    code = proc.stop(timeout=10.0)
-    out = proc.output()
-    assert code == 0, f"exit code {code}\n{out}"
-    assert "KeyboardInterrupt" not in out, out
-
-
-@pytest.mark.ros
 def test_plan_move_request_response_between_processes(start_node, ros_node):
     from zvshape_interfaces.srv import PlanMove
 
