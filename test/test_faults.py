@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import ALL_NODES
 from helpers import spin_until, tmpfs, wait_for, wait_future
 from zvshape_ros import rosenv
 from zvshape_ros.nodes import names
@@ -261,6 +262,49 @@ def test_a_full_disk_fails_the_recording_not_the_recorder(suite, small_disk):
     status, again, _ = suite.execute(distance=0.1, duration=0.8)
     assert status == GoalStatus.STATUS_SUCCEEDED, again.message
     assert Path(again.bag_path, "metadata.yaml").is_file()
+
+
+_SLOW_DISK = """\
+# Loaded by the recorder process of the slow-disk test only (PYTHONPATH): its bag
+# writes stall once for {stall} s, as an SD card or a network disk does now and then.
+import time
+from zvshape_ros.analysis import bags
+
+_write, _count = bags.BagRecorder.write, [0]
+
+
+def write(self, *args, **kwargs):
+    _count[0] += 1
+    if _count[0] == {after}:
+        time.sleep({stall})
+    return _write(self, *args, **kwargs)
+
+
+bags.BagRecorder.write = write
+"""
+
+
+def test_a_recorder_whose_disk_stalls_is_not_taken_for_a_dead_one(suite, tmp_path, monkeypatch):
+    """Found by CI beside two busy loops: the recorder's writer ran behind, its heartbeat
+    (published by the writer's own executor) waited in the queue behind the streams, and
+    the player aborted a move whose bag was complete ("the recorder was lost"). Here the
+    writer stalls for 1.5 s on one write, a slow disk: the move succeeds and the bag has
+    every sample (the writer catches up from its 10 s queue)."""
+    from zvshape_ros.analysis.bags import load_run
+
+    hook = tmp_path / "slow_disk"
+    hook.mkdir()
+    (hook / "sitecustomize.py").write_text(_SLOW_DISK.format(after=1500, stall=1.5))
+    suite.start("ideal", nodes=[n for n in ALL_NODES if n != "recorder"])
+    with monkeypatch.context() as env:
+        env.setenv("PYTHONPATH", str(hook))
+        suite.start("ideal", nodes=["recorder"])
+    _, result, _ = suite.execute(method="zv", distance=0.1, duration=0.8)
+    assert result.success, result.message
+    run = load_run(result.bag_path, require=("gyro", "carriage"))
+    assert np.all(np.diff(run.setpoints["seq"]) == 1), "a setpoint is missing"
+    assert np.all(np.diff(run.gyro_stamp_ns) == 1_000_000), "a gyro sample is missing"
+    assert result.report.gyro_samples == 500 + 800 + 1500 + 1
 
 
 def test_a_move_that_would_end_moving_is_refused(suite):

@@ -12,7 +12,9 @@ live stream has been written up to the move's end stamp (``end_stamp``) and the 
 report is in, then writes metadata.yaml with the move's outcome. A recording whose
 player has gone (no setpoint for ``player_timeout``) is closed by the recorder itself; a
 full disk fails the recording, not the recorder. A heartbeat (``recorder/status``, 5 Hz)
-tells the player the recording is alive.
+tells the player the recording is alive; it is published by a thread of its own, not by
+the writer's executor, so a writer that runs behind on a loaded machine (its queue holds
+10 s of every stream) is not taken for a dead one.
 """
 
 import struct
@@ -98,6 +100,8 @@ class RecorderNode(common.SuiteNode):
         self._writer_stop = threading.Event()
         self._writer_thread = threading.Thread(target=self._spin_writer, name="writer",
                                                daemon=True)
+        self._heartbeat_thread = threading.Thread(target=self._heartbeat, name="heartbeat",
+                                                  daemon=True)
         self.create_service(Record, names.RECORD_SERVICE, self._on_record,
                             qos_profile=qos.SERVICE_QOS)
         self.get_logger().info(f"recording runs under {Path(self.params['bag_root']).resolve()}")
@@ -171,7 +175,11 @@ class RecorderNode(common.SuiteNode):
                 self._close(rec, f"player lost: no {names.SETPOINT_TOPIC} for {silent:.1f} s")
             elif now - rec.opened > self.params["max_recording"]:
                 self._close(rec, f"closed after max_recording = {self.params['max_recording']:g} s")
-        self.status_pub.publish(self.status())
+
+    def _heartbeat(self):
+        publish = self._guarded(lambda: self.status_pub.publish(self.status()))
+        while not self._writer_stop.wait(0.2) and self.context.ok():
+            publish()
 
     def status(self):
         rec, st = self.rec, RecorderStatus()
@@ -320,11 +328,13 @@ class RecorderNode(common.SuiteNode):
 
     def spin(self):
         self._writer_thread.start()
+        self._heartbeat_thread.start()
         try:
             common.spin(self)
         finally:
             self._writer_stop.set()
             self._writer_thread.join(2.0)
+            self._heartbeat_thread.join(1.0)
 
     def begin_shutdown(self):
         self._shutting_down = True
