@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import ALL_NODES
 from helpers import spin_until, tmpfs, wait_for, wait_future
 from zvshape_ros import names, rosenv
 
@@ -184,7 +185,9 @@ def test_zvshape_launch_respawns_a_killed_node(tmp_path, ros_domain, ros_node):
     from rclpy.action import ActionClient
 
     from zvshape_interfaces.action import ExecuteMove
+    from zvshape_interfaces.msg import PendulumAngle
     from helpers import goal_from
+    from zvshape_ros.nodes import qos
 
     launch = subprocess.Popen([sys.executable, "-m", "zvshape_ros.cli", "launch", "--rig",
                                "ideal", "--bag-root", str(tmp_path / "bags"), "--domain",
@@ -205,6 +208,12 @@ def test_zvshape_launch_respawns_a_killed_node(tmp_path, ros_domain, ros_node):
         after = lambda: set(int(p) for p in subprocess.run(   # noqa: E731
             ["pgrep", "-P", str(launch.pid)], capture_output=True, text=True).stdout.split())
         assert wait_for(lambda: len(after() - before) == 1, 20.0), "not respawned"
+        # rejoined: the respawned evaluator publishes theta again (it may take seconds to
+        # start on a loaded machine; a goal sent before that is refused, "no evaluator")
+        angles = []
+        ros_node.create_subscription(PendulumAngle, names.THETA_TOPIC, angles.append,
+                                     qos.STREAM_IN_QOS)
+        assert spin_until(ros_node, lambda: len(angles) > 10, 60.0), "no theta after respawn"
         handle = wait_future(ros_node, client.send_goal_async(goal_from(distance=0.1,
                                                                         duration=0.8)), 30.0)
         response = wait_future(ros_node, handle.get_result_async(), 60.0)
@@ -252,6 +261,49 @@ def test_a_full_disk_fails_the_recording_not_the_recorder(suite, small_disk):
     status, again, _ = suite.execute(distance=0.1, duration=0.8)
     assert status == GoalStatus.STATUS_SUCCEEDED, again.message
     assert Path(again.bag_path, "metadata.yaml").is_file()
+
+
+_SLOW_DISK = """\
+# Loaded by the recorder process of the slow-disk test only (PYTHONPATH): its bag
+# writes stall once for {stall} s, as an SD card or a network disk does now and then.
+import time
+from zvshape_ros.analysis import bags
+
+_write, _count = bags.BagRecorder.write, [0]
+
+
+def write(self, *args, **kwargs):
+    _count[0] += 1
+    if _count[0] == {after}:
+        time.sleep({stall})
+    return _write(self, *args, **kwargs)
+
+
+bags.BagRecorder.write = write
+"""
+
+
+def test_a_recorder_whose_disk_stalls_is_not_taken_for_a_dead_one(suite, tmp_path, monkeypatch):
+    """Found by CI beside two busy loops: the recorder's writer ran behind, its heartbeat
+    (published by the writer's own executor) waited in the queue behind the streams, and
+    the player aborted a move whose bag was complete ("the recorder was lost"). Here the
+    writer stalls for 1.5 s on one write, a slow disk: the move succeeds and the bag has
+    every sample (the writer catches up from its 10 s queue)."""
+    from zvshape_ros.analysis.bags import load_run
+
+    hook = tmp_path / "slow_disk"
+    hook.mkdir()
+    (hook / "sitecustomize.py").write_text(_SLOW_DISK.format(after=1500, stall=1.5))
+    suite.start("ideal", nodes=[n for n in ALL_NODES if n != "recorder"])
+    with monkeypatch.context() as env:
+        env.setenv("PYTHONPATH", str(hook))
+        suite.start("ideal", nodes=["recorder"])
+    _, result, _ = suite.execute(method="zv", distance=0.1, duration=0.8)
+    assert result.success, result.message
+    run = load_run(result.bag_path, require=("gyro", "carriage"))
+    assert np.all(np.diff(run.setpoints["seq"]) == 1), "a setpoint is missing"
+    assert np.all(np.diff(run.gyro_stamp_ns) == 1_000_000), "a gyro sample is missing"
+    assert result.report.gyro_samples == 500 + 800 + 1500 + 1
 
 
 def test_a_move_that_would_end_moving_is_refused(suite):
