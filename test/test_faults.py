@@ -267,9 +267,9 @@ _SLOW_DISK = """\
 # Loaded by the recorder process of the slow-disk test only (PYTHONPATH): its bag
 # writes stall once for {stall} s, as an SD card or a network disk does now and then.
 import time
-from zvshape_ros.analysis import bags
+from zvshape_ros.bag import writer
 
-_write, _count = bags.BagRecorder.write, [0]
+_write, _count = writer.BagRecorder.write, [0]
 
 
 def write(self, *args, **kwargs):
@@ -279,7 +279,7 @@ def write(self, *args, **kwargs):
     return _write(self, *args, **kwargs)
 
 
-bags.BagRecorder.write = write
+writer.BagRecorder.write = write
 """
 
 
@@ -289,7 +289,7 @@ def test_a_recorder_whose_disk_stalls_is_not_taken_for_a_dead_one(suite, tmp_pat
     the player aborted a move whose bag was complete ("the recorder was lost"). Here the
     writer stalls for 1.5 s on one write, a slow disk: the move succeeds and the bag has
     every sample (the writer catches up from its 10 s queue)."""
-    from zvshape_ros.analysis.bags import load_run
+    from zvshape_ros.bag.run import load_run
 
     hook = tmp_path / "slow_disk"
     hook.mkdir()
