@@ -11,7 +11,7 @@ from zvshape_ros.analysis.identify import identify_free_oscillation, write_modes
 from zvshape_ros.analysis.residual import evaluate_move
 from zvshape_ros.analysis.theta import GyroIntegrator, integrate_gyro
 from zvshape_ros.rig import find_config, load_rig_config, rig_config_from_dict, simulate
-from zvshape_ros.shaping.errors import ShapingError
+from zvshape_ros.errors import InputError
 
 DEG = math.pi / 180
 
@@ -101,7 +101,7 @@ def test_gap_is_reported_and_not_integrated_across(on_gap):
 def test_streaming_rejects_backwards_stamp():
     g = GyroIntegrator()
     g.update(1.0, 0.0)
-    with pytest.raises(ShapingError, match=r"stamp = 0\.5: must be > previous stamp 1\.0"):
+    with pytest.raises(InputError, match=r"stamp = 0\.5: must be > previous stamp 1\.0"):
         g.update(0.5, 0.0)
 
 
@@ -194,7 +194,7 @@ def test_integrated_gyro_noise_is_never_a_clear_oscillation(seed):
     walk = np.cumsum(math.radians(0.1) * np.random.default_rng(seed).standard_normal(t.size)) * 1e-3
     try:
         noise = identify_free_oscillation(t, walk)
-    except ShapingError as err:
+    except InputError as err:
         assert "no clear oscillation" in str(err)
     else:
         assert not noise.clear
@@ -255,7 +255,7 @@ T5 = np.arange(0, 5, 1e-3)
     (np.r_[T5[:100], T5[99:4999]], np.zeros(5000), r"t = 't\[100\] = 0\.099 after t\[99\] = 0\.099': must be strictly increasing"),
 ])
 def test_bad_series(call, t, x, match):
-    with pytest.raises(ShapingError, match=match):
+    with pytest.raises(InputError, match=match):
         call(t, x)
 
 
@@ -267,14 +267,14 @@ def test_bad_series(call, t, x, match):
 ])
 def test_bad_evaluate_arguments(kwargs, match):
     args = {"move_start": 0.0, "duration": 1.0, **kwargs}
-    with pytest.raises(ShapingError, match=match):
+    with pytest.raises(InputError, match=match):
         evaluate_move(T5, np.sin(T5), **args)
 
 
 def test_bad_integrator_arguments():
-    with pytest.raises(ShapingError, match=r"rest_window = 0: must be > 0 s"):
+    with pytest.raises(InputError, match=r"rest_window = 0: must be > 0 s"):
         GyroIntegrator(rest_window=0)
-    with pytest.raises(ShapingError, match=r"on_gap = 'skip'"):
+    with pytest.raises(InputError, match=r"on_gap = 'skip'"):
         integrate_gyro(T5, T5, 1.0, on_gap="skip")
 
 
@@ -324,7 +324,7 @@ def test_evaluate_run_with_a_residual_window_cut_short():
 def test_evaluate_run_with_data_ending_inside_the_move():
     from zvshape_ros.analysis.report import evaluate_run
     stamps, rate = gyro_run(0.25)
-    with pytest.raises(ShapingError, match="window"):  # default: as the evaluator, no evaluation
+    with pytest.raises(InputError, match="window"):  # default: as the evaluator, no evaluation
         evaluate_run(stamps, rate, START_NS, 1.0, 3.0)
     r = evaluate_run(stamps, rate, START_NS, 1.0, 3.0, min_residual=0.7)
     assert r.message.startswith("residual not evaluated: the gyro data ends at 0.25 s, before t_f = 1.00 s")

@@ -16,7 +16,7 @@ from scipy.special import ellipk
 from zvshape_ros.rig import (RIG_NAMES, MoveTally, RigSimulator, StampHold, closed_loop_response, find_config,
                              load_rig_config, rig_config_from_dict, simulate)
 from zvshape_ros.rig import config as cfgmod
-from zvshape_ros.shaping.errors import ShapingError
+from zvshape_ros.errors import InputError
 
 DEG = math.pi / 180
 
@@ -340,7 +340,7 @@ def test_move_tally_counts_what_the_rig_got_of_each_move():
 
 
 def test_stamp_hold_rejects_negative_delay():
-    with pytest.raises(ShapingError, match=r"realtime_delay = -1: must be >= 0"):
+    with pytest.raises(InputError, match=r"realtime_delay = -1: must be >= 0"):
         StampHold(-1)
 
 
@@ -367,21 +367,21 @@ def test_bad_config_names_field(section, change, match):
         d[section].update(change)
     else:
         d[section] = change
-    with pytest.raises(ShapingError, match=match):
+    with pytest.raises(InputError, match=match):
         rig_config_from_dict(d)
 
 
 def test_unknown_config_name_lists_search_path():
-    with pytest.raises(ShapingError, match=r"config = 'nosuch'.*searched .*rig_nosuch\.yaml"):
+    with pytest.raises(InputError, match=r"config = 'nosuch'.*searched .*rig_nosuch\.yaml"):
         load_rig_config("nosuch")
-    with pytest.raises(ShapingError, match=r"file not found"):
+    with pytest.raises(InputError, match=r"file not found"):
         load_rig_config("/nonexistent/rig.yaml")
 
 
 def test_bad_setpoints():
-    with pytest.raises(ShapingError, match=r"setpoints .* shape \(N, 3\)"):
+    with pytest.raises(InputError, match=r"setpoints .* shape \(N, 3\)"):
         simulate("ideal", np.zeros((10, 2)))
-    with pytest.raises(ShapingError, match=r"setpoint"):
+    with pytest.raises(InputError, match=r"setpoint"):
         RigSimulator("ideal").step((float("nan"), 0.0, 0.0))
 
 

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from zvshape_ros.errors import InputError
 from zvshape_ros.shaping import Mode, build_kernel, design_move
 from zvshape_ros.shaping import core, design, statespace
 
@@ -32,7 +33,7 @@ def checked_against_oracle(K, unshaped, tas, make_form):
         for k in range(3):
             try:
                 ua.impulses(k)
-            except core.ShapingError:
+            except InputError:
                 continue
             form = make_form(K, ua, k)
             if form is None:  # ill-conditioned for the closed form: quadrature is used
@@ -114,7 +115,7 @@ def test_shape_forms_derivatives_and_integrals(method, unshaped, zeta):
     for k in range(3):
         try:
             f = sh.form(k)
-        except core.ShapingError:
+        except InputError:
             continue
         if f is None:
             continue
@@ -222,7 +223,7 @@ def test_state_space_matches_quadrature(method, modes, base, unshaped):
     for k in range(3):
         try:
             ua.impulses(k)
-        except core.ShapingError:
+        except InputError:
             continue
         ref = oracle(k, t)
         scale = np.max(np.abs(ref))

@@ -5,10 +5,11 @@ import pytest
 from numpy.testing import assert_allclose
 from scipy.integrate import solve_ivp
 
-from zvshape_ros.shaping import (METHODS, Mode, ShapingError, base_kernel, design_move,
-                                 feasible_slope, first_spectral_zero, laplace_at_poles,
-                                 model_response, predict, proposed_slope_eq35, residual_amplitudes,
-                                 sensitivity, zv_slope_eq31)
+from zvshape_ros.errors import InputError
+from zvshape_ros.shaping import (METHODS, Mode, base_kernel, design_move, feasible_slope,
+                                 first_spectral_zero, laplace_at_poles, model_response, predict,
+                                 proposed_slope_eq35, residual_amplitudes, sensitivity,
+                                 zv_slope_eq31)
 from zvshape_ros.shaping.core import Trapezium, make_unshaped
 
 MODES2 = (Mode(0.7, 0.05), Mode(2.3, 0.12))
@@ -112,7 +113,7 @@ def test_feasible_region_closed_forms():
             assert feasible_slope("proposed", m) == pytest.approx(proposed_slope_eq35(m), rel=1e-9)
     m = Mode(1.0, 0.2)
     limit = 1 / proposed_slope_eq35(m)
-    with pytest.raises(ShapingError, match="distance = .*feasible region"):
+    with pytest.raises(InputError, match="distance = .*feasible region"):
         design_move("proposed", use="acceleration", modes=m, velocity_change=1.0, distance=0.99 * limit)
 
 
@@ -126,7 +127,7 @@ def test_feasible_slope_input_i_is_eq35(zeta):
     # the design's own feasible region agrees: just above the boundary is designable
     limit = 1 / proposed_slope_eq35(m)
     design_move("proposed_i", use="acceleration", modes=m, velocity_change=1.0, distance=1.01 * limit)
-    with pytest.raises(ShapingError, match="feasible region"):
+    with pytest.raises(InputError, match="feasible region"):
         design_move("proposed_i", use="acceleration", modes=m, velocity_change=1.0,
                     distance=0.99 * limit)
 
@@ -219,7 +220,7 @@ def test_trapezium_triangle_below_two_slopes():
 def test_bad_input(kwargs, match):
     kwargs = dict(kwargs)
     method = kwargs.pop("method", "proposed")
-    with pytest.raises(ShapingError, match=match):
+    with pytest.raises(InputError, match=match):
         design_move(method, **kwargs)
 
 
@@ -230,10 +231,10 @@ def test_bad_input(kwargs, match):
     ((float("nan"), 0.1), "f0 = nan: must be a positive finite"),
 ])
 def test_bad_mode(args, match):
-    with pytest.raises(ShapingError, match=match):
+    with pytest.raises(InputError, match=match):
         Mode(*args)
     if args[0] <= 0 or args[0] != args[0]:
-        with pytest.raises(ShapingError, match="fd = "):
+        with pytest.raises(InputError, match="fd = "):
             Mode.from_damped(*args)
 
 

@@ -13,9 +13,9 @@ import types
 import numpy as np
 import pytest
 
-from zvshape_ros.shaping import METHODS, Mode, ShapingError, design_move, predict
+from zvshape_ros.errors import InputError, echo
+from zvshape_ros.shaping import METHODS, Mode, design_move, predict
 from zvshape_ros.shaping import design, shapers
-from zvshape_ros.shaping.errors import echo
 from zvshape_ros.shaping.request import Defaults, Limits, Plan, plan_request
 
 MOVE = dict(distance=0.16, duration=2.0)  # a valid velocity move from 0 m, default modes
@@ -26,8 +26,8 @@ def plan(**fields):
 
 
 def refused(match, limits=None, **fields):
-    """The ShapingError plan_request raises for MOVE updated with ``fields``."""
-    with pytest.raises(ShapingError, match=match) as info:
+    """The InputError plan_request raises for MOVE updated with ``fields``."""
+    with pytest.raises(InputError, match=match) as info:
         plan_request({**MOVE, **fields}, limits=limits)
     return info.value
 
@@ -36,7 +36,7 @@ def refused(match, limits=None, **fields):
 def test_oat_delay_1e308_is_refused_not_a_math_domain_error():
     err = refused(r"oat_delay = 1e\+308: must be <= 15 s", method="oat", oat_delay=1e308)
     assert err.field == "oat_delay"
-    with pytest.raises(ShapingError, match=r"oat_delay = 1e\+308: must be <= "):
+    with pytest.raises(InputError, match=r"oat_delay = 1e\+308: must be <= "):
         design_move("oat", modes=Mode(1.0, 0.1), duration=3.0, oat_delay=1e308)
 
 
@@ -52,7 +52,7 @@ def test_50_modes_are_refused_before_the_kernel_is_built():
                   damping_ratios=[0.1] * 50)
     assert err.field == "mode_frequencies"
     # the library's own bound (2^50 impulses was a 72.8 TiB allocation)
-    with pytest.raises(ShapingError, match=r"modes = 50: must be at most 12 modes for zv"):
+    with pytest.raises(InputError, match=r"modes = 50: must be at most 12 modes for zv"):
         design_move("zv", modes=[Mode(1.0 + 0.1 * k, 0.1) for k in range(50)], duration=30.0)
 
 
@@ -67,7 +67,7 @@ def test_huge_unshaped_duration_is_refused(ud):
 @pytest.mark.parametrize("field", ["sample_rate", "oat_delay", "distance", "start_position"])
 def test_1e308_anywhere_is_refused_by_its_own_field(field):
     extra = {"method": "oat"} if field == "oat_delay" else {}
-    with pytest.raises(ShapingError, match=rf"^{field} = 1e\+308: must be") as info:
+    with pytest.raises(InputError, match=rf"^{field} = 1e\+308: must be") as info:
         plan(**extra, **{field: 1e308})
     assert info.value.field == field
 
@@ -104,7 +104,7 @@ def test_every_method_carries_its_damping_limit(method):
     rec = METHODS[method]
     assert 0 < rec.max_damping_ratio < 1
     z = min(0.999, rec.max_damping_ratio + 0.005)
-    with pytest.raises(ShapingError, match=rf"zeta = {z!r}: must be <= {rec.max_damping_ratio:g} "
+    with pytest.raises(InputError, match=rf"zeta = {z!r}: must be <= {rec.max_damping_ratio:g} "
                        f"for {method}"):
         design_move(method, modes=Mode.from_damped(1.0, z), unshaped_duration=1.0)
     # and at the limit itself the design is finite (and zero-vibration where it should be)
@@ -117,7 +117,7 @@ def test_every_method_carries_its_damping_limit(method):
 
 
 def test_negative_zv_refused_beyond_its_limit_not_by_fsolve():
-    with pytest.raises(ShapingError, match=r"zeta = 0.97: must be <= 0.95 for zv_negative \(the "
+    with pytest.raises(InputError, match=r"zeta = 0.97: must be <= 0.95 for zv_negative \(the "
                        r"negative ZV impulse times have no solution"):
         design_move("zv_negative", modes=Mode(1.0, 0.97), duration=3.0)
 
@@ -146,7 +146,7 @@ def test_million_sample_trajectories_are_refused():
                   r"samples \(max_samples\) \(15.7\d+ s at 10000 Hz is 157\d+ samples\)",
                   duration=0.0, unshaped_duration=15.0, sample_rate=10000.0)
     assert err.field == "sample_rate"
-    with pytest.raises(ShapingError, match=r"rate = 1000000000.0: must be <= 5e\+06 Hz for a 2 s "
+    with pytest.raises(InputError, match=r"rate = 1000000000.0: must be <= 5e\+06 Hz for a 2 s "
                        r"move \(2000000001 samples > the 10000001 allowed\)"):
         design_move("zv", modes=Mode(1.0, 0.1), duration=2.0, rate=1e9)
 
@@ -273,27 +273,27 @@ def test_wrong_types_are_refused(field, value, match):
     fields = {**MOVE, field: value}
     if field.startswith("mode"):
         fields["damping_ratios"] = [0.1] * (len(value) if isinstance(value, list) else 1)
-    with pytest.raises(ShapingError, match=match):
+    with pytest.raises(InputError, match=match):
         plan_request(fields)
 
 
 def test_unknown_keys_are_refused_and_objects_are_read_by_attribute():
-    with pytest.raises(ShapingError, match=r"distanse = 0.16: must be a MoveRequest field"):
+    with pytest.raises(InputError, match=r"distanse = 0.16: must be a MoveRequest field"):
         plan_request({"distanse": 0.16, "duration": 2.0})
     p = plan_request(types.SimpleNamespace(**MOVE))
     assert isinstance(p, Plan) and p.trajectory.position[-1] == pytest.approx(0.16, rel=1e-12)
 
 
 def test_limits_and_defaults_validate_themselves():
-    with pytest.raises(ShapingError, match=r"stroke_min = 1.0: must be < stroke_max = 0.0"):
+    with pytest.raises(InputError, match=r"stroke_min = 1.0: must be < stroke_max = 0.0"):
         Limits(stroke_min=1.0, stroke_max=0.0)
-    with pytest.raises(ShapingError, match=r"max_samples = 1: must be an integer in \[2, 10000001\]"):
+    with pytest.raises(InputError, match=r"max_samples = 1: must be an integer in \[2, 10000001\]"):
         Limits(max_samples=1)
-    with pytest.raises(ShapingError, match=r"max_velocity = nan: must be a finite number"):
+    with pytest.raises(InputError, match=r"max_velocity = nan: must be a finite number"):
         Limits(max_velocity=math.nan)
-    with pytest.raises(ShapingError, match=r"method = 'nope': must be one of proposed"):
+    with pytest.raises(InputError, match=r"method = 'nope': must be one of proposed"):
         Defaults(method="nope")
-    with pytest.raises(ShapingError, match=r"modes = \(\): must be a non-empty sequence of Mode"):
+    with pytest.raises(InputError, match=r"modes = \(\): must be a non-empty sequence of Mode"):
         Defaults(modes=())
 
 
@@ -327,7 +327,7 @@ def test_kernel_bound_per_method():
     assert METHODS["proposed_robust"].impulses_per_mode() == 4
     assert METHODS["proposed_robust"].max_modes_for(256) == 4
     assert METHODS["proposed_i"].max_modes_for(256) == 1
-    with pytest.raises(ShapingError, match=r"modes = 7: must be at most 6 modes for proposed_robust"):
+    with pytest.raises(InputError, match=r"modes = 7: must be at most 6 modes for proposed_robust"):
         design.build_kernel("proposed_robust", [Mode(1.0 + k, 0.1) for k in range(7)])
 
 

@@ -2,6 +2,8 @@
 
 Floors, bottom up (nothing imports a floor above its own):
 
+- ``zvshape_ros.errors``: the one error type, :class:`~zvshape_ros.errors.InputError`, that
+  every floor raises for input it refuses (imports nothing).
 - ``zvshape_ros.shaping``: the paper's method and the shapers it is compared with (numpy/scipy).
 - ``zvshape_ros.rig``: the test-bed physics: pendulum, PI carriage, encoder, gyro (numpy/scipy).
 - ``zvshape_ros.analysis``: angle from gyro, residual, identification, bags, reports.

@@ -289,7 +289,7 @@ def free_oscillation(run, t_start=None, t_end=None, rest_window=0.5, max_modes=2
 
     Raises
     ------
-    zvshape_ros.shaping.errors.ShapingError
+    zvshape_ros.errors.InputError
         Too few samples or periods in the span.
     """
     from zvshape_ros.analysis.identify import identify_free_oscillation
@@ -341,7 +341,7 @@ def identify_bag(path, *, gyro_topic="/zvshape/gyro", gyro_axis="z",
     ------
     zvshape_ros.analysis.bags.BagError
         Unreadable bag, missing or mistyped gyro topic.
-    zvshape_ros.shaping.errors.ShapingError
+    zvshape_ros.errors.InputError
         Too short a free oscillation.
     """
     from zvshape_ros.analysis.identify import identify_free_oscillation
@@ -419,7 +419,7 @@ def analyze_bag(path, *, gyro_topic="/zvshape/gyro", carriage_topic="/zvshape/ca
     ValueError
         ``move_start`` without ``duration``.
     """
-    from zvshape_ros.shaping.errors import ShapingError
+    from zvshape_ros.errors import InputError
 
     if (move_start is None) != (duration is None):
         raise ValueError("--move-start and --duration go together (the move's start [s after "
@@ -442,7 +442,7 @@ def analyze_bag(path, *, gyro_topic="/zvshape/gyro", carriage_topic="/zvshape/ca
                                   window, rest_window=rest_window,
                                   settling_threshold=settling_threshold)
             fields = report_to_msg_fields(report)
-        except ShapingError as err:
+        except InputError as err:
             error = str(err)
         hi = start_ns + int(round((duration + window) * 1e9))
         moves.append(MoveSummary(str(path), None, "", "manual", start_ns, float(duration),
@@ -466,7 +466,7 @@ def analyze_bag(path, *, gyro_topic="/zvshape/gyro", carriage_topic="/zvshape/ca
                      f"oscillation of {gyro_topic} (give --move-start and --duration for a move)")
         try:
             t, theta, ident = free_oscillation(run, rest_window=rest_window)
-        except ShapingError as err:
+        except InputError as err:
             moves.append(MoveSummary(str(path), None, "", "free", int(run.gyro_stamp_ns[0]), 0.0,
                                      0.0, None, setpoint_statistics(run), [], error=str(err)))
         else:

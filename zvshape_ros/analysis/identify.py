@@ -32,7 +32,7 @@ from scipy.optimize import least_squares
 from scipy.signal import butter, sosfiltfilt
 
 from zvshape_ros.analysis.theta import check_series
-from zvshape_ros.shaping.errors import ShapingError
+from zvshape_ros.errors import InputError
 
 TWO_PI = 2.0 * math.pi
 
@@ -399,26 +399,26 @@ def identify_free_oscillation(t, theta, t_start=None, t_end=None, max_modes=2, f
 
     Raises
     ------
-    ShapingError
+    InputError
         Bad arrays (see :func:`zvshape_ros.analysis.theta.check_series`), fewer than 50
         samples or under 1.5 periods in the span, bad ``max_modes``.
     """
     t, x = check_series(t, theta, "theta")
     if max_modes not in (1, 2):
-        raise ShapingError("max_modes", max_modes, "1 or 2")
+        raise InputError("max_modes", max_modes, "1 or 2")
     lo = t[0] if t_start is None else t_start
     hi = t[-1] if t_end is None else t_end
     sel = (t >= lo) & (t <= hi)
     t, x = t[sel], x[sel]
     if t.size < 50:
-        raise ShapingError("theta", f"{t.size} samples in [{lo}, {hi}] s", ">= 50 samples")
+        raise InputError("theta", f"{t.size} samples in [{lo}, {hi}] s", ">= 50 samples")
     span = float(t[-1] - t[0])
     fit = best_single_fit(t, x, f_range, baseline)
     m1 = fit.modes[0]
     if span < 1.5 / m1.fd:
-        raise ShapingError("t_end - t_start", span, f">= 1.5 periods ({1.5 / m1.fd:.3g} s)",
-                           f"the best fit is a {m1.fd:.3g} Hz swing; a record with no clear "
-                           f"oscillation gives such a slow one")
+        raise InputError("t_end - t_start", span, f">= 1.5 periods ({1.5 / m1.fd:.3g} s)",
+                         f"the best fit is a {m1.fd:.3g} Hz swing; a record with no clear "
+                         f"oscillation gives such a slow one")
     if max_modes == 2:
         f2, ratio = spectral_peak(t, x - fit.evaluate(t), (max(f_range[0], 3.0 / span), f_range[1]),
                                   [(m1.fd / 1.25, m1.fd * 1.25)])

@@ -100,7 +100,7 @@ def evaluate_run(stamps_ns, rates, start_ns, duration, window, *, rest_window=0.
 
     Raises
     ------
-    zvshape_ros.shaping.errors.ShapingError
+    zvshape_ros.errors.InputError
         Too few samples, non-increasing stamps, bad arguments.
     """
     t = (np.asarray(stamps_ns, dtype=np.int64) - int(start_ns)) * 1e-9
@@ -263,7 +263,7 @@ def moves_from_run(run, *, rest_window=0.5, residual_window=3.0,
         One per move id, in bag order; ``report`` is None (and ``error`` says why)
         where the samples do not allow an evaluation.
     """
-    from zvshape_ros.shaping.errors import ShapingError
+    from zvshape_ros.errors import InputError
 
     live = {int(r["move_id"]): r for r in run.reports}
     started, ended, order = {}, {}, []
@@ -309,7 +309,7 @@ def moves_from_run(run, *, rest_window=0.5, residual_window=3.0,
                 report = evaluate_run(run.gyro_stamp_ns[sel], run.gyro_rate[sel], start_ns,
                                       duration, window, rest_window=rest_window,
                                       settling_threshold=settling_threshold, min_residual=need)
-            except ShapingError as err:
+            except InputError as err:
                 error = str(err)
             except (IndexError, ValueError) as err:
                 error = (f"no finite angle to evaluate ({type(err).__name__}: {err}); "

@@ -30,7 +30,7 @@ import numpy as np
 
 from zvshape_ros.analysis.identify import SinusoidFit, best_single_fit, is_clear_oscillation
 from zvshape_ros.analysis.theta import check_series
-from zvshape_ros.shaping.errors import ShapingError
+from zvshape_ros.errors import InputError
 
 
 @dataclass(frozen=True)
@@ -63,9 +63,9 @@ def _finite(name, value, limit="a finite number"):
     try:
         x = float(value)
     except (TypeError, ValueError):
-        raise ShapingError(name, value, limit) from None
+        raise InputError(name, value, limit) from None
     if not math.isfinite(x):
-        raise ShapingError(name, value, limit)
+        raise InputError(name, value, limit)
     return x
 
 
@@ -102,7 +102,7 @@ def evaluate_move(t, theta, move_start, duration, window=(0.0, 3.0), settle_thre
 
     Raises
     ------
-    ShapingError
+    InputError
         Bad arrays, non-finite or out-of-range arguments, or fewer than 20 finite samples
         (or under 0.2 s) in the residual window.
 
@@ -119,19 +119,19 @@ def evaluate_move(t, theta, move_start, duration, window=(0.0, 3.0), settle_thre
     t0 = _finite("move_start", move_start)
     tf = _finite("duration", duration, "> 0 s")
     if tf <= 0:
-        raise ShapingError("duration", duration, "> 0 s")
+        raise InputError("duration", duration, "> 0 s")
     w0, w1 = (_finite("window", w, "(start, end) with 0 <= start < end") for w in window)
     if not 0 <= w0 < w1:
-        raise ShapingError("window", tuple(window), "(start, end) with 0 <= start < end")
+        raise InputError("window", tuple(window), "(start, end) with 0 <= start < end")
     if not 0 < settle_fraction < 1:
-        raise ShapingError("settle_fraction", settle_fraction, "in (0, 1)")
+        raise InputError("settle_fraction", settle_fraction, "in (0, 1)")
     t_end = t0 + tf
     ws, we = t_end + w0, min(t_end + w1, float(t[-1]))
     inw = (t >= ws) & (t <= we)
     tw, xw = t[inw], x[inw]
     if tw.size < 20 or tw[-1] - tw[0] < 0.2:
-        raise ShapingError("window", (round(ws, 6), round(we, 6)),
-                           ">= 20 samples and 0.2 s of data after t_f", f"{tw.size} samples there")
+        raise InputError("window", (round(ws, 6), round(we, 6)),
+                         ">= 20 samples and 0.2 s of data after t_f", f"{tw.size} samples there")
     trans = (t >= t0) & (t <= t_end)
     peak_transient = float(np.max(np.abs(x[trans]))) if trans.any() else 0.0
     residual_peak = float(np.max(np.abs(xw)))
@@ -142,7 +142,7 @@ def evaluate_move(t, theta, move_start, duration, window=(0.0, 3.0), settle_thre
 
     thr = float(settle_threshold) if settle_threshold is not None else settle_fraction * max(peak_transient, residual_peak)
     if not thr > 0:
-        raise ShapingError("settle_threshold", settle_threshold, "> 0 rad")
+        raise InputError("settle_threshold", settle_threshold, "> 0 rad")
     after = (t >= t0) & (t <= we)
     ta, above = t[after], np.abs(x[after]) > thr
     if not above.any():

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from zvshape_ros.shaping.errors import ShapingError
+from zvshape_ros.errors import InputError
 
 
 @dataclass(frozen=True)
@@ -85,7 +85,7 @@ class GyroIntegrator:
 
     Raises
     ------
-    ShapingError
+    InputError
         For a bad parameter; from :meth:`update`, for a non-finite or non-increasing stamp.
 
     Examples
@@ -102,11 +102,11 @@ class GyroIntegrator:
     def __init__(self, rest_window=0.5, nominal_period=1e-3, gap_factor=3.0, on_gap="nan"):
         for field, val in (("rest_window", rest_window), ("nominal_period", nominal_period)):
             if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0):
-                raise ShapingError(field, val, "> 0 s")
+                raise InputError(field, val, "> 0 s")
         if not (isinstance(gap_factor, (int, float)) and gap_factor > 1):
-            raise ShapingError("gap_factor", gap_factor, "> 1")
+            raise InputError("gap_factor", gap_factor, "> 1")
         if on_gap not in ("nan", "hold"):
-            raise ShapingError("on_gap", on_gap, "'nan' or 'hold'")
+            raise InputError("on_gap", on_gap, "'nan' or 'hold'")
         self.rest_window = float(rest_window)
         self.gap_limit = gap_factor * nominal_period
         self.on_gap = on_gap
@@ -148,9 +148,9 @@ class GyroIntegrator:
         """
         stamp, rate = float(stamp), float(rate)
         if not math.isfinite(stamp):
-            raise ShapingError("stamp", stamp, "finite")
+            raise InputError("stamp", stamp, "finite")
         if self._last is not None and not stamp > self._last[0]:
-            raise ShapingError("stamp", stamp, f"> previous stamp {self._last[0]!r} (strictly increasing)")
+            raise InputError("stamp", stamp, f"> previous stamp {self._last[0]!r} (strictly increasing)")
         self._hist.append((stamp, rate))
         while self._hist and self._hist[0][0] < stamp - self._keep:
             self._hist.popleft()
@@ -203,26 +203,26 @@ def check_series(t, x, name="rate", drop_nan=True):
 
     Raises
     ------
-    ShapingError
+    InputError
         Empty or not 1-D, mismatched lengths, non-finite or non-increasing stamps.
     """
     t = np.asarray(t, dtype=float)
     x = np.asarray(x, dtype=float)
     if t.ndim != 1 or t.size == 0:
-        raise ShapingError("t", f"array of shape {t.shape}", "a non-empty 1-D array")
+        raise InputError("t", f"array of shape {t.shape}", "a non-empty 1-D array")
     if x.shape != t.shape:
-        raise ShapingError(name, f"array of shape {x.shape}", f"the shape of t, {t.shape}")
+        raise InputError(name, f"array of shape {x.shape}", f"the shape of t, {t.shape}")
     if not np.all(np.isfinite(t)):
-        raise ShapingError("t", "non-finite stamps", "finite")
+        raise InputError("t", "non-finite stamps", "finite")
     if t.size > 1 and not np.all(np.diff(t) > 0):
         k = int(np.argmax(~(np.diff(t) > 0)))
-        raise ShapingError("t", f"t[{k + 1}] = {float(t[k + 1])!r} after t[{k}] = {float(t[k])!r}", "strictly increasing")
+        raise InputError("t", f"t[{k + 1}] = {float(t[k + 1])!r} after t[{k}] = {float(t[k])!r}", "strictly increasing")
     if drop_nan:
         ok = np.isfinite(x)
         t, x = t[ok], x[ok]
         if t.size == 0:
-            raise ShapingError(name, "no finite samples", "at least one finite sample",
-                               "a gap in the stream leaves the angle unknown after it")
+            raise InputError(name, "no finite samples", "at least one finite sample",
+                             "a gap in the stream leaves the angle unknown after it")
     return t, x
 
 
@@ -250,12 +250,12 @@ def integrate_gyro(t, rate, move_start, rest_window=0.5, nominal_period=None, ga
 
     Raises
     ------
-    ShapingError
+    InputError
         Empty or mismatched arrays, non-increasing or non-finite stamps, bad parameters.
     """
     t, rate = check_series(t, rate, drop_nan=False)
     if not np.all(np.isfinite(rate)):
-        raise ShapingError("rate", "non-finite values", "finite (drop bad samples first)")
+        raise InputError("rate", "non-finite values", "finite (drop bad samples first)")
     if nominal_period is None:
         nominal_period = float(np.median(np.diff(t))) if t.size > 1 else 1e-3
     g = GyroIntegrator(rest_window, nominal_period, gap_factor, on_gap)

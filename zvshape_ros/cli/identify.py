@@ -117,7 +117,7 @@ def run(args):
     from zvshape_ros.analysis import analyze as A
     from zvshape_ros.analysis.bags import BagError
     from zvshape_ros.analysis.identify import write_modes_yaml
-    from zvshape_ros.shaping.errors import ShapingError
+    from zvshape_ros.errors import InputError
 
     if args.excite == bool(args.bag):
         print("zvshape identify: error: give a BAG or --excite (not both)", file=sys.stderr)
@@ -138,7 +138,7 @@ def run(args):
                              carriage_topic=args.carriage_topic, rest_window=args.rest_window,
                              t_start=args.start, t_end=args.end, after=args.after,
                              max_modes=args.modes)
-    except (BagError, ShapingError, ValueError) as err:
+    except (BagError, InputError, ValueError) as err:
         print(f"zvshape identify: error: {err}", file=sys.stderr)
         return 1
     for w in res["warnings"]:

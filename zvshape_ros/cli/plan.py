@@ -64,7 +64,8 @@ def add_arguments(parser):
 
 
 def run(args):
-    from zvshape_ros.shaping import Mode, ShapingError, design_move, predict
+    from zvshape_ros.errors import InputError
+    from zvshape_ros.shaping import Mode, design_move, predict
 
     try:
         modes = [Mode.from_damped(f, z) if args.freq_kind == "damped" else Mode(f, z) for f, z in args.mode]
@@ -72,7 +73,7 @@ def run(args):
                          distance=args.distance, velocity_change=args.velocity_change,
                          duration=args.duration, unshaped_duration=args.unshaped_duration,
                          rate=args.rate, oat_delay=args.oat_delay, base=args.base)
-    except ShapingError as err:
+    except InputError as err:
         print(f"zvshape plan: error: {err}", file=sys.stderr)
         return 2
     metrics = tr.metrics()

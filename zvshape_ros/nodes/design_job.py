@@ -5,7 +5,7 @@ outcome a plain tuple, so both cross the process boundary by pickling:
 
 - ``("ok", dict)``: arrays ``t``, ``position`` (relative to the start), ``velocity``,
   ``acceleration`` and the PlanMove response's scalar fields;
-- ``("refused", field, message)``: a :class:`~zvshape_ros.shaping.errors.ShapingError`;
+- ``("refused", field, message)``: an :class:`~zvshape_ros.errors.InputError`;
 - ``("failed", message)``: anything else (out of memory, an unexpected error).
 """
 
@@ -13,7 +13,7 @@ import time
 import traceback
 
 from zvshape_ros.shaping import Mode
-from zvshape_ros.shaping.errors import ShapingError
+from zvshape_ros.errors import InputError
 from zvshape_ros.shaping.request import Defaults, Limits, plan_request
 
 #: A small job run once when a worker starts, so the first real request does not pay for
@@ -41,7 +41,7 @@ def run_job(job):
                             modes=tuple(Mode.from_damped(f, z) for f, z in
                                         zip(d["mode_frequencies"], d["damping_ratios"])))
         plan = plan_request(job["fields"], defaults, Limits(**job["limits"]))
-    except ShapingError as err:
+    except InputError as err:
         return ("refused", err.field, str(err))
     except MemoryError:
         return ("failed", "the design needed more memory than a design process may use; ask "

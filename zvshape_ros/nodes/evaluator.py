@@ -24,7 +24,7 @@ from zvshape_ros.analysis.report import (evaluate_run, report_to_msg_fields, sel
 from zvshape_ros.analysis.theta import GyroIntegrator
 from zvshape_ros.nodes import common, names, qos
 from zvshape_ros.nodes.parameters import Parameters
-from zvshape_ros.shaping.errors import ShapingError
+from zvshape_ros.errors import InputError
 
 
 class EvaluatorNode(common.SuiteNode):
@@ -128,7 +128,7 @@ class EvaluatorNode(common.SuiteNode):
                                   rest_window=self.rest_window,
                                   settling_threshold=self.threshold)
         except Exception as err:  # noqa: BLE001 - a report must go out, the node must live
-            if not isinstance(err, ShapingError):
+            if not isinstance(err, InputError):
                 self.get_logger().error(traceback.format_exc())
             msg.message = f"no evaluation from {len(stamps)} gyro samples: {err}"
             for key in ("residual_amplitude", "residual_peak", "peak_transient",

@@ -32,7 +32,7 @@ from zvshape_ros.nodes import common, names, qos
 from zvshape_ros.nodes.parameters import ConfigError, Parameters
 from zvshape_ros.rig import (MoveTally, RigSimulator, SetpointGuard, StampHold, load_rig_config,
                             move_seed)
-from zvshape_ros.shaping.errors import ShapingError
+from zvshape_ros.errors import InputError
 
 HOLD, PREROLL = Setpoint.PHASE_HOLD, Setpoint.PHASE_PREROLL
 #: Lockstep: publish the carriage state at this period while no setpoint arrives [s].
@@ -47,7 +47,7 @@ class RigSimulatorNode(common.SuiteNode):
         self.clock_mode = p["clock"]
         try:
             self.config = load_rig_config(p["config"])
-        except (ShapingError, OSError, ValueError) as err:
+        except (InputError, OSError, ValueError) as err:
             raise ConfigError(f"config = {p['config']!r}: {err}".splitlines()[0]) from None
         self.sim = RigSimulator(self.config, seed=p["seed"])
         self.sim.reset(position=p["start_position"])

@@ -39,7 +39,7 @@ import numpy as np
 import scipy
 import yaml
 
-from zvshape_ros.shaping.errors import ShapingError
+from zvshape_ros.errors import InputError
 
 RIG_NAMES = ("measured", "table4", "ideal")
 INCH = 25.4e-3  # m
@@ -171,17 +171,17 @@ class RigConfig:
 def _number(field, value, limit="a finite number", lo=None, hi=None, lo_open=False, hi_open=False):
     # PyYAML reads "1e-3" (no dot) as a string, so numeric strings are accepted.
     if isinstance(value, bool):
-        raise ShapingError(field, value, limit)
+        raise InputError(field, value, limit)
     try:
         x = float(value)
     except (TypeError, ValueError):
-        raise ShapingError(field, value, limit) from None
+        raise InputError(field, value, limit) from None
     if not math.isfinite(x):
-        raise ShapingError(field, value, limit)
+        raise InputError(field, value, limit)
     if lo is not None and (x < lo or (lo_open and x == lo)):
-        raise ShapingError(field, value, limit)
+        raise InputError(field, value, limit)
     if hi is not None and (x > hi or (hi_open and x == hi)):
-        raise ShapingError(field, value, limit)
+        raise InputError(field, value, limit)
     return x
 
 
@@ -195,7 +195,7 @@ def _nonneg(field, value):
 
 def _bool(field, value):
     if not isinstance(value, bool):
-        raise ShapingError(field, value, "true or false")
+        raise InputError(field, value, "true or false")
     return value
 
 
@@ -204,10 +204,10 @@ def _section(raw, name, allowed):
     if sec is None:
         sec = {}
     if not isinstance(sec, dict):
-        raise ShapingError(f"rig.{name}", sec, "a mapping")
+        raise InputError(f"rig.{name}", sec, "a mapping")
     unknown = sorted(set(sec) - set(allowed))
     if unknown:
-        raise ShapingError(f"rig.{name}.{unknown[0]}", sec[unknown[0]], f"one of the known keys {sorted(allowed)}")
+        raise InputError(f"rig.{name}.{unknown[0]}", sec[unknown[0]], f"one of the known keys {sorted(allowed)}")
     return sec
 
 
@@ -229,18 +229,18 @@ def _pendulum(sec):
         # m w0^2 l^2 - m g l + I w0^2 = 0, larger root = physical pendulum length.
         disc = (m * g) ** 2 - 4.0 * m * w0 ** 2 * inertia * w0 ** 2
         if disc < 0:
-            raise ShapingError(f + "fd", fd, f"<= {math.sqrt(g / (2 * math.sqrt(inertia / m))) / (2 * math.pi) * math.sqrt(1 - zeta ** 2):.4g} Hz",
-                               "no pendulum length with this mass and inertia swings that fast")
+            raise InputError(f + "fd", fd, f"<= {math.sqrt(g / (2 * math.sqrt(inertia / m))) / (2 * math.pi) * math.sqrt(1 - zeta ** 2):.4g} Hz",
+                             "no pendulum length with this mass and inertia swings that fast")
         length = (m * g + math.sqrt(disc)) / (2.0 * m * w0 ** 2)
         c = 2.0 * zeta * w0 * (m * length ** 2 + inertia)
     else:
         given = mech + meas
-        raise ShapingError(f + "(length, damping) or (fd, zeta)", given,
-                           "exactly one pair: length and damping, or fd and zeta")
+        raise InputError(f + "(length, damping) or (fd, zeta)", given,
+                         "exactly one pair: length and damping, or fd and zeta")
     p = PendulumConfig(m, inertia, length, c, g, nonlinear)
     if not p.zeta < 1.0:
-        raise ShapingError(f + "damping", c, f"< {2 * math.sqrt(m * g * length * p.moment):.4g} N m s/rad (zeta < 1)",
-                           f"zeta = {p.zeta:.4g}")
+        raise InputError(f + "damping", c, f"< {2 * math.sqrt(m * g * length * p.moment):.4g} N m s/rad (zeta < 1)",
+                         f"zeta = {p.zeta:.4g}")
     return p
 
 
@@ -283,7 +283,7 @@ def design_pi_gains(bandwidth_hz, tau, integral_ratio):
 
     Raises
     ------
-    ShapingError
+    InputError
         If no proportional gain reaches the bandwidth or the loop would be unstable.
     """
     wb = 2.0 * math.pi * bandwidth_hz
@@ -295,13 +295,13 @@ def design_pi_gains(bandwidth_hz, tau, integral_ratio):
     try:
         kp = math.exp(scipy.optimize.brentq(gap, math.log(1e-3 * wb), math.log(1e3 * wb)))
     except ValueError:
-        raise ShapingError("rig.carriage.bandwidth_hz", bandwidth_hz,
-                           f"reachable with motor_time_constant {tau} s", "no PI gain found") from None
+        raise InputError("rig.carriage.bandwidth_hz", bandwidth_hz,
+                         f"reachable with motor_time_constant {tau} s", "no PI gain found") from None
     ki = integral_ratio * wb * kp
     # Routh: tau s^3 + s^2 + kp s + ki is stable iff kp > tau ki.
     if not kp > tau * ki:
-        raise ShapingError("rig.carriage.integral_ratio", integral_ratio,
-                           f"< {1 / (tau * wb):.4g} for a stable loop at this bandwidth")
+        raise InputError("rig.carriage.integral_ratio", integral_ratio,
+                         f"< {1 / (tau * wb):.4g} for a stable loop at this bandwidth")
     return kp, ki
 
 
@@ -309,10 +309,10 @@ def _carriage(sec):
     f = "rig.carriage."
     model = sec.get("model", "pi")
     if model not in CARRIAGE_MODELS:
-        raise ShapingError(f + "model", model, f"one of {CARRIAGE_MODELS}")
+        raise InputError(f + "model", model, f"one of {CARRIAGE_MODELS}")
     ff = sec.get("feedforward", "none")
     if ff not in FEEDFORWARD:
-        raise ShapingError(f + "feedforward", ff, f"one of {FEEDFORWARD}")
+        raise InputError(f + "feedforward", ff, f"one of {FEEDFORWARD}")
     bw = _positive(f + "bandwidth_hz", sec.get("bandwidth_hz", 14.0))
     tau = _positive(f + "motor_time_constant", sec.get("motor_time_constant", 0.01))
     ratio = _nonneg(f + "integral_ratio", sec.get("integral_ratio", 0.1))
@@ -324,7 +324,7 @@ def _encoder(sec):
     f = "rig.encoder."
     edges = sec.get("edges_per_line", 4)
     if edges not in (1, 2, 4) or isinstance(edges, bool):
-        raise ShapingError(f + "edges_per_line", edges, "1, 2 or 4 (x4 = quadrature)")
+        raise InputError(f + "edges_per_line", edges, "1, 2 or 4 (x4 = quadrature)")
     return EncoderConfig(_positive(f + "lines_per_inch", sec.get("lines_per_inch", 150.0)), edges,
                          _bool(f + "quantise", sec.get("quantise", True)))
 
@@ -334,7 +334,7 @@ def _gyro(sec):
     bw = sec.get("bandwidth_hz", 40.0)
     bits = sec.get("adc_bits", 16)
     if bits is not None and (isinstance(bits, bool) or not isinstance(bits, int) or not 1 <= bits <= 32):
-        raise ShapingError(f + "adc_bits", bits, "an integer in [1, 32] or null (unquantised)")
+        raise InputError(f + "adc_bits", bits, "an integer in [1, 32] or null (unquantised)")
     return GyroConfig(
         scale_v_per_dps=_positive(f + "scale_v_per_dps", sec.get("scale_v_per_dps", 0.005)),
         range_dps=_positive(f + "range_dps", sec.get("range_dps", 300.0)),
@@ -357,11 +357,11 @@ def rig_config_from_dict(raw, name="custom"):
 
     Raises
     ------
-    ShapingError
+    InputError
         Naming the first offending field, e.g. ``rig.pendulum.mass = -1.0: must be > 0``.
     """
     if not isinstance(raw, dict):
-        raise ShapingError("rig", raw, "a mapping with pendulum, carriage, encoder, gyro")
+        raise InputError("rig", raw, "a mapping with pendulum, carriage, encoder, gyro")
     _section({"rig": raw}, "rig", ["rate_hz", "substeps", "pendulum", "carriage", "encoder", "gyro"])
     pend = _pendulum(_section(raw, "pendulum", ["mass", "inertia", "length", "damping", "fd", "zeta",
                                                 "gravity", "nonlinear"]))
@@ -371,14 +371,14 @@ def rig_config_from_dict(raw, name="custom"):
     rate = _positive("rig.rate_hz", raw.get("rate_hz", 1000.0))
     sub = raw.get("substeps", 10)
     if isinstance(sub, bool) or not isinstance(sub, int) or sub < 1:
-        raise ShapingError("rig.substeps", sub, "an integer >= 1")
+        raise InputError("rig.substeps", sub, "an integer >= 1")
     cfg = RigConfig(name, pend, carriage, encoder, gyro, rate, sub)
     # RK4 is stable for h * |lambda| < 2.78; keep a wide margin on the fastest pole.
     h = 1.0 / (rate * sub)
     fastest = max(pend.w0, 1.0 / carriage.motor_time_constant if carriage.model == "pi" else 0.0)
     if h * fastest > 0.5:
-        raise ShapingError("rig.substeps", sub, f">= {math.ceil(fastest / (0.5 * rate))}",
-                           "integration step too coarse for the fastest pole")
+        raise InputError("rig.substeps", sub, f">= {math.ceil(fastest / (0.5 * rate))}",
+                         "integration step too coarse for the fastest pole")
     return cfg
 
 
@@ -398,21 +398,21 @@ def find_config(name):
 
     Raises
     ------
-    ShapingError
+    InputError
         If nothing is found; the message lists the places searched.
     """
     p = Path(name)
     if p.suffix in (".yaml", ".yml") or p.is_file():
         if p.is_file():
             return p
-        raise ShapingError("config", str(name), "an existing YAML file", "file not found")
+        raise InputError("config", str(name), "an existing YAML file", "file not found")
     tried = []
     for d in config_dirs():
         cand = d / f"rig_{name}.yaml"
         if cand.is_file():
             return cand
         tried.append(str(cand))
-    raise ShapingError("config", name, f"a YAML path or one of {RIG_NAMES}", "searched " + ", ".join(tried))
+    raise InputError("config", name, f"a YAML path or one of {RIG_NAMES}", "searched " + ", ".join(tried))
 
 
 def load_rig_config(path_or_name="measured"):
@@ -431,7 +431,7 @@ def load_rig_config(path_or_name="measured"):
 
     Raises
     ------
-    ShapingError
+    InputError
         If the file is missing or a field is invalid (the message names the field).
 
     Examples
@@ -446,8 +446,8 @@ def load_rig_config(path_or_name="measured"):
     try:
         doc = yaml.safe_load(path.read_text())
     except yaml.YAMLError as exc:
-        raise ShapingError("config", str(path), "valid YAML", str(exc)) from None
+        raise InputError("config", str(path), "valid YAML", str(exc)) from None
     if not isinstance(doc, dict) or "rig" not in doc:
-        raise ShapingError("config", str(path), "a YAML mapping with a top-level 'rig' key")
+        raise InputError("config", str(path), "a YAML mapping with a top-level 'rig' key")
     name = path.stem[4:] if path.stem.startswith("rig_") else path.stem
     return rig_config_from_dict(doc["rig"], name)

@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from zvshape_ros.rig.config import DEG, RigConfig, load_rig_config
-from zvshape_ros.shaping.errors import ShapingError
+from zvshape_ros.errors import InputError
 
 SAMPLE_FIELDS = ("t", "carriage_position", "carriage_position_true", "carriage_velocity",
                  "carriage_acceleration", "theta", "theta_dot", "gyro_rate")
@@ -148,7 +148,7 @@ class RigSimulator:
             self._rng = np.random.default_rng(seed)
         for name, val in (("position", position), ("theta", theta), ("theta_dot", theta_dot)):
             if not math.isfinite(val):
-                raise ShapingError(name, val, "a finite number")
+                raise InputError(name, val, "a finite number")
         g = self.config.gyro
         bias = g.bias_dps + (g.bias_random_dps * float(self._rng.standard_normal()) if g.bias_random_dps else 0.0)
         self._tick = 0
@@ -218,13 +218,13 @@ class RigSimulator:
 
         Raises
         ------
-        ShapingError
+        InputError
             If a setpoint value is not finite.
         """
         if setpoint is not None:
             p_sp, v_sp, a_sp = float(setpoint[0]), float(setpoint[1]), float(setpoint[2])
             if not (math.isfinite(p_sp) and math.isfinite(v_sp) and math.isfinite(a_sp)):
-                raise ShapingError("setpoint", tuple(setpoint), "finite (position, velocity, acceleration)")
+                raise InputError("setpoint", tuple(setpoint), "finite (position, velocity, acceleration)")
             self._sp = (p_sp, v_sp, a_sp)
             if not self._pi:
                 # exact tracking: the carriage is where the setpoint says, moving as it
@@ -313,7 +313,7 @@ class StampHold:
 
     def __init__(self, delay_ns):
         if not delay_ns >= 0:
-            raise ShapingError("realtime_delay", delay_ns, ">= 0")
+            raise InputError("realtime_delay", delay_ns, ">= 0")
         self.delay_ns = int(delay_ns)
         self.held = 0
         self.dropped = 0
@@ -380,7 +380,7 @@ class SetpointGuard:
 
     def __init__(self, max_step):
         if not max_step > 0:
-            raise ShapingError("max_setpoint_step", max_step, "> 0 m")
+            raise InputError("max_setpoint_step", max_step, "> 0 m")
         self.max_step = float(max_step)
         self.refused = 0
         self._last = None     # last accepted position setpoint
@@ -474,14 +474,14 @@ def simulate(config, setpoints, seed=0, position=None):
 
     Raises
     ------
-    ShapingError
+    InputError
         If ``setpoints`` is not an (N, 3) finite array with N >= 1.
     """
     sp = np.asarray(setpoints, dtype=float)
     if sp.ndim != 2 or sp.shape[1] != 3 or sp.shape[0] < 1:
-        raise ShapingError("setpoints", f"array of shape {sp.shape}", "shape (N, 3) with N >= 1")
+        raise InputError("setpoints", f"array of shape {sp.shape}", "shape (N, 3) with N >= 1")
     if not np.all(np.isfinite(sp)):
-        raise ShapingError("setpoints", "non-finite values", "finite")
+        raise InputError("setpoints", "non-finite values", "finite")
     sim = RigSimulator(config, seed)
     sim.reset(position=float(sp[0, 0]) if position is None else position)
     rows = [sim.step(row) for row in sp.tolist()]

@@ -3,20 +3,20 @@
 Public API
 ----------
 Mode, design_move, Trajectory, model_response, predict, residual_amplitudes,
-laplace_at_poles, sensitivity, feasible_slope, METHODS, UNSHAPED, USES, BASES,
-ShapingError; for a MoveRequest: plan_request, Limits, Defaults, Plan (``request``);
-a seeded request fuzzer and its check in ``fuzz``.
+laplace_at_poles, sensitivity, feasible_slope, METHODS, UNSHAPED, USES, BASES;
+for a MoveRequest: plan_request, Limits, Defaults, Plan (``request``); a seeded
+request fuzzer and its check in ``fuzz``.  Everything refused raises the project's one
+error type, :class:`zvshape_ros.errors.InputError`.
 """
 
 import importlib
 
 #: Where each public name lives. Imported on first use (PEP 562), so a node that needs
-#: only ``METHODS`` or ``ShapingError`` does not pay for scipy.optimize and scipy.signal
-#: at start-up (about 1 s of a node's start, several under load).
+#: only ``METHODS`` does not pay for scipy.optimize and scipy.signal at start-up (about
+#: 1 s of a node's start, several under load).
 _HOME = {
     "core": ("BASES", "UNSHAPED", "Mode", "base_kernel", "first_spectral_zero"),
     "design": ("USES", "Trajectory", "build_kernel", "design_move"),
-    "errors": ("ShapingError",),
     "response": ("feasible_slope", "laplace_at_poles", "model_response", "predict",
                  "proposed_slope_eq35", "residual_amplitudes", "sensitivity", "zv_slope_eq31"),
     "shapers": ("METHODS", "Method"),
@@ -24,7 +24,7 @@ _HOME = {
 }
 _MODULE_OF = {name: module for module, names in _HOME.items() for name in names}
 
-__all__ = ["BASES", "UNSHAPED", "USES", "METHODS", "Method", "Mode", "Trajectory", "ShapingError",
+__all__ = ["BASES", "UNSHAPED", "USES", "METHODS", "Method", "Mode", "Trajectory",
            "Defaults", "Limits", "Plan", "plan_request",
            "base_kernel", "build_kernel", "design_move", "feasible_slope", "first_spectral_zero",
            "laplace_at_poles", "model_response", "predict", "proposed_slope_eq35",

@@ -21,7 +21,7 @@ from math import comb, factorial
 
 import numpy as np
 
-from .errors import ShapingError
+from zvshape_ros.errors import InputError
 
 # Gauss-Legendre rule used for every integral of a smooth piece.
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(12)
@@ -32,9 +32,9 @@ def _finite_positive(field, value, unit=""):
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ShapingError(field, value, f"a positive finite number{unit}") from None
+        raise InputError(field, value, f"a positive finite number{unit}") from None
     if not math.isfinite(v) or v <= 0.0:
-        raise ShapingError(field, value, f"a positive finite number{unit}")
+        raise InputError(field, value, f"a positive finite number{unit}")
     return v
 
 
@@ -51,7 +51,7 @@ class Mode:
 
     Raises
     ------
-    ShapingError
+    InputError
         If ``f0`` is not positive and finite or ``zeta`` is outside [0, 1).
 
     Examples
@@ -69,9 +69,9 @@ class Mode:
         try:
             z = float(self.zeta)
         except (TypeError, ValueError):
-            raise ShapingError("zeta", self.zeta, "in [0, 1)") from None
+            raise InputError("zeta", self.zeta, "in [0, 1)") from None
         if not (0.0 <= z < 1.0):
-            raise ShapingError("zeta", self.zeta, "in [0, 1)", "an oscillating mode needs 0 <= zeta < 1")
+            raise InputError("zeta", self.zeta, "in [0, 1)", "an oscillating mode needs 0 <= zeta < 1")
         object.__setattr__(self, "zeta", z)
 
     @classmethod
@@ -114,9 +114,9 @@ def as_modes(modes):
     try:
         out = tuple(modes)
     except TypeError:
-        raise ShapingError("modes", modes, "a Mode or a non-empty sequence of Mode") from None
+        raise InputError("modes", modes, "a Mode or a non-empty sequence of Mode") from None
     if not out or not all(isinstance(m, Mode) for m in out):
-        raise ShapingError("modes", modes, "a Mode or a non-empty sequence of Mode")
+        raise InputError("modes", modes, "a Mode or a non-empty sequence of Mode")
     return out
 
 
@@ -207,7 +207,7 @@ class _Spline(Unshaped):
         if p == -1:
             return s, c
         if p < -1:
-            raise ShapingError(
+            raise InputError(
                 "unshaped", self.name, "smooth enough for this use",
                 f"derivative {k} of a {self.name} contains derivatives of Dirac impulses; "
                 "use it as a velocity or acceleration command")
@@ -257,7 +257,7 @@ UNSHAPED = tuple(UNSHAPED_CLASSES)
 def make_unshaped(name, ta):
     """Instantiate the unshaped function ``name`` with duration ``ta`` (s)."""
     if name not in UNSHAPED_CLASSES:
-        raise ShapingError("unshaped", name, f"one of {', '.join(UNSHAPED)}")
+        raise InputError("unshaped", name, f"one of {', '.join(UNSHAPED)}")
     cls = UNSHAPED_CLASSES[name]
     ta = _finite_positive("unshaped_duration", ta, " (s)")
     return cls(ta)
@@ -423,7 +423,7 @@ def _base_prototype(name):
     if name == "trapezium":
         r = TRAPEZIUM_BASE_RISE
         return lambda s: np.clip(np.minimum(s, 1 - s) / r, 0.0, 1.0)
-    raise ShapingError("base", name, f"one of {', '.join(BASES)}")
+    raise InputError("base", name, f"one of {', '.join(BASES)}")
 
 
 def first_spectral_zero(name):
@@ -453,7 +453,7 @@ def first_spectral_zero(name):
     vals = np.array([ct(v) for v in grid])
     idx = np.nonzero(np.sign(vals[:-1]) * np.sign(vals[1:]) <= 0)[0]
     if not idx.size:
-        raise ShapingError("base", name, "a function with a spectral zero")
+        raise InputError("base", name, "a function with a spectral zero")
     i = idx[0]
     return brentq(ct, grid[i], grid[i + 1], xtol=1e-15, rtol=1e-15)
 

@@ -8,9 +8,10 @@ import math
 import numpy as np
 import scipy
 
+from zvshape_ros.errors import InputError
+
 from . import core, statespace
 from .core import Mode, as_modes, make_unshaped  # noqa: F401 - Mode: the doctests
-from .errors import ShapingError
 from .shapers import METHODS
 
 USES = ("velocity", "acceleration", "displacement")
@@ -134,16 +135,16 @@ class Trajectory:
 
 def _check_name(field, value, valid):
     if value not in valid:
-        raise ShapingError(field, value, f"one of {', '.join(valid)}")
+        raise InputError(field, value, f"one of {', '.join(valid)}")
 
 
 def _finite(field, value):
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ShapingError(field, value, "a finite number") from None
+        raise InputError(field, value, "a finite number") from None
     if not math.isfinite(v):
-        raise ShapingError(field, value, "a finite number")
+        raise InputError(field, value, "a finite number")
     return v
 
 
@@ -152,15 +153,15 @@ def build_kernel(method, modes, base="pulse", oat_delay=None):
 
     Raises
     ------
-    ShapingError
+    InputError
         If the kernel would have more than MAX_KERNEL_IMPULSES impulses (checked first).
     """
     rec = METHODS[method]
     count = rec.impulses_per_mode(base) ** len(modes)
     if count > MAX_KERNEL_IMPULSES:
-        raise ShapingError("modes", len(modes), f"at most {rec.max_modes_for(MAX_KERNEL_IMPULSES, base)} "
-                           f"modes for {method}", f"its kernel would have {count:.3g} impulses "
-                           f"(the product over the modes, eq. 23) > {MAX_KERNEL_IMPULSES}")
+        raise InputError("modes", len(modes), f"at most {rec.max_modes_for(MAX_KERNEL_IMPULSES, base)} "
+                         f"modes for {method}", f"its kernel would have {count:.3g} impulses "
+                         f"(the product over the modes, eq. 23) > {MAX_KERNEL_IMPULSES}")
     k = None
     for m in modes:
         km = rec.kernel(m, base=base, oat_delay=oat_delay)
@@ -374,7 +375,7 @@ def design_move(method="proposed", *, unshaped="versine", use="velocity", modes,
 
     Raises
     ------
-    ShapingError
+    InputError
         Unknown names, bad modes, rate too low, duration below the method minimum,
         zero, non-finite or huge (> AMOUNT_LIMIT) amounts, a velocity/distance pair outside
         the feasible region (eqs. 31, 35), a t_f beyond ``max_duration``, more samples than
@@ -395,17 +396,17 @@ def design_move(method="proposed", *, unshaped="versine", use="velocity", modes,
     rate = core._finite_positive("rate", rate, " (Hz)")
     fmax = max(m.fd for m in modes)
     if rate < RATE_FACTOR * fmax:
-        raise ShapingError("rate", rate, f">= {RATE_FACTOR * fmax:g} Hz (20 x the highest f_d {fmax:g} Hz)")
+        raise InputError("rate", rate, f">= {RATE_FACTOR * fmax:g} Hz (20 x the highest f_d {fmax:g} Hz)")
     if rec.input_i and len(modes) > 1:
-        raise ShapingError("modes", len(modes), "1 for proposed_i",
-                           "input i multiplies by one exponential; use 'proposed' for several modes")
+        raise InputError("modes", len(modes), "1 for proposed_i",
+                         "input i multiplies by one exponential; use 'proposed' for several modes")
     if rec.max_modes is not None and len(modes) > rec.max_modes:
-        raise ShapingError("modes", len(modes), f"at most {rec.max_modes} for {method}")
+        raise InputError("modes", len(modes), f"at most {rec.max_modes} for {method}")
     for m in modes:  # the method's damping limit, before any solver runs
         rec.check_mode(m)
     if use == "displacement" and unshaped == "pulse":
-        raise ShapingError("unshaped", unshaped, "continuous for use='displacement'",
-                           "a position pulse jumps; choose versine, double_harmonic or trapezium")
+        raise InputError("unshaped", unshaped, "continuous for use='displacement'",
+                         "a position pulse jumps; choose versine, double_harmonic or trapezium")
     if velocity_change is not None:
         velocity_change = _amount("velocity_change", velocity_change, " m/s")
     if distance is not None:
@@ -425,31 +426,31 @@ def design_move(method="proposed", *, unshaped="versine", use="velocity", modes,
         duration = core._finite_positive("duration", duration, " (s)")
         ta = duration - L
         if ta < min_ta - 1e-12:
-            raise ShapingError("duration", duration, f">= {L + min_ta:.6g} s",
-                               f"{method} needs {L:.6g} s for its shaper ({rec.description}) plus "
-                               f"t_a >= {min_ta:g} s for the {unshaped}")
+            raise InputError("duration", duration, f">= {L + min_ta:.6g} s",
+                             f"{method} needs {L:.6g} s for its shaper ({rec.description}) plus "
+                             f"t_a >= {min_ta:g} s for the {unshaped}")
         if unshaped_duration is not None and abs(unshaped_duration - ta) > 1e-9:
-            raise ShapingError("unshaped_duration", unshaped_duration, f"= duration - {L:.6g} s = {ta:.6g} s",
-                               "give duration or unshaped_duration, not both")
+            raise InputError("unshaped_duration", unshaped_duration, f"= duration - {L:.6g} s = {ta:.6g} s",
+                             "give duration or unshaped_duration, not both")
         source = "duration"
     elif unshaped_duration is not None:
         ta = core._finite_positive("unshaped_duration", unshaped_duration, " (s)")
         if ta < min_ta:
-            raise ShapingError("unshaped_duration", ta, f">= {min_ta:g} s")
+            raise InputError("unshaped_duration", ta, f">= {min_ta:g} s")
         source = "unshaped_duration"
     else:
-        raise ShapingError("duration", None, "given (or unshaped_duration, or for use='acceleration' "
-                           "both velocity_change and distance)")
+        raise InputError("duration", None, "given (or unshaped_duration, or for use='acceleration' "
+                         "both velocity_change and distance)")
     tf = L + ta
     # Bounds on the work, before anything is allocated.
     if max_duration is not None and tf > max_duration + 1e-9:
         value = {"distance": distance, "duration": duration, "unshaped_duration": ta}[source]
-        raise ShapingError(source, value, f"a move of at most {max_duration:g} s",
-                           f"{method} lasts {L:.6g} s + t_a {ta:.6g} s = {tf:.6g} s")
+        raise InputError(source, value, f"a move of at most {max_duration:g} s",
+                         f"{method} lasts {L:.6g} s + t_a {ta:.6g} s = {tf:.6g} s")
     n = int(math.ceil(tf * rate - 1e-9))
     if n + 1 > max_samples:
-        raise ShapingError("rate", rate, f"<= {(max_samples - 1) / tf:.6g} Hz for a {tf:.6g} s move",
-                           f"{n + 1} samples > the {max_samples} allowed")
+        raise InputError("rate", rate, f"<= {(max_samples - 1) / tf:.6g} Hz for a {tf:.6g} s move",
+                         f"{n + 1} samples > the {max_samples} allowed")
     ua = make_unshaped(unshaped, ta)
     shape = _Shape(kernel, ua, post)
 
@@ -483,7 +484,7 @@ def design_move(method="proposed", *, unshaped="versine", use="velocity", modes,
             arrays[slot] = A * shape.sample(k, rate, n)
     imp_t, imp_w = shape.impulses(orders[2])
     if use == "velocity" and len(shape.impulses(0)[0]):
-        raise ShapingError("unshaped", unshaped, "regular as a velocity")
+        raise InputError("unshaped", unshaped, "regular as a velocity")
     if use != "displacement":
         vp = running if running is not None else shape.running_integrals(t, A)
         if vp is None:
@@ -522,8 +523,8 @@ def design_move(method="proposed", *, unshaped="versine", use="velocity", modes,
             and all(math.isfinite(b) for _, b in impulses)):
         # every bound above keeps the numbers finite; this is the last line of defence
         zmax = max(modes, key=lambda m: m.zeta)
-        raise ShapingError("zeta", zmax.zeta, f"a damping ratio {method} stays finite for",
-                           "the sampled command over- or underflows")
+        raise InputError("zeta", zmax.zeta, f"a damping ratio {method} stays finite for",
+                         "the sampled command over- or underflows")
     return Trajectory(t, arrays[0], arrays[1], arrays[2], float(tf), float(ta), rate, method,
                       unshaped, use, modes, float(A), impulses, base)
 
@@ -532,8 +533,8 @@ def _amount(field, value, unit):
     """A finite, non-zero amount within +-AMOUNT_LIMIT."""
     v = _finite(field, value)
     if v == 0.0 or abs(v) > AMOUNT_LIMIT:
-        raise ShapingError(field, value, f"non-zero and within +-{AMOUNT_LIMIT:g}{unit}",
-                           "a zero amount designs no move; larger ones overflow the arrays")
+        raise InputError(field, value, f"non-zero and within +-{AMOUNT_LIMIT:g}{unit}",
+                         "a zero amount designs no move; larger ones overflow the arrays")
     return v
 
 
@@ -544,8 +545,8 @@ def _fig6_ta(kernel, unshaped, post, dv, dy, min_ta, method, max_ta=None):
     before the root is sought (Delta y / Delta v grows with t_a).
     """
     if dv == 0 or dy / dv <= 0:
-        raise ShapingError("distance", dy, "of the same sign as velocity_change and non-zero",
-                           f"velocity_change = {dv!r}")
+        raise InputError("distance", dy, "of the same sign as velocity_change and non-zero",
+                         f"velocity_change = {dv!r}")
     target = dy / dv
     cache = {}  # the kernel's moments, the same for every t_a
 
@@ -557,15 +558,15 @@ def _fig6_ta(kernel, unshaped, post, dv, dy, min_ta, method, max_ta=None):
     lo = min_ta
     rmin = ratio(lo)
     if target <= rmin:
-        raise ShapingError("distance", dy, f"> {rmin * dv:.6g} m for velocity_change = {dv:g} m/s",
-                           f"distance/velocity_change = {target:.6g} s is below {rmin:.6g} s, the "
-                           f"shortest {method} with a {unshaped} reaches (feasible region, Sec. 4.3)")
+        raise InputError("distance", dy, f"> {rmin * dv:.6g} m for velocity_change = {dv:g} m/s",
+                         f"distance/velocity_change = {target:.6g} s is below {rmin:.6g} s, the "
+                         f"shortest {method} with a {unshaped} reaches (feasible region, Sec. 4.3)")
     top = 1e4 if max_ta is None else max_ta
     if top <= lo or ratio(top) < target:
         rmax = ratio(top) if top > lo else rmin
-        raise ShapingError("distance", dy, f"<= {rmax * dv:.6g} m for velocity_change = {dv:g} m/s",
-                           f"a longer Fig. 6 design would need t_a > {top:.6g} s"
-                           + ("" if max_ta is None else ", beyond max_duration"))
+        raise InputError("distance", dy, f"<= {rmax * dv:.6g} m for velocity_change = {dv:g} m/s",
+                         f"a longer Fig. 6 design would need t_a > {top:.6g} s"
+                         + ("" if max_ta is None else ", beyond max_duration"))
     hi = min(max(2 * lo, 1.0), top)
     while ratio(hi) < target:
         hi = min(2 * hi, top)

@@ -33,7 +33,8 @@ import time
 
 import numpy as np
 
-from .errors import ShapingError
+from zvshape_ros.errors import InputError
+
 from .request import FLOAT_FIELDS, REQUEST_FIELDS, Defaults, Limits, plan_request
 from .shapers import METHODS, oat_gain
 from .core import Mode
@@ -111,7 +112,7 @@ def run(fields, defaults=None, limits=None):
     start = time.perf_counter()
     try:
         plan = plan_request(fields, defaults, limits)
-    except ShapingError as err:
+    except InputError as err:
         return Outcome(False, err.field, str(err), elapsed=time.perf_counter() - start)
     except Exception as err:  # noqa: BLE001 - a crash is what the check reports
         return Outcome(False, message=str(err)[:MAX_MESSAGE], elapsed=time.perf_counter() - start,

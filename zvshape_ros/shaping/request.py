@@ -5,7 +5,7 @@ the design, then the carriage limits on the designed arrays (ROS-free).
 bounded amount of work: all checks that bound the work (sample rate, samples, modes,
 durations given *or derived*, the OAT delay, finite numbers everywhere) run before any
 array is allocated or any solver runs, and a design is only returned when every sample
-is finite and within the carriage's limits.  A refusal is a ``ShapingError`` whose
+is finite and within the carriage's limits.  A refusal is an ``InputError`` whose
 ``field`` is the ``MoveRequest`` field the client must change (``"mode_frequencies[1]"``,
 ``"damping_ratios[0]"``, ``"velocity_change"``, ``"oat_delay"``, ...) and whose message
 gives the value (at most 80 characters of it), the limit and why.
@@ -35,10 +35,11 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from zvshape_ros.errors import InputError
+
 from . import design as _design
 from .core import UNSHAPED, Mode
 from .design import RATE_FACTOR, USES, Trajectory, design_move
-from .errors import ShapingError
 from .response import predict
 from .shapers import METHODS, oat_delay as _oat_delay
 
@@ -87,7 +88,7 @@ class Limits:
 
     Raises
     ------
-    ShapingError
+    InputError
         If the limits are inconsistent (named by the offending attribute).
     """
 
@@ -106,17 +107,17 @@ class Limits:
                      "max_duration", "max_sample_rate"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v):
-                raise ShapingError(name, v, "a finite number")
+                raise InputError(name, v, "a finite number")
             object.__setattr__(self, name, float(v))
         if not self.stroke_min < self.stroke_max:
-            raise ShapingError("stroke_min", self.stroke_min, f"< stroke_max = {self.stroke_max!r}")
+            raise InputError("stroke_min", self.stroke_min, f"< stroke_max = {self.stroke_max!r}")
         for name in ("max_velocity", "max_acceleration", "max_duration", "max_sample_rate"):
             if not getattr(self, name) > 0:
-                raise ShapingError(name, getattr(self, name), "> 0")
+                raise InputError(name, getattr(self, name), "> 0")
         for name, low, high in (("max_samples", 2, _design.MAX_SAMPLES), ("max_modes", 1, 16)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, numbers.Integral) or not low <= v <= high:
-                raise ShapingError(name, v, f"an integer in [{low}, {high}]")
+                raise InputError(name, v, f"an integer in [{low}, {high}]")
             object.__setattr__(self, name, int(v))
         object.__setattr__(self, "end_at_rest", bool(self.end_at_rest))
 
@@ -136,7 +137,7 @@ class Defaults:
 
     Raises
     ------
-    ShapingError
+    InputError
         Unknown names, a non-positive rate or no modes.
     """
 
@@ -149,15 +150,15 @@ class Defaults:
     def __post_init__(self):
         for name, valid in (("method", tuple(METHODS)), ("unshaped", UNSHAPED), ("use", USES)):
             if getattr(self, name) not in valid:
-                raise ShapingError(name, getattr(self, name), f"one of {', '.join(valid)}")
+                raise InputError(name, getattr(self, name), f"one of {', '.join(valid)}")
         rate = self.sample_rate
         if isinstance(rate, bool) or not isinstance(rate, numbers.Real) or not (
                 math.isfinite(rate) and rate > 0):
-            raise ShapingError("sample_rate", rate, "a positive finite number (Hz)")
+            raise InputError("sample_rate", rate, "a positive finite number (Hz)")
         object.__setattr__(self, "sample_rate", float(rate))
         modes = tuple(self.modes)
         if not modes or not all(isinstance(m, Mode) for m in modes):
-            raise ShapingError("modes", self.modes, "a non-empty sequence of Mode")
+            raise InputError("modes", self.modes, "a non-empty sequence of Mode")
         object.__setattr__(self, "modes", modes)
 
 
@@ -209,7 +210,7 @@ def plan_request(fields, defaults=None, limits=None):
 
     Raises
     ------
-    ShapingError
+    InputError
         The request is refused; ``field`` names the MoveRequest field to change (with an
         index for the mode lists) and the message says the value, the limit and why.
 
@@ -220,7 +221,7 @@ def plan_request(fields, defaults=None, limits=None):
     (1501, 0.16)
     >>> try:
     ...     plan_request({"distance": 0.16, "duration": 1.5, "sample_rate": 1e7})
-    ... except ShapingError as err:
+    ... except InputError as err:
     ...     print(err.field, "|", err)
     sample_rate | sample_rate = 10000000.0: must be <= 10000 Hz (max_sample_rate)
     """
@@ -237,27 +238,27 @@ def plan_request(fields, defaults=None, limits=None):
     # --- each number on its own ---
     for name in ("duration", "unshaped_duration", "oat_delay", "sample_rate"):
         if x[name] < 0:
-            raise ShapingError(name, x[name], ">= 0 (0 selects the default)")
+            raise InputError(name, x[name], ">= 0 (0 selects the default)")
     if x["sample_rate"] > limits.max_sample_rate:
-        raise ShapingError("sample_rate", x["sample_rate"], f"<= {limits.max_sample_rate:g} Hz "
-                           "(max_sample_rate)")
+        raise InputError("sample_rate", x["sample_rate"], f"<= {limits.max_sample_rate:g} Hz "
+                         "(max_sample_rate)")
     rate = x["sample_rate"] or defaults.sample_rate
     if rate > limits.max_sample_rate:
-        raise ShapingError("sample_rate", x["sample_rate"], f"given: the default "
-                           f"{defaults.sample_rate:g} Hz is above max_sample_rate "
-                           f"{limits.max_sample_rate:g} Hz")
+        raise InputError("sample_rate", x["sample_rate"], f"given: the default "
+                         f"{defaults.sample_rate:g} Hz is above max_sample_rate "
+                         f"{limits.max_sample_rate:g} Hz")
     for name in ("duration", "unshaped_duration"):
         if x[name] > limits.max_duration:
-            raise ShapingError(name, x[name], f"<= {limits.max_duration:g} s (max_duration)")
+            raise InputError(name, x[name], f"<= {limits.max_duration:g} s (max_duration)")
     if x["oat_delay"] and method != "oat":
-        raise ShapingError("oat_delay", x["oat_delay"], f"0 for method {method!r}",
-                           "it applies to method 'oat' only")
+        raise InputError("oat_delay", x["oat_delay"], f"0 for method {method!r}",
+                         "it applies to method 'oat' only")
     if x["oat_delay"] > limits.max_duration / 2:
-        raise ShapingError("oat_delay", x["oat_delay"], f"<= {limits.max_duration / 2:g} s",
-                           "the OAT filter lasts 2 T per mode, and the move at most max_duration")
+        raise InputError("oat_delay", x["oat_delay"], f"<= {limits.max_duration / 2:g} s",
+                         "the OAT filter lasts 2 T per mode, and the move at most max_duration")
     if not limits.stroke_min <= x["start_position"] <= limits.stroke_max:
-        raise ShapingError("start_position", x["start_position"], "within the stroke "
-                           f"[{limits.stroke_min:g}, {limits.stroke_max:g}] m")
+        raise InputError("start_position", x["start_position"], "within the stroke "
+                         f"[{limits.stroke_min:g}, {limits.stroke_max:g}] m")
     _check_amounts(x, use, rate, limits, span)
 
     # --- modes ---
@@ -271,49 +272,49 @@ def plan_request(fields, defaults=None, limits=None):
     for k, m in enumerate(modes):
         try:  # (the negative ZV and EI lengths come from their solvers, bounded above)
             lengths.append(rec.min_duration(m, base="pulse", oat_delay=oat))
-        except ShapingError as err:
+        except InputError as err:
             if err.field != "zeta":
                 raise
-            raise ShapingError(f"damping_ratios[{k}]" if named else "damping_ratios", m.zeta,
-                               err.limit, err.detail) from None
+            raise InputError(f"damping_ratios[{k}]" if named else "damping_ratios", m.zeta,
+                             err.limit, err.detail) from None
     for k, (m, L_k) in enumerate(zip(modes, lengths)):
         if L_k > limits.max_duration:
             field = ("oat_delay" if oat else f"mode_frequencies[{k}]" if named
                      else "mode_frequencies")
-            raise ShapingError(field, oat if oat else round(m.fd, 12),
-                               f"such that the {method} shaper fits in max_duration "
-                               f"{limits.max_duration:g} s", f"it alone lasts {L_k:.4g} s")
+            raise InputError(field, oat if oat else round(m.fd, 12),
+                             f"such that the {method} shaper fits in max_duration "
+                             f"{limits.max_duration:g} s", f"it alone lasts {L_k:.4g} s")
     L = sum(lengths)
     if L > limits.max_duration:
-        raise ShapingError("mode_frequencies", [round(m.fd, 12) for m in modes],
-                           f"modes whose {method} shapers together fit in max_duration "
-                           f"{limits.max_duration:g} s", f"they last {L:.4g} s (eq. 23)")
+        raise InputError("mode_frequencies", [round(m.fd, 12) for m in modes],
+                         f"modes whose {method} shapers together fit in max_duration "
+                         f"{limits.max_duration:g} s", f"they last {L:.4g} s (eq. 23)")
 
     # --- the timing, derived before anything is sampled ---
     dur, ud = x["duration"], x["unshaped_duration"]
     fig6 = use == "acceleration" and not dur and not ud and x["distance"] != 0
     if not dur and not ud and not fig6:
-        raise ShapingError("duration", dur, "> 0, or unshaped_duration > 0",
-                           "0 derives the duration from unshaped_duration" +
-                           (", or for use='acceleration' from distance (Fig. 6)"
+        raise InputError("duration", dur, "> 0, or unshaped_duration > 0",
+                         "0 derives the duration from unshaped_duration" +
+                         (", or for use='acceleration' from distance (Fig. 6)"
                             if use == "acceleration" else ""))
     if dur:
         tf, source = dur, "duration"
     elif ud:
         tf, source = L + ud, "unshaped_duration"
         if tf > limits.max_duration:
-            raise ShapingError("unshaped_duration", ud, f"<= {limits.max_duration - L:.6g} s",
-                               f"the move would last {L:.6g} s of {method} shaper + {ud:g} s = "
-                               f"{tf:.6g} s > max_duration {limits.max_duration:g} s")
+            raise InputError("unshaped_duration", ud, f"<= {limits.max_duration - L:.6g} s",
+                             f"the move would last {L:.6g} s of {method} shaper + {ud:g} s = "
+                             f"{tf:.6g} s > max_duration {limits.max_duration:g} s")
     else:
         tf, source = None, "distance"
     if tf is not None:
         samples = int(math.ceil(tf * rate - 1e-9)) + 1
         if samples > limits.max_samples:
             field = "sample_rate" if x["sample_rate"] else source
-            raise ShapingError(field, x[field], f"such that the move has at most "
-                               f"{limits.max_samples} samples (max_samples)",
-                               f"{tf:.6g} s at {rate:g} Hz is {samples} samples")
+            raise InputError(field, x[field], f"such that the move has at most "
+                             f"{limits.max_samples} samples (max_samples)",
+                             f"{tf:.6g} s at {rate:g} Hz is {samples} samples")
 
     kwargs = dict(unshaped=unshaped, use=use, modes=modes, rate=rate, oat_delay=oat,
                   duration=dur or None, unshaped_duration=ud or None,
@@ -326,13 +327,13 @@ def plan_request(fields, defaults=None, limits=None):
         kwargs["distance"] = x["distance"]
     try:
         traj = design_move(method, **kwargs)
-    except ShapingError as err:
+    except InputError as err:
         raise _as_request_error(err, x) from None
     _check_trajectory(traj, x, use, source, method, limits)
     predicted = predict(traj, modes)
     if not all(math.isfinite(v) for v in (predicted["peak_transient"], predicted["residual"])):
-        raise ShapingError("damping_ratios", [m.zeta for m in modes], "ratios whose predicted "
-                           "response stays finite")  # pragma: no cover - guarded above
+        raise InputError("damping_ratios", [m.zeta for m in modes], "ratios whose predicted "
+                         "response stays finite")  # pragma: no cover - guarded above
     return Plan(traj, tuple(modes), predicted, x["start_position"])
 
 
@@ -341,8 +342,8 @@ def _reader(fields):
     if isinstance(fields, Mapping):
         unknown = [k for k in fields if k not in REQUEST_FIELDS]
         if unknown:
-            raise ShapingError(str(unknown[0])[:40], fields[unknown[0]], "a MoveRequest field "
-                               f"(one of {', '.join(REQUEST_FIELDS)})")
+            raise InputError(str(unknown[0])[:40], fields[unknown[0]], "a MoveRequest field "
+                             f"(one of {', '.join(REQUEST_FIELDS)})")
         return lambda name: fields.get(name, REQUEST_FIELDS[name])
     return lambda name: getattr(fields, name, REQUEST_FIELDS[name])
 
@@ -350,30 +351,30 @@ def _reader(fields):
 def _number(field, value, unit=""):
     """A finite float from a real number (bool and str are not numbers here)."""
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ShapingError(field, value, f"a number{unit}")
+        raise InputError(field, value, f"a number{unit}")
     v = float(value)
     if not math.isfinite(v):
-        raise ShapingError(field, value, f"a finite number{unit}")
+        raise InputError(field, value, f"a finite number{unit}")
     return v + 0.0  # -0.0 -> 0.0
 
 
 def _name(get, field, valid, default):
     value = get(field)
     if not isinstance(value, str):
-        raise ShapingError(field, value, "a string")
+        raise InputError(field, value, "a string")
     if len(value) > MAX_NAME_LENGTH or (value and value not in valid):
-        raise ShapingError(field, value, f"one of {', '.join(valid)} (or empty for "
-                           f"{default!r})")
+        raise InputError(field, value, f"one of {', '.join(valid)} (or empty for "
+                         f"{default!r})")
     return value or default
 
 
 def _sequence(field, value, max_len):
     """A list of the values of a float64[] field, refused before it is iterated if long."""
     if isinstance(value, (str, bytes, Mapping)) or not hasattr(value, "__len__"):
-        raise ShapingError(field, value, "a list of numbers")
+        raise InputError(field, value, "a list of numbers")
     if len(value) > max_len:
-        raise ShapingError(field, value, f"at most {max_len} values (max_modes)",
-                           f"{len(value)} given")
+        raise InputError(field, value, f"at most {max_len} values (max_modes)",
+                         f"{len(value)} given")
     return list(value)
 
 
@@ -381,43 +382,43 @@ def _check_amounts(x, use, rate, limits, span):
     """distance and velocity_change against the use (before the modes: no work needed)."""
     dy, dv = x["distance"], x["velocity_change"]
     if use != "acceleration" and dv:
-        raise ShapingError("velocity_change", dv, f"0 for use={use!r}",
-                           "it applies to use='acceleration' only")
+        raise InputError("velocity_change", dv, f"0 for use={use!r}",
+                         "it applies to use='acceleration' only")
     if use == "velocity":
         if dy == 0:
-            raise ShapingError("distance", dy, "non-zero (m)", "a move of 0 m is no move")
+            raise InputError("distance", dy, "non-zero (m)", "a move of 0 m is no move")
         end = x["start_position"] + dy
         if not limits.stroke_min <= end <= limits.stroke_max:
             lo, hi = limits.stroke_min - x["start_position"], limits.stroke_max - x["start_position"]
-            raise ShapingError("distance", dy, f"within [{lo:.6g}, {hi:.6g}] m from "
-                               f"start_position {x['start_position']:g} m",
-                               f"the move would end at {end:.6g} m, outside the stroke "
-                               f"[{limits.stroke_min:g}, {limits.stroke_max:g}] m")
+            raise InputError("distance", dy, f"within [{lo:.6g}, {hi:.6g}] m from "
+                             f"start_position {x['start_position']:g} m",
+                             f"the move would end at {end:.6g} m, outside the stroke "
+                             f"[{limits.stroke_min:g}, {limits.stroke_max:g}] m")
     elif use == "displacement":
         bound = span * limits.max_duration
         if dy == 0 or abs(dy) > bound:
-            raise ShapingError("distance", dy, f"non-zero and within +-{bound:g} m s",
-                               "use='displacement' takes the integral of the position bump; "
-                               "a larger one cannot stay in the stroke for max_duration")
+            raise InputError("distance", dy, f"non-zero and within +-{bound:g} m s",
+                             "use='displacement' takes the integral of the position bump; "
+                             "a larger one cannot stay in the stroke for max_duration")
     else:
         if dv == 0:
-            raise ShapingError("velocity_change", dv, "non-zero (m/s) for use='acceleration'")
+            raise InputError("velocity_change", dv, "non-zero (m/s) for use='acceleration'")
         if abs(dv) > limits.max_velocity:
-            raise ShapingError("velocity_change", dv, f"within +-{limits.max_velocity:g} m/s "
-                               "(max_velocity)")
+            raise InputError("velocity_change", dv, f"within +-{limits.max_velocity:g} m/s "
+                             "(max_velocity)")
         if limits.end_at_rest and abs(dv) * rate > limits.max_acceleration:
             top = limits.max_acceleration / rate
-            raise ShapingError("velocity_change", dv, f"within +-{top:.3g} m/s (max_acceleration "
-                               "/ sample_rate) for use='acceleration'",
-                               f"the carriage ends at rest, so the velocity left at the end is a "
-                               f"step of {abs(dv) * rate:.4g} m/s^2; use 'velocity' for a move "
-                               "that ends at rest")
+            raise InputError("velocity_change", dv, f"within +-{top:.3g} m/s (max_acceleration "
+                             "/ sample_rate) for use='acceleration'",
+                             f"the carriage ends at rest, so the velocity left at the end is a "
+                             f"step of {abs(dv) * rate:.4g} m/s^2; use 'velocity' for a move "
+                             "that ends at rest")
         if abs(dy) > span:
-            raise ShapingError("distance", dy, f"within +-{span:g} m (the stroke)")
+            raise InputError("distance", dy, f"within +-{span:g} m (the stroke)")
         if dy and (x["duration"] or x["unshaped_duration"]):
-            raise ShapingError("distance", dy, "0 when a duration is given for use='acceleration'",
-                               "the Fig. 6 design derives the duration from distance and "
-                               "velocity_change; with a duration the distance is not a constraint")
+            raise InputError("distance", dy, "0 when a duration is given for use='acceleration'",
+                             "the Fig. 6 design derives the duration from distance and "
+                             "velocity_change; with a duration the distance is not a constraint")
 
 
 def _modes(get, defaults, limits, rec, method, rate, rate_given):
@@ -428,63 +429,63 @@ def _modes(get, defaults, limits, rec, method, rate, rate_given):
     if not freqs and not zetas:
         modes = list(defaults.modes)
         if len(modes) > limits.max_modes:
-            raise ShapingError("mode_frequencies", [], f"given: the shaper's {len(modes)} default "
-                               f"modes exceed max_modes {limits.max_modes}")
+            raise InputError("mode_frequencies", [], f"given: the shaper's {len(modes)} default "
+                             f"modes exceed max_modes {limits.max_modes}")
         named = False
     else:
         if len(freqs) != len(zetas):
-            raise ShapingError("damping_ratios", zetas, "as many values as mode_frequencies "
-                               f"({len(freqs)})", f"{len(zetas)} given")
+            raise InputError("damping_ratios", zetas, "as many values as mode_frequencies "
+                             f"({len(freqs)})", f"{len(zetas)} given")
         modes = []
         for k, (f, z) in enumerate(zip(freqs, zetas)):
             f = _number(f"mode_frequencies[{k}]", f, " (Hz)")
             z = _number(f"damping_ratios[{k}]", z)
             if not f > 0:
-                raise ShapingError(f"mode_frequencies[{k}]", f, "> 0 Hz (a damped frequency f_d)")
+                raise InputError(f"mode_frequencies[{k}]", f, "> 0 Hz (a damped frequency f_d)")
             if f < 1.0 / limits.max_duration:
-                raise ShapingError(f"mode_frequencies[{k}]", f,
-                                   f">= {1.0 / limits.max_duration:.4g} Hz", "a period longer than "
-                                   f"max_duration {limits.max_duration:g} s cannot be shaped in one move")
+                raise InputError(f"mode_frequencies[{k}]", f,
+                                 f">= {1.0 / limits.max_duration:.4g} Hz", "a period longer than "
+                                 f"max_duration {limits.max_duration:g} s cannot be shaped in one move")
             if f > limits.max_sample_rate / RATE_FACTOR:  # (before f0 = f / sqrt(1 - z^2) overflows)
-                raise ShapingError(f"mode_frequencies[{k}]", f,
-                                   f"<= {limits.max_sample_rate / RATE_FACTOR:g} Hz",
-                                   f"the sample rate must be >= {RATE_FACTOR:g} x f_d and is at "
-                                   f"most max_sample_rate {limits.max_sample_rate:g} Hz")
+                raise InputError(f"mode_frequencies[{k}]", f,
+                                 f"<= {limits.max_sample_rate / RATE_FACTOR:g} Hz",
+                                 f"the sample rate must be >= {RATE_FACTOR:g} x f_d and is at "
+                                 f"most max_sample_rate {limits.max_sample_rate:g} Hz")
             if not 0 <= z < 1:
-                raise ShapingError(f"damping_ratios[{k}]", z, "in [0, 1)",
-                                   "an oscillating mode needs 0 <= zeta < 1")
+                raise InputError(f"damping_ratios[{k}]", z, "in [0, 1)",
+                                 "an oscillating mode needs 0 <= zeta < 1")
             try:
                 modes.append(Mode.from_damped(f, z))
-            except ShapingError as err:  # pragma: no cover - the bounds above keep f0 finite
-                raise ShapingError(f"mode_frequencies[{k}]", f, err.limit, err.detail) from None
+            except InputError as err:  # pragma: no cover - the bounds above keep f0 finite
+                raise InputError(f"mode_frequencies[{k}]", f, err.limit, err.detail) from None
         named = True
     if rec.max_modes is not None and len(modes) > rec.max_modes:
-        raise ShapingError("mode_frequencies", [m.fd for m in modes],
-                           f"at most {rec.max_modes} mode for {method}",
-                           "input i multiplies by one exponential; use 'proposed' for several")
+        raise InputError("mode_frequencies", [m.fd for m in modes],
+                         f"at most {rec.max_modes} mode for {method}",
+                         "input i multiplies by one exponential; use 'proposed' for several")
     count = rec.impulses_per_mode("pulse") ** len(modes)
     if count > MAX_REQUEST_IMPULSES:
-        raise ShapingError("mode_frequencies", [m.fd for m in modes],
-                           f"at most {rec.max_modes_for(MAX_REQUEST_IMPULSES)} modes for {method}",
-                           f"its kernel would have {count} impulses (eq. 23)")
+        raise InputError("mode_frequencies", [m.fd for m in modes],
+                         f"at most {rec.max_modes_for(MAX_REQUEST_IMPULSES)} modes for {method}",
+                         f"its kernel would have {count} impulses (eq. 23)")
     top = limits.max_sample_rate / RATE_FACTOR
     for k, m in enumerate(modes):
         idx = f"[{k}]" if named else ""
         try:
             rec.check_mode(m)
-        except ShapingError as err:
-            raise ShapingError(f"damping_ratios{idx}", m.zeta, err.limit, err.detail) from None
+        except InputError as err:
+            raise InputError(f"damping_ratios{idx}", m.zeta, err.limit, err.detail) from None
         if m.fd > top:
-            raise ShapingError(f"mode_frequencies{idx}", m.fd, f"<= {top:g} Hz",
-                               f"the sample rate must be >= {RATE_FACTOR:g} x f_d and is at "
-                               f"most max_sample_rate {limits.max_sample_rate:g} Hz")
+            raise InputError(f"mode_frequencies{idx}", m.fd, f"<= {top:g} Hz",
+                             f"the sample rate must be >= {RATE_FACTOR:g} x f_d and is at "
+                             f"most max_sample_rate {limits.max_sample_rate:g} Hz")
         if rate < RATE_FACTOR * m.fd:
             if rate_given:
-                raise ShapingError("sample_rate", rate, f">= {RATE_FACTOR * m.fd:g} Hz "
-                                   f"({RATE_FACTOR:g} x the highest f_d {m.fd:g} Hz)")
-            raise ShapingError(f"mode_frequencies{idx}", m.fd, f"<= {rate / RATE_FACTOR:g} Hz "
-                               f"for the default sample rate {rate:g} Hz",
-                               f"or give a sample_rate >= {RATE_FACTOR * m.fd:g} Hz")
+                raise InputError("sample_rate", rate, f">= {RATE_FACTOR * m.fd:g} Hz "
+                                 f"({RATE_FACTOR:g} x the highest f_d {m.fd:g} Hz)")
+            raise InputError(f"mode_frequencies{idx}", m.fd, f"<= {rate / RATE_FACTOR:g} Hz "
+                             f"for the default sample rate {rate:g} Hz",
+                             f"or give a sample_rate >= {RATE_FACTOR * m.fd:g} Hz")
     return modes, named
 
 
@@ -497,46 +498,46 @@ def _as_request_error(err, x):
         field = ("duration" if x["duration"] else
                  "unshaped_duration" if x["unshaped_duration"] else "distance")
         value = x[field]
-    return ShapingError(field, value, err.limit, err.detail)
+    return InputError(field, value, err.limit, err.detail)
 
 
 def _check_trajectory(traj, x, use, source, method, limits):
     """The designed arrays: finite, within the stroke, velocity and acceleration limits."""
     arrays = (traj.t, traj.position, traj.velocity, traj.acceleration)
     if not all(np.all(np.isfinite(a)) for a in arrays):  # pragma: no cover - design_move checks
-        raise ShapingError("damping_ratios", [m.zeta for m in traj.modes],
-                           "ratios the design stays finite for")
+        raise InputError("damping_ratios", [m.zeta for m in traj.modes],
+                         "ratios the design stays finite for")
     if len(traj.t) > limits.max_samples or traj.duration > limits.max_duration + 1e-9:
-        raise ShapingError(source, x[source], "a shorter move",  # pragma: no cover
-                           f"{len(traj.t)} samples, {traj.duration:.6g} s")
+        raise InputError(source, x[source], "a shorter move",  # pragma: no cover
+                         f"{len(traj.t)} samples, {traj.duration:.6g} s")
     timing = (source, x[source])
     absolute = x["start_position"] + traj.position
     low, high = float(np.min(absolute)), float(np.max(absolute))
     if low < limits.stroke_min - 1e-12 or high > limits.stroke_max + 1e-12:
-        raise ShapingError("distance", x["distance"], "a move that stays inside the stroke "
-                           f"[{limits.stroke_min:g}, {limits.stroke_max:g}] m",
-                           f"{method} would reach [{low:.4g}, {high:.4g}] m from start_position "
-                           f"{x['start_position']:g} m")
+        raise InputError("distance", x["distance"], "a move that stays inside the stroke "
+                         f"[{limits.stroke_min:g}, {limits.stroke_max:g}] m",
+                         f"{method} would reach [{low:.4g}, {high:.4g}] m from start_position "
+                         f"{x['start_position']:g} m")
     if traj.peak_velocity > limits.max_velocity:
-        raise ShapingError(*timing, "long enough for max_velocity "
-                           f"{limits.max_velocity:g} m/s", f"peak velocity "
-                           f"{traj.peak_velocity:.4g} m/s; a longer move or a shorter distance")
+        raise InputError(*timing, "long enough for max_velocity "
+                         f"{limits.max_velocity:g} m/s", f"peak velocity "
+                         f"{traj.peak_velocity:.4g} m/s; a longer move or a shorter distance")
     jump = traj.peak_jump * traj.rate
     if jump > limits.max_acceleration:
-        raise ShapingError("unshaped", traj.unshaped, "continuous in velocity for this move",
-                           f"{method} with a {traj.unshaped} as {use} steps the velocity by "
-                           f"{traj.peak_jump:.4g} m/s in one sample, {jump:.4g} m/s^2 > "
-                           f"max_acceleration {limits.max_acceleration:g} m/s^2; use versine "
-                           "or double_harmonic")
+        raise InputError("unshaped", traj.unshaped, "continuous in velocity for this move",
+                         f"{method} with a {traj.unshaped} as {use} steps the velocity by "
+                         f"{traj.peak_jump:.4g} m/s in one sample, {jump:.4g} m/s^2 > "
+                         f"max_acceleration {limits.max_acceleration:g} m/s^2; use versine "
+                         "or double_harmonic")
     if traj.peak_acceleration > limits.max_acceleration:
-        raise ShapingError(*timing, "long enough for max_acceleration "
-                           f"{limits.max_acceleration:g} m/s^2", f"peak acceleration "
-                           f"{traj.peak_acceleration:.4g} m/s^2; a longer move or a shorter "
-                           "distance")
+        raise InputError(*timing, "long enough for max_acceleration "
+                         f"{limits.max_acceleration:g} m/s^2", f"peak acceleration "
+                         f"{traj.peak_acceleration:.4g} m/s^2; a longer move or a shorter "
+                         "distance")
     if limits.end_at_rest:
         step = max(abs(float(traj.velocity[0])), abs(float(traj.velocity[-1]))) * traj.rate
         if step > limits.max_acceleration:
             field = "velocity_change" if use == "acceleration" else "unshaped"
-            raise ShapingError(field, x[field] if field in x else traj.unshaped,
-                               "a move that starts and ends at rest", f"the velocity steps "
-                               f"from or to rest by {step:.4g} m/s^2 in one sample")
+            raise InputError(field, x[field] if field in x else traj.unshaped,
+                             "a move that starts and ends at rest", f"the velocity steps "
+                             f"from or to rest by {step:.4g} m/s^2 in one sample")

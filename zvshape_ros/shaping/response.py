@@ -18,8 +18,9 @@ from __future__ import annotations
 import numpy as np
 import scipy
 
+from zvshape_ros.errors import InputError
+
 from .core import Mode, as_modes
-from .errors import ShapingError
 
 _ORDER = {"acceleration": 0, "velocity": 1, "displacement": 2}
 
@@ -206,7 +207,7 @@ def feasible_slope(method, mode, unshaped="versine", **options):
     else:
         i0, i1 = core.moments(lambda t: k.evaluate(t) * np.exp(-post * t), k.times, k.length)
     if i1 <= 0:
-        raise ShapingError("method", method, "a shaper with positive first moment")
+        raise InputError("method", method, "a shaper with positive first moment")
     return float(i0 / i1)
 
 

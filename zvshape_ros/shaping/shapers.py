@@ -34,8 +34,9 @@ from typing import Callable
 import numpy as np
 import scipy
 
+from zvshape_ros.errors import InputError
+
 from .core import base_duration, base_kernel, impulse_kernel
-from .errors import ShapingError
 
 EI_TOLERANCE = 0.05
 OAT_DELAY_FACTOR = 0.2  # T = 0.2 T0 = 0.2 / f0 (Sec. 4, item 1)
@@ -78,8 +79,8 @@ def _solve_times(mode, amps, guess_periods):
         res = max(abs(v) for v in eq(x))
     # judge by the residual: fsolve reports "xtol too small" once it is at rounding level
     if not res <= 1e-11 or not (0 < x[0] < x[1]):
-        raise ShapingError("zeta", mode.zeta, "a damping ratio the negative shaper can be solved for",
-                           "fsolve: " + " ".join(str(msg).split()))
+        raise InputError("zeta", mode.zeta, "a damping ratio the negative shaper can be solved for",
+                         "fsolve: " + " ".join(str(msg).split()))
     return np.concatenate([[0.0], x * scale])
 
 
@@ -108,7 +109,7 @@ def oat_delay(mode, oat_delay=None):
 
     Raises
     ------
-    ShapingError
+    InputError
         If T is not a positive finite number, or the filter's DC gain (``oat_gain``) is
         below OAT_MIN_GAIN: the impulses, normalised by it, would be huge (T -> 0, or T
         near a multiple of 1/f_d on a lightly damped mode, where the numerator degenerates
@@ -119,21 +120,21 @@ def oat_delay(mode, oat_delay=None):
     try:
         T = float(oat_delay)
     except (TypeError, ValueError):
-        raise ShapingError("oat_delay", oat_delay, "a positive finite number (s)") from None
+        raise InputError("oat_delay", oat_delay, "a positive finite number (s)") from None
     if not math.isfinite(T) or T <= 0:
-        raise ShapingError("oat_delay", oat_delay, "a positive finite number (s)")
+        raise InputError("oat_delay", oat_delay, "a positive finite number (s)")
     if T * mode.wd > 1e9:  # sin/cos of it would be meaningless (and inf a domain error)
-        raise ShapingError("oat_delay", oat_delay, f"<= {1e9 / mode.wd:.4g} s")
+        raise InputError("oat_delay", oat_delay, f"<= {1e9 / mode.wd:.4g} s")
     if abs(math.sin(mode.wd * T)) < 1e-6 and math.cos(mode.wd * T) > 0:
-        raise ShapingError("oat_delay", oat_delay, "not a multiple of 1/f_d",
-                           "the filter numerator degenerates to (1 - e^(-aT) z^-1)^2")
+        raise InputError("oat_delay", oat_delay, "not a multiple of 1/f_d",
+                         "the filter numerator degenerates to (1 - e^(-aT) z^-1)^2")
     gain = oat_gain(mode, T)
     if gain < OAT_MIN_GAIN:
         near = round(T * mode.fd)
         why = (f"T is close to {near}/f_d" if near >= 1 else "T is much shorter than 1/f0")
-        raise ShapingError("oat_delay", oat_delay, "a delay whose OAT filter has a DC gain >= "
-                           f"{OAT_MIN_GAIN:g}", f"gain {gain:.3g}: {why}, and the impulses, "
-                           f"divided by the gain, would be ~{2 / max(gain, 1e-300):.3g}")
+        raise InputError("oat_delay", oat_delay, "a delay whose OAT filter has a DC gain >= "
+                         f"{OAT_MIN_GAIN:g}", f"gain {gain:.3g}: {why}, and the impulses, "
+                         f"divided by the gain, would be ~{2 / max(gain, 1e-300):.3g}")
     return T
 
 
@@ -207,7 +208,7 @@ def _ei_solution(zeta, vtol=EI_TOLERANCE):
             if res > 1e-8:
                 break
     if res > 1e-8:
-        raise ShapingError("zeta", zeta, "a damping ratio the EI shaper can be solved for", msg)
+        raise InputError("zeta", zeta, "a damping ratio the EI shaper can be solved for", msg)
     return np.array([x[0], x[1], 1.0 - x[0] - x[1]]), np.array([0.0, x[2], x[3]])
 
 
@@ -305,10 +306,10 @@ class Method:
         return n if self.max_modes is None else min(n, self.max_modes)
 
     def check_mode(self, mode):
-        """Raise ShapingError("zeta", ...) if ``mode`` is beyond this method's damping limit."""
+        """Raise InputError("zeta", ...) if ``mode`` is beyond this method's damping limit."""
         if mode.zeta > self.max_damping_ratio:
-            raise ShapingError("zeta", mode.zeta, f"<= {self.max_damping_ratio:g} for {self.name}",
-                               MAX_DAMPING_WHY.get(self.name, MAX_DAMPING_WHY_DEFAULT))
+            raise InputError("zeta", mode.zeta, f"<= {self.max_damping_ratio:g} for {self.name}",
+                             MAX_DAMPING_WHY.get(self.name, MAX_DAMPING_WHY_DEFAULT))
 
 
 def _unit_kernel(mode, **_):

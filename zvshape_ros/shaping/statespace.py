@@ -328,7 +328,7 @@ def sample(kernel, ua, k, rate, n, integrals=False):
 
     Raises
     ------
-    ShapingError
+    InputError
         If u_a^(k) contains derivatives of Dirac impulses (``Unshaped.impulses``).
     """
     h = 1.0 / rate

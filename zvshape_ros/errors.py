@@ -1,4 +1,10 @@
-"""The library's own exception, shared by every floor of the package."""
+"""The project's one error type: a value given by a user, a client or a file, refused.
+
+Every floor raises :class:`InputError` for input it cannot honour (a move request, a rig
+YAML, a recorded gyro series, a node parameter), naming the field, echoing the value and giving
+the limit, so one ``except InputError`` serves a service, a CLI or a node start-up alike.
+It imports nothing of the package (the bottom floor).
+"""
 
 #: Longest echo of a refused value in a message (characters of its repr); the rest is
 #: dropped and counted, so a 1 MB string sent by a client never grows a log by 1 MB.
@@ -45,15 +51,16 @@ def echo(value, limit=ECHO_LIMIT):
     return f"{text[:limit]}... ({len(text) - limit} characters dropped)"
 
 
-class ShapingError(ValueError):
-    """A request the library cannot honour, naming the field, its value and the limit.
+class InputError(ValueError):
+    """An input that cannot be honoured, naming the field, its value and the limit.
 
     The value is echoed through :func:`echo` (at most 80 characters of its repr).
 
     Parameters
     ----------
     field : str
-        Name of the offending argument or request field, e.g. ``"duration"``.
+        Name of the offending argument, request field or file key, e.g. ``"duration"``
+        or ``"rig.pendulum.mass"``.
     value : object
         The value that was given.
     limit : str
@@ -63,7 +70,7 @@ class ShapingError(ValueError):
 
     Examples
     --------
-    >>> err = ShapingError("zeta", 1.2, "in [0, 1)")
+    >>> err = InputError("zeta", 1.2, "in [0, 1)")
     >>> str(err)
     'zeta = 1.2: must be in [0, 1)'
     """
