@@ -16,11 +16,36 @@ from __future__ import annotations
 import dataclasses
 import math
 
+from zvshape_ros.errors import InputError
 from zvshape_ros.nodes import names
 
 
-class ConfigError(ValueError):
-    """A node cannot start with its parameters; the message is one line for the user."""
+class ConfigError(InputError):
+    """A node cannot start with its parameters; the message is one line for the user.
+
+    A kind of :class:`~zvshape_ros.errors.InputError`, so whatever catches refused input
+    catches it too, but built from a finished sentence (a parameter check's, rclpy's or a
+    rig configuration's refusal), which is its message as written.
+
+    Parameters
+    ----------
+    message : str
+        The one line the user sees.
+    field : str, optional
+        The parameter, where one is to blame.
+    value : object, optional
+        Its value.
+
+    Examples
+    --------
+    >>> err = ConfigError("seed = -1: must be in [0, 2147483647]", field="seed", value=-1)
+    >>> str(err), err.field, isinstance(err, InputError)
+    ('seed = -1: must be in [0, 2147483647]', 'seed', True)
+    """
+
+    def __init__(self, message, field=None, value=None):
+        ValueError.__init__(self, message)  # not InputError's: the sentence is already made
+        self.field, self.value, self.limit, self.detail = field, value, "", ""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -232,12 +257,12 @@ class Parameters:
             try:
                 value = node.declare_parameter(p.name, p.default, desc).value
             except ParameterException as err:
-                raise ConfigError(f"{p.name}: {err}".splitlines()[0]) from None
+                raise ConfigError(f"{p.name}: {err}".splitlines()[0], p.name) from None
             if isinstance(p.default, list):
                 value = list(value)
             why = p.check(value)
             if why:
-                raise ConfigError(why)
+                raise ConfigError(why, p.name, value)
             self._values[p.name] = value
         why = check(self._values) if check else ""
         if why:

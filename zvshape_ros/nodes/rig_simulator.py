@@ -48,7 +48,8 @@ class RigSimulatorNode(common.SuiteNode):
         try:
             self.config = load_rig_config(p["config"])
         except (InputError, OSError, ValueError) as err:
-            raise ConfigError(f"config = {p['config']!r}: {err}".splitlines()[0]) from None
+            raise ConfigError(f"config = {p['config']!r}: {err}".splitlines()[0], "config",
+                              p["config"]) from None
         self.sim = RigSimulator(self.config, seed=p["seed"])
         self.sim.reset(position=p["start_position"])
         self.period_ns = int(round(1e9 / self.config.rate_hz))
