@@ -15,7 +15,7 @@ import pytest
 
 from zvshape_ros.errors import InputError, echo
 from zvshape_ros.shaping import METHODS, Mode, design_move, predict
-from zvshape_ros.shaping import design, shapers
+from zvshape_ros.shaping import shapers
 from zvshape_ros.shaping.request import Defaults, Limits, Plan, plan_request
 
 MOVE = dict(distance=0.16, duration=2.0)  # a valid velocity move from 0 m, default modes
@@ -328,7 +328,7 @@ def test_kernel_bound_per_method():
     assert METHODS["proposed_robust"].max_modes_for(256) == 4
     assert METHODS["proposed_i"].max_modes_for(256) == 1
     with pytest.raises(InputError, match=r"modes = 7: must be at most 6 modes for proposed_robust"):
-        design.build_kernel("proposed_robust", [Mode(1.0 + k, 0.1) for k in range(7)])
+        shapers.build_kernel("proposed_robust", [Mode(1.0 + k, 0.1) for k in range(7)])
 
 
 def test_acceleration_use_ignores_no_distance():

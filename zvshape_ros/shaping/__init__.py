@@ -16,10 +16,10 @@ import importlib
 #: 1 s of a node's start, several under load).
 _HOME = {
     "core": ("BASES", "UNSHAPED", "Mode", "base_kernel", "first_spectral_zero"),
-    "design": ("USES", "Trajectory", "build_kernel", "design_move"),
+    "design": ("USES", "Trajectory", "design_move"),
     "response": ("feasible_slope", "laplace_at_poles", "model_response", "predict",
                  "proposed_slope_eq35", "residual_amplitudes", "sensitivity", "zv_slope_eq31"),
-    "shapers": ("METHODS", "Method"),
+    "shapers": ("METHODS", "Method", "build_kernel"),
     "request": ("Defaults", "Limits", "Plan", "plan_request"),
 }
 _MODULE_OF = {name: module for module, names in _HOME.items() for name in names}

@@ -12,7 +12,8 @@ from zvshape_ros.errors import InputError
 
 from . import core, statespace
 from .core import Mode, as_modes, make_unshaped  # noqa: F401 - Mode: the doctests
-from .shapers import METHODS
+from .foh import foh_integral_rows, foh_row
+from .shapers import METHODS, build_kernel
 
 USES = ("velocity", "acceleration", "displacement")
 RATE_FACTOR = 20.0  # the sample rate must be >= 20 x the highest f_d (>= 20 samples per period)
@@ -23,9 +24,6 @@ AMOUNT_LIMIT = 1e6
 #: Hard cap on the samples of one design, before anything is allocated (a request layer
 #: such as ``request.plan_request`` sets a tighter one).
 MAX_SAMPLES = 10_000_001
-#: Hard cap on the impulses of a multi-mode kernel (their number is the product over the
-#: modes, eq. 23: 50 ZV modes would be 2^50), checked before it is built.
-MAX_KERNEL_IMPULSES = 4096
 #: Kernels of more factors than this (three or more modes, two or more for the robust
 #: design) skip the closed form: it declines most of them after a costly attempt (about a
 #: second for four robust modes), and ``statespace`` samples them exactly in O(N).
@@ -148,27 +146,6 @@ def _finite(field, value):
     return v
 
 
-def build_kernel(method, modes, base="pulse", oat_delay=None):
-    """The multi-mode kernel of ``method``: the single-mode kernels convolved (eq. 23).
-
-    Raises
-    ------
-    InputError
-        If the kernel would have more than MAX_KERNEL_IMPULSES impulses (checked first).
-    """
-    rec = METHODS[method]
-    count = rec.impulses_per_mode(base) ** len(modes)
-    if count > MAX_KERNEL_IMPULSES:
-        raise InputError("modes", len(modes), f"at most {rec.max_modes_for(MAX_KERNEL_IMPULSES, base)} "
-                         f"modes for {method}", f"its kernel would have {count:.3g} impulses "
-                         f"(the product over the modes, eq. 23) > {MAX_KERNEL_IMPULSES}")
-    k = None
-    for m in modes:
-        km = rec.kernel(m, base=base, oat_delay=oat_delay)
-        k = km if k is None else core.convolve(k, km)
-    return k
-
-
 #: Sample shapes the closed form declines through ``statespace`` (False: the per-sample
 #: quadrature, as before; for tests that compare the two).
 USE_STATE_SPACE = True
@@ -287,8 +264,6 @@ def _sampled_zero_correction(g, t, modes, rows_extra):
     eta_N vanishes and the integral (and, for acceleration use, the first moment) of the
     interpolated command is unchanged.  Its size is the interpolation error, O((w h)^2).
     """
-    from .response import foh_row
-
     h = t[1] - t[0]
     T = t[-1]
     win = np.sin(np.pi * t / T) ** 2
@@ -379,7 +354,7 @@ def design_move(method="proposed", *, unshaped="versine", use="velocity", modes,
         Unknown names, bad modes, rate too low, duration below the method minimum,
         zero, non-finite or huge (> AMOUNT_LIMIT) amounts, a velocity/distance pair outside
         the feasible region (eqs. 31, 35), a t_f beyond ``max_duration``, more samples than
-        ``max_samples``, or a kernel beyond MAX_KERNEL_IMPULSES.
+        ``max_samples``, or a kernel beyond ``shapers.MAX_KERNEL_IMPULSES``.
 
     Examples
     --------
@@ -497,8 +472,6 @@ def design_move(method="proposed", *, unshaped="versine", use="velocity", modes,
     slot = {"displacement": 0, "velocity": 1, "acceleration": 2}[use]
     if exact_sampled_zero and (rec.zero_vibration or (method == "proposed_undamped"
                                                        and all(m.zeta == 0 for m in modes))):
-        from .response import foh_integral_rows
-
         g = arrays[slot]
         extra = foh_integral_rows(t, first_moment=(use == "acceleration"))
         d = _sampled_zero_correction(g, t, modes, extra)

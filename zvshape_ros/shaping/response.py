@@ -20,48 +20,15 @@ import scipy
 
 from zvshape_ros.errors import InputError
 
-from .core import Mode, as_modes
+from .core import Mode, as_modes, moments
+from .foh import foh_coeffs, foh_row
+from .shapers import METHODS, build_kernel
 
 _ORDER = {"acceleration": 0, "velocity": 1, "displacement": 2}
 
 
-def _foh_coeffs(p, h):
-    lam = np.exp(p * h)
-    c1 = (lam - 1.0) / p
-    beta = (c1 - h) / (p * h)
-    return lam, c1 - beta, beta
-
-
-def foh_row(n, h, p):
-    """Coefficients c_j with eta_N = sum_j c_j u_j for linearly interpolated samples u_j."""
-    lam, alpha, beta = _foh_coeffs(p, h)
-    N = n - 1
-    # c_j = alpha lam^(N-1-j) (j < N) + beta lam^(N-j) (j > 0): both use lam^(N-1), ..., lam^0,
-    # computed as e^(p h k) (one exp per sample; a complex power is several times slower)
-    back = np.exp(np.arange(N - 1, -1, -1) * (p * h))
-    c = np.zeros(n, dtype=complex)
-    c[:-1] += alpha * back
-    c[1:] += beta * back
-    return c
-
-
-def foh_integral_rows(t, first_moment=False):
-    """Rows (and basis functions) giving the integral/first moment of the interpolated samples."""
-    h = t[1] - t[0]
-    T = t[-1]
-    r0 = np.full(len(t), h)
-    r0[[0, -1]] = h / 2
-    out = [(r0, np.ones_like(t))]
-    if first_moment:
-        r1 = h * (T - t)
-        r1[0] = h * T / 2 - h * h / 6
-        r1[-1] = h * h / 6
-        out.append((r1, t))
-    return out
-
-
 def _mode_eta(u, h, p):
-    lam, alpha, beta = _foh_coeffs(p, h)
+    lam, alpha, beta = foh_coeffs(p, h)
     eta = scipy.signal.lfilter([beta, alpha], [1.0, -lam], u.astype(complex))
     # lfilter starts from eta_0 = beta u_0; the true state at t = 0 is 0.
     if u[0] == 0:
@@ -195,17 +162,13 @@ def feasible_slope(method, mode, unshaped="versine", **options):
     for ZV, eq. (35) for the proposed pulse designs; designs are feasible when
     distance/velocity_change > 1/slope.
     """
-    from .design import build_kernel
-    from .shapers import METHODS
-    from . import core
-
     k = build_kernel(method, (mode,), options.get("base", "pulse"), options.get("oat_delay"))
     post = mode.decay if METHODS[method].input_i else 0.0
     if k.is_impulsive:
         i0 = np.sum(k.weights)
         i1 = np.sum(k.weights * (k.length - k.times))
     else:
-        i0, i1 = core.moments(lambda t: k.evaluate(t) * np.exp(-post * t), k.times, k.length)
+        i0, i1 = moments(lambda t: k.evaluate(t) * np.exp(-post * t), k.times, k.length)
     if i1 <= 0:
         raise InputError("method", method, "a shaper with positive first moment")
     return float(i0 / i1)

@@ -36,7 +36,7 @@ import scipy
 
 from zvshape_ros.errors import InputError
 
-from .core import base_duration, base_kernel, impulse_kernel
+from .core import base_duration, base_kernel, convolve, impulse_kernel
 
 EI_TOLERANCE = 0.05
 OAT_DELAY_FACTOR = 0.2  # T = 0.2 T0 = 0.2 / f0 (Sec. 4, item 1)
@@ -45,6 +45,9 @@ OAT_DELAY_FACTOR = 0.2  # T = 0.2 T0 = 0.2 / f0 (Sec. 4, item 1)
 OAT_MIN_GAIN = 0.1
 #: Solved EI shapers kept (per damping ratio): a client sending many ratios cannot grow it.
 EI_CACHE_SIZE = 256
+#: Hard cap on the impulses of a multi-mode kernel (their number is the product over the
+#: modes, eq. 23: 50 ZV modes would be 2^50), checked before it is built.
+MAX_KERNEL_IMPULSES = 4096
 
 
 def _zv_K(mode):
@@ -240,8 +243,6 @@ def proposed_undamped_kernel(mode, base="pulse", **_):
 
 def proposed_robust_kernel(mode, base="pulse", **_):
     """The eq. (6) design convolved with itself: a double spectral zero at f_d."""
-    from .core import convolve
-
     k = base_kernel(base, mode)
     return convolve(k, k)
 
@@ -365,3 +366,39 @@ METHODS = {m.name: m for m in (
     Method("unshaped", _unit_kernel, lambda m, **_: 0.0,
            "The unshaped function alone (baseline)", zero_vibration=False, impulses=1),
 )}
+
+
+def build_kernel(method, modes, base="pulse", oat_delay=None):
+    """The multi-mode kernel of ``method``: the single-mode kernels convolved (eq. 23).
+
+    Parameters
+    ----------
+    method : str
+        A key of ``METHODS``.
+    modes : sequence of Mode
+        The modes to cancel.
+    base : str
+        Base function u_b of the proposed methods (ignored by impulse shapers).
+    oat_delay : float, optional
+        OAT delay T (s), default 0.2/f0 (ignored by the other methods).
+
+    Returns
+    -------
+    Kernel
+
+    Raises
+    ------
+    InputError
+        If the kernel would have more than MAX_KERNEL_IMPULSES impulses (checked first).
+    """
+    rec = METHODS[method]
+    count = rec.impulses_per_mode(base) ** len(modes)
+    if count > MAX_KERNEL_IMPULSES:
+        raise InputError("modes", len(modes), f"at most {rec.max_modes_for(MAX_KERNEL_IMPULSES, base)} "
+                         f"modes for {method}", f"its kernel would have {count:.3g} impulses "
+                         f"(the product over the modes, eq. 23) > {MAX_KERNEL_IMPULSES}")
+    k = None
+    for m in modes:
+        km = rec.kernel(m, base=base, oat_delay=oat_delay)
+        k = km if k is None else convolve(k, km)
+    return k
