@@ -5,7 +5,9 @@ import pytest
 
 from zvshape_ros.errors import InputError
 from zvshape_ros.shaping import Mode, build_kernel, design_move
-from zvshape_ros.shaping import core, design, statespace
+from zvshape_ros.shaping import closedform, design, evaluation, localform, quadrature, statespace
+from zvshape_ros.shaping.kernels import BASES
+from zvshape_ros.shaping.unshaped import UNSHAPED, make_unshaped
 
 MODESETS = [(Mode(1.0, 0.2),), (Mode(1.3, 0.0),), (Mode(1.0, 0.1), Mode(2.7, 0.05))]
 # The quadrature oracle (8 x 12 nodes per piece) is itself at rounding level for k = 0 only:
@@ -20,7 +22,7 @@ ORACLE_TOL = {0: 1e-12, 1: 2e-11, 2: 2e-10}
 CASES = [pytest.param(method, modes, base, unshaped,
                       id=f"{method}-{'+'.join(f'{x.f0}/{x.zeta}' for x in modes)}-{base}-{unshaped}")
          for method in ("proposed", "proposed_undamped", "proposed_robust")
-         for modes in MODESETS for base in core.BASES for unshaped in core.UNSHAPED
+         for modes in MODESETS for base in BASES for unshaped in UNSHAPED
          if not (method == "proposed_robust" and len(modes) > 1 and base != "pulse")]
 
 
@@ -28,7 +30,7 @@ def checked_against_oracle(K, unshaped, tas, make_form):
     """For each t_a and derivative order k with a form, assert ``make_form(K, ua, k)``
     against the quadrature oracle; yield (ua, k, t, closed-form values)."""
     for ta in tas:
-        ua = core.make_unshaped(unshaped, ta)
+        ua = make_unshaped(unshaped, ta)
         t = np.linspace(-0.05, K.length + ta + 0.1, 301)
         for k in range(3):
             try:
@@ -38,8 +40,8 @@ def checked_against_oracle(K, unshaped, tas, make_form):
             form = make_form(K, ua, k)
             if form is None:  # ill-conditioned for the closed form: quadrature is used
                 continue
-            fast = core.shape_derivative(K, ua, k, t, form=form)
-            slow = core.shape_derivative_quadrature(K, ua, k, t, sub=8)
+            fast = evaluation.shape_derivative(K, ua, k, t, form=form)
+            slow = evaluation.shape_derivative_quadrature(K, ua, k, t, sub=8)
             scale = np.max(np.abs(slow))
             assert np.max(np.abs(fast - slow)) <= ORACLE_TOL[k] * scale, (ta, k, form.amplification)
             yield ua, k, t, fast
@@ -48,30 +50,31 @@ def checked_against_oracle(K, unshaped, tas, make_form):
 @pytest.mark.parametrize("method, modes, base, unshaped", CASES)
 def test_closed_form_matches_quadrature(method, modes, base, unshaped):
     K = build_kernel(method, modes, base)
-    for ua, k, t, fast in checked_against_oracle(K, unshaped, (0.3, 0.98, 2.5), core.closed_form):
-        assert np.array_equal(core.shape_derivative(K, ua, k, t), fast)
+    for ua, k, t, fast in checked_against_oracle(K, unshaped, (0.3, 0.98, 2.5),
+                                                 closedform.closed_form):
+        assert np.array_equal(evaluation.shape_derivative(K, ua, k, t), fast)
 
 
 def test_closed_form_used_for_the_benchmark_case():
     K = build_kernel("proposed", (Mode(1.0, 0.2),), "pulse")
-    ua = core.make_unshaped("versine", 2.0 - K.length)
-    assert all(core.closed_form(K, ua, k) is not None for k in range(3))
+    ua = make_unshaped("versine", 2.0 - K.length)
+    assert all(closedform.closed_form(K, ua, k) is not None for k in range(3))
 
 
 def test_near_equal_rates_fall_back_to_quadrature():
     # decay 2 pi 1e-7 against the pulse's rate 0: partial fractions would divide by ~6e-7
     K = build_kernel("proposed", (Mode(1.0, 1e-7),), "pulse")
-    ua = core.make_unshaped("pulse", 1.0)
-    assert core.closed_form(K, ua, 0) is None
+    ua = make_unshaped("pulse", 1.0)
+    assert closedform.closed_form(K, ua, 0) is None
     t = np.linspace(0, 2.2, 301)
-    assert np.array_equal(core.shape_derivative(K, ua, 0, t),
-                          core.shape_derivative_quadrature(K, ua, 0, t))
+    assert np.array_equal(evaluation.shape_derivative(K, ua, 0, t),
+                          evaluation.shape_derivative_quadrature(K, ua, 0, t))
 
 
 def test_ill_conditioned_sum_falls_back_to_quadrature():
     # robust, two modes, trapezium base: the one-sided copies cancel by ~1e15
     K = build_kernel("proposed_robust", (Mode(1.0, 0.1), Mode(2.7, 0.05)), "trapezium")
-    assert core.closed_form(K, core.make_unshaped("trapezium", 0.05), 0) is None
+    assert closedform.closed_form(K, make_unshaped("trapezium", 0.05), 0) is None
 
 
 @pytest.mark.parametrize("method", ["proposed", "proposed_i", "proposed_robust", "proposed_undamped"])
@@ -89,7 +92,7 @@ def assert_same_as_quadrature(monkeypatch, method, **kw):
     """design_move with the closed form equals the one with the quadrature only, and the
     one with the state-space sampler (the fallback where the closed form declines)."""
     fast = design_move(method, **kw)
-    monkeypatch.setattr(core, "closed_form", lambda *a: None)
+    monkeypatch.setattr(closedform, "closed_form", lambda *a: None)
     cascade = design_move(method, **kw)
     monkeypatch.setattr(design, "USE_STATE_SPACE", False)
     slow = design_move(method, **kw)
@@ -101,7 +104,7 @@ def assert_same_as_quadrature(monkeypatch, method, **kw):
 
 
 @pytest.mark.parametrize("method", ["proposed", "proposed_i", "proposed_robust"])
-@pytest.mark.parametrize("unshaped", core.UNSHAPED)
+@pytest.mark.parametrize("unshaped", UNSHAPED)
 @pytest.mark.parametrize("zeta", [0.0, 0.05, 0.3])
 def test_shape_forms_derivatives_and_integrals(method, unshaped, zeta):
     """Derived (k >= 1) and integrated forms of the whole shape against direct evaluation."""
@@ -110,7 +113,7 @@ def test_shape_forms_derivatives_and_integrals(method, unshaped, zeta):
     rec = __import__("zvshape_ros.shaping.shapers", fromlist=["METHODS"]).METHODS[method]
     m = Mode(1.1, zeta)
     K = build_kernel(method, (m,))
-    sh = _Shape(K, core.make_unshaped(unshaped, 0.7), m.decay if rec.input_i else 0.0)
+    sh = _Shape(K, make_unshaped(unshaped, 0.7), m.decay if rec.input_i else 0.0)
     t = np.arange(int(sh.length * 1000) + 2) / 1000.0
     for k in range(3):
         try:
@@ -119,17 +122,19 @@ def test_shape_forms_derivatives_and_integrals(method, unshaped, zeta):
             continue
         if f is None:
             continue
-        ref = core.shape_derivative_quadrature(K, sh.ua, 0, t, sub=8) if sh.a == 0 and k == 0 else None
+        ref = (evaluation.shape_derivative_quadrature(K, sh.ua, 0, t, sub=8)
+               if sh.a == 0 and k == 0 else None)
         direct = sum(np.asarray(__import__("math").comb(k, i) * (-sh.a) ** (k - i)
-                                * core.shape_derivative_quadrature(K, sh.ua, i, t, sub=8))
+                                * evaluation.shape_derivative_quadrature(K, sh.ua, i, t, sub=8))
                      for i in range(k + 1)) * np.exp(-sh.a * t)
         if ref is not None:
             assert np.max(np.abs(direct - ref)) == 0.0
         assert np.max(np.abs(f(t) - direct)) <= ORACLE_TOL[k] * np.max(np.abs(direct)), k
     vp = sh.running_integrals(t)
     if vp is not None:
-        v, p = core.cumulative_integrals(lambda x: core.shape_derivative_quadrature(K, sh.ua, 0, x, sub=8)
-                                         * np.exp(-sh.a * x), sh.breakpoints, t)
+        v, p = quadrature.cumulative_integrals(
+            lambda x: evaluation.shape_derivative_quadrature(K, sh.ua, 0, x, sub=8)
+            * np.exp(-sh.a * x), sh.breakpoints, t)
         assert np.max(np.abs(vp[0] - v)) <= 1e-12 * np.max(np.abs(v))
         assert np.max(np.abs(vp[1] - p)) <= 1e-12 * np.max(np.abs(p))
 
@@ -139,7 +144,7 @@ def test_integral_refuses_rates_near_zero():
     from zvshape_ros.shaping.design import _Shape
 
     m = Mode(1.1, 1e-4)
-    sh = _Shape(build_kernel("proposed_i", (m,)), core.make_unshaped("versine", 1.0), m.decay)
+    sh = _Shape(build_kernel("proposed_i", (m,)), make_unshaped("versine", 1.0), m.decay)
     assert sh.form(0) is not None and sh.form(0).integral() is None
     assert sh.running_integrals(np.linspace(0, 1.5, 11)) is None
 
@@ -156,17 +161,17 @@ LOCAL_CASES = ([("proposed", "trapezium", z) for z in (0.01, 0.05)]
 @pytest.mark.parametrize("method, unshaped, zeta", LOCAL_CASES)
 def test_formerly_ill_conditioned_cases_get_a_closed_form(monkeypatch, method, unshaped, zeta):
     K = build_kernel(method, (Mode.from_damped(1.42, zeta),))
-    ua = core.make_unshaped(unshaped, 2.2 - K.length)
+    ua = make_unshaped(unshaped, 2.2 - K.length)
     t = np.linspace(-0.05, K.length + ua.ta + 0.1, 301)
     for k in range(3):
-        form = core.closed_form(K, ua, k)
+        form = closedform.closed_form(K, ua, k)
         assert form is not None, k
-        fast = core.shape_derivative(K, ua, k, t, form=form)
-        slow = core.shape_derivative_quadrature(K, ua, k, t, sub=8)
+        fast = evaluation.shape_derivative(K, ua, k, t, form=form)
+        slow = evaluation.shape_derivative_quadrature(K, ua, k, t, sub=8)
         assert np.max(np.abs(fast - slow)) <= ORACLE_TOL[k] * np.max(np.abs(slow)), (k, form.amplification)
     # k = 0 is one the one-sided form alone rejects: the local pieces are what is used
-    monkeypatch.setattr(core, "_closed_form_local", lambda *a: None)
-    assert core.closed_form(K, ua, 0) is None
+    monkeypatch.setattr(closedform, "closed_form_local", lambda *a: None)
+    assert closedform.closed_form(K, ua, 0) is None
 
 
 @pytest.mark.parametrize("method, unshaped, zeta", LOCAL_CASES)
@@ -180,14 +185,14 @@ LOCAL_DIRECT = [pytest.param(method, modes, base, unshaped,
                              id=f"{method}-{'+'.join(f'{x.f0}/{x.zeta}' for x in modes)}-{base}-{unshaped}")
                 for method in ("proposed", "proposed_undamped", "proposed_robust")
                 for modes in MODESETS + [(Mode(1.0, 0.01),), (Mode(1.42, 0.6),)]
-                for base in core.BASES for unshaped in core.UNSHAPED
+                for base in BASES for unshaped in UNSHAPED
                 if not (method == "proposed_robust" and len(modes) > 1 and base != "pulse")]
 
 
 @pytest.mark.parametrize("method, modes, base, unshaped", LOCAL_DIRECT)
 def test_local_form_matches_quadrature(method, modes, base, unshaped):
     K = build_kernel(method, modes, base)
-    for _ in checked_against_oracle(K, unshaped, (0.05, 0.98), core._closed_form_local):
+    for _ in checked_against_oracle(K, unshaped, (0.05, 0.98), localform.closed_form_local):
         pass
 
 
@@ -203,7 +208,7 @@ CASCADE_CASES = [pytest.param(method, modes, base, unshaped,
                                                             Mode.from_damped(3.1, 0.05))),
                                        ("zvd", (Mode(1.0, 0.1), Mode(2.7, 0.05), Mode(4.1, 0.0))))
                  for base in (("pulse", "trapezium") if method == "proposed" else ("pulse",))
-                 for unshaped in core.UNSHAPED]
+                 for unshaped in UNSHAPED]
 
 
 @pytest.mark.parametrize("method, modes, base, unshaped", CASCADE_CASES)
@@ -211,14 +216,14 @@ def test_state_space_matches_quadrature(method, modes, base, unshaped):
     K = build_kernel(method, modes, base)
     # t_a off the grid: where a sample falls on a jump of u_a^(k) exactly, the cascade takes
     # the right limit and the impulse shapers' sum the window closed at both ends
-    ua = core.make_unshaped(unshaped, 0.7305)
+    ua = make_unshaped(unshaped, 0.7305)
     rate = 200.0  # (the quadrature oracle is slow; the grid's spacing does not matter)
     n = int(np.ceil((K.length + ua.ta) * rate)) + 5
     t = np.arange(n + 1) / rate
     def oracle(k, x):  # impulse shapers: the sum of shifted copies of u_a^(k)
         if K.is_impulsive:
-            return core.shape_derivative(K, ua, k, x)
-        return core.shape_derivative_quadrature(K, ua, k, x, sub=8)
+            return evaluation.shape_derivative(K, ua, k, x)
+        return evaluation.shape_derivative_quadrature(K, ua, k, x, sub=8)
 
     for k in range(3):
         try:
@@ -229,11 +234,12 @@ def test_state_space_matches_quadrature(method, modes, base, unshaped):
         scale = np.max(np.abs(ref))
         if k == 0:
             y, j1, j2 = statespace.sample(K, ua, 0, rate, n, integrals=True)
-            v, p = core.cumulative_integrals(lambda x: oracle(0, x), core.shape_breakpoints(K, ua), t)
+            v, p = quadrature.cumulative_integrals(lambda x: oracle(0, x),
+                                                   evaluation.shape_breakpoints(K, ua), t)
             assert np.max(np.abs(j1 - v)) <= 1e-12 * np.max(np.abs(v))
             assert np.max(np.abs(j2 - p)) <= 1e-12 * np.max(np.abs(p))
             i0, i1 = statespace.shape_moments(statespace.kernel_moments(K), K.length, ua)
-            m0, m1 = core.moments(lambda x: oracle(0, x), core.shape_breakpoints(K, ua),
+            m0, m1 = quadrature.moments(lambda x: oracle(0, x), evaluation.shape_breakpoints(K, ua),
                                   K.length + ua.ta)
             assert i0 == pytest.approx(m0, rel=1e-12) and i1 == pytest.approx(m1, rel=1e-12)
         else:
@@ -245,14 +251,14 @@ def test_state_space_matches_quadrature(method, modes, base, unshaped):
 def test_state_space_is_continuous_across_equal_rates(base):
     # the quadrature's partial fractions divide by the rate difference (1e-7 here) and lose
     # ~9 digits (the trapezium base: all of them); the cascade does not
-    ua = core.make_unshaped("versine", 0.73)
+    ua = make_unshaped("versine", 0.73)
     equal = build_kernel("proposed", (Mode(1.0, 0.1), Mode(1.0, 0.1)), base)
     near = build_kernel("proposed", (Mode(1.0, 0.1), Mode(1.0 + 1e-7, 0.1)), base)
     n = 2000
     t = np.arange(n + 1) / 1000.0
     ye = statespace.sample(equal, ua, 0, 1000.0, n)
     yn = statespace.sample(near, ua, 0, 1000.0, n)
-    ref = core.shape_derivative_quadrature(equal, ua, 0, t, sub=8)  # equal rates: exact terms
+    ref = evaluation.shape_derivative_quadrature(equal, ua, 0, t, sub=8)  # equal rates: exact terms
     assert np.max(np.abs(ye - ref)) <= 1e-12 * np.max(np.abs(ref))
     assert 1e-9 < np.max(np.abs(yn - ye)) / np.max(np.abs(ye)) < 1e-6
 
@@ -262,6 +268,6 @@ def test_design_uses_the_cascade_where_the_closed_form_declines():
 
     modes = (Mode.from_damped(1.42, 0.15), Mode.from_damped(3.1, 0.05), Mode.from_damped(5.3, 0.02))
     K = build_kernel("proposed_robust", modes)
-    sh = _Shape(K, core.make_unshaped("versine", 2.0))
+    sh = _Shape(K, make_unshaped("versine", 2.0))
     assert all(sh.state_space(k) for k in range(3))  # (6 factors: no closed form is tried)
     assert not _Shape(build_kernel("proposed", modes[:1]), sh.ua).state_space(0)

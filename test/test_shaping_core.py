@@ -10,7 +10,7 @@ from zvshape_ros.shaping import (METHODS, Mode, base_kernel, design_move, feasib
                                  first_spectral_zero, laplace_at_poles, model_response, predict,
                                  proposed_slope_eq35, residual_amplitudes, sensitivity,
                                  zv_slope_eq31)
-from zvshape_ros.shaping.core import Trapezium, make_unshaped
+from zvshape_ros.shaping.unshaped import Trapezium, make_unshaped
 
 MODES2 = (Mode(0.7, 0.05), Mode(2.3, 0.12))
 ZERO_METHODS = [m for m, r in METHODS.items() if r.zero_vibration]

@@ -15,12 +15,14 @@ import importlib
 #: only ``METHODS`` does not pay for scipy.optimize and scipy.signal at start-up (about
 #: 1 s of a node's start, several under load).
 _HOME = {
-    "core": ("BASES", "UNSHAPED", "Mode", "base_kernel", "first_spectral_zero"),
     "design": ("USES", "Trajectory", "design_move"),
+    "kernels": ("BASES", "base_kernel", "first_spectral_zero"),
+    "modes": ("Mode",),
     "response": ("feasible_slope", "laplace_at_poles", "model_response", "predict",
                  "proposed_slope_eq35", "residual_amplitudes", "sensitivity", "zv_slope_eq31"),
     "shapers": ("METHODS", "Method", "build_kernel"),
     "request": ("Defaults", "Limits", "Plan", "plan_request"),
+    "unshaped": ("UNSHAPED",),
 }
 _MODULE_OF = {name: module for module, names in _HOME.items() for name in names}
 

@@ -10,10 +10,12 @@ import scipy
 
 from zvshape_ros.errors import InputError
 
-from . import core, statespace
-from .core import Mode, as_modes, make_unshaped  # noqa: F401 - Mode: the doctests
+from . import closedform, evaluation, quadrature, statespace
 from .foh import foh_integral_rows, foh_row
+from .kernels import BASES
+from .modes import Mode, as_modes, finite_positive  # noqa: F401 - Mode: the doctests
 from .shapers import METHODS, build_kernel
+from .unshaped import UNSHAPED, UNSHAPED_CLASSES, make_unshaped
 
 USES = ("velocity", "acceleration", "displacement")
 RATE_FACTOR = 20.0  # the sample rate must be >= 20 x the highest f_d (>= 20 samples per period)
@@ -157,7 +159,7 @@ class _Shape:
     def __init__(self, kernel, ua, post_decay=0.0, cache=None):
         self.kernel, self.ua, self.a = kernel, ua, post_decay
         self.length = kernel.length + ua.ta
-        bps = core.shape_breakpoints(kernel, ua)
+        bps = evaluation.shape_breakpoints(kernel, ua)
         self.breakpoints = bps
         self._forms = {}  # closed forms of d^k/dt^k [K ⊗ u_a] (Dirac part excluded)
         self._full = {}  # closed forms of d^k/dt^k of the whole shape, or None
@@ -173,7 +175,7 @@ class _Shape:
         if self.form(k) is not None:
             return False
         if k not in self._forms:
-            self._forms[k] = core.closed_form(self.kernel, self.ua, k) if self._closed else None
+            self._forms[k] = closedform.closed_form(self.kernel, self.ua, k) if self._closed else None
         return self._forms[k] is None
 
     def sample(self, k, rate, n):
@@ -194,12 +196,12 @@ class _Shape:
             if "kernel" not in self._cache:
                 self._cache["kernel"] = statespace.kernel_moments(self.kernel)
             return statespace.shape_moments(self._cache["kernel"], self.kernel.length, self.ua)
-        return core.moments(self, self.breakpoints, self.length)
+        return quadrature.moments(self, self.breakpoints, self.length)
 
     def form(self, k):
         """Closed form of d^k/dt^k of the shape (post-decay included), or None.
 
-        k = 0 from ``core.closed_form`` (times e^(-a t) for input i); k >= 1 by exact
+        k = 0 from ``closedform.closed_form`` (times e^(-a t) for input i); k >= 1 by exact
         differentiation of the coefficients while u_a^(k) has no Dirac impulses (those
         make the derivative of the k-1 form differ from the regular part returned here).
         """
@@ -207,7 +209,7 @@ class _Shape:
             f = None
             if self._closed:
                 if k == 0:
-                    f = core.closed_form(self.kernel, self.ua, 0)
+                    f = closedform.closed_form(self.kernel, self.ua, 0)
                     self._forms[0] = f
                     if f is not None and self.a != 0.0:
                         f = f.times_exp(self.a).checked()
@@ -231,10 +233,10 @@ class _Shape:
     def _g(self, k, t):
         """d^k/dt^k [K ⊗ u_a] (closed form built once per k, else quadrature)."""
         if self.kernel.is_impulsive:
-            return core.shape_derivative(self.kernel, self.ua, k, t)
+            return evaluation.shape_derivative(self.kernel, self.ua, k, t)
         if k not in self._forms:
-            self._forms[k] = core.closed_form(self.kernel, self.ua, k) if self._closed else None
-        return core.shape_derivative(self.kernel, self.ua, k, t, form=self._forms[k])
+            self._forms[k] = closedform.closed_form(self.kernel, self.ua, k) if self._closed else None
+        return evaluation.shape_derivative(self.kernel, self.ua, k, t, form=self._forms[k])
 
     def __call__(self, t, k=0):
         t = np.asarray(t, dtype=float)
@@ -251,7 +253,7 @@ class _Shape:
         return e * out
 
     def impulses(self, k):
-        times, w = core.shape_impulses(self.kernel, self.ua, k)
+        times, w = evaluation.shape_impulses(self.kernel, self.ua, k)
         return times, w * np.exp(-self.a * times)
 
 
@@ -363,12 +365,12 @@ def design_move(method="proposed", *, unshaped="versine", use="velocity", modes,
     (1.0, 1)
     """
     _check_name("method", method, tuple(METHODS))
-    _check_name("unshaped", unshaped, core.UNSHAPED)
+    _check_name("unshaped", unshaped, UNSHAPED)
     _check_name("use", use, USES)
-    _check_name("base", base, core.BASES)
+    _check_name("base", base, BASES)
     modes = as_modes(modes)
     rec = METHODS[method]
-    rate = core._finite_positive("rate", rate, " (Hz)")
+    rate = finite_positive("rate", rate, " (Hz)")
     fmax = max(m.fd for m in modes)
     if rate < RATE_FACTOR * fmax:
         raise InputError("rate", rate, f">= {RATE_FACTOR * fmax:g} Hz (20 x the highest f_d {fmax:g} Hz)")
@@ -388,7 +390,7 @@ def design_move(method="proposed", *, unshaped="versine", use="velocity", modes,
         distance = _amount("distance", distance, " m" if use == "velocity" else "")
     kernel = build_kernel(method, modes, base, oat_delay)
     L = kernel.length
-    min_ta = max(core.UNSHAPED_CLASSES[unshaped].min_duration, 2.0 / rate)
+    min_ta = max(UNSHAPED_CLASSES[unshaped].min_duration, 2.0 / rate)
     post = modes[0].decay if rec.input_i else 0.0
 
     fig6 = (use == "acceleration" and velocity_change is not None and distance is not None
@@ -398,7 +400,7 @@ def design_move(method="proposed", *, unshaped="versine", use="velocity", modes,
         ta = _fig6_ta(kernel, unshaped, post, velocity_change, distance, min_ta, method, max_ta)
         source = "distance"
     elif duration is not None:
-        duration = core._finite_positive("duration", duration, " (s)")
+        duration = finite_positive("duration", duration, " (s)")
         ta = duration - L
         if ta < min_ta - 1e-12:
             raise InputError("duration", duration, f">= {L + min_ta:.6g} s",
@@ -409,7 +411,7 @@ def design_move(method="proposed", *, unshaped="versine", use="velocity", modes,
                              "give duration or unshaped_duration, not both")
         source = "duration"
     elif unshaped_duration is not None:
-        ta = core._finite_positive("unshaped_duration", unshaped_duration, " (s)")
+        ta = finite_positive("unshaped_duration", unshaped_duration, " (s)")
         if ta < min_ta:
             raise InputError("unshaped_duration", ta, f">= {min_ta:g} s")
         source = "unshaped_duration"
@@ -463,7 +465,7 @@ def design_move(method="proposed", *, unshaped="versine", use="velocity", modes,
     if use != "displacement":
         vp = running if running is not None else shape.running_integrals(t, A)
         if vp is None:
-            vp = core.cumulative_integrals(lambda x: A * shape(x, 0), shape.breakpoints, t)
+            vp = quadrature.cumulative_integrals(lambda x: A * shape(x, 0), shape.breakpoints, t)
         v, p = vp
         if use == "velocity":
             arrays[0] = v

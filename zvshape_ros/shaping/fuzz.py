@@ -35,9 +35,9 @@ import numpy as np
 
 from zvshape_ros.errors import InputError
 
+from .modes import Mode
 from .request import FLOAT_FIELDS, REQUEST_FIELDS, Defaults, Limits, plan_request
 from .shapers import METHODS, oat_gain
-from .core import Mode
 
 #: Longest refusal message accepted (a value echo is at most 80 characters of it).
 MAX_MESSAGE = 400

@@ -20,8 +20,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .core import Mode
 from .design import design_move
+from .modes import Mode
 from .response import predict
 
 SCHEMA_VERSION = 2

@@ -38,10 +38,11 @@ import numpy as np
 from zvshape_ros.errors import InputError
 
 from . import design as _design
-from .core import UNSHAPED, Mode
 from .design import RATE_FACTOR, USES, Trajectory, design_move
+from .modes import Mode
 from .response import predict
 from .shapers import METHODS, oat_delay as _oat_delay
+from .unshaped import UNSHAPED
 
 #: The MoveRequest fields read here, with the value an absent field takes (the message's).
 REQUEST_FIELDS = {"distance": 0.0, "velocity_change": 0.0, "duration": 0.0,

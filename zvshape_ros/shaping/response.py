@@ -20,8 +20,9 @@ import scipy
 
 from zvshape_ros.errors import InputError
 
-from .core import Mode, as_modes, moments
 from .foh import foh_coeffs, foh_row
+from .modes import Mode, as_modes
+from .quadrature import moments
 from .shapers import METHODS, build_kernel
 
 _ORDER = {"acceleration": 0, "velocity": 1, "displacement": 2}

@@ -36,7 +36,7 @@ import scipy
 
 from zvshape_ros.errors import InputError
 
-from .core import base_duration, base_kernel, convolve, impulse_kernel
+from .kernels import base_duration, base_kernel, convolve, impulse_kernel
 
 EI_TOLERANCE = 0.05
 OAT_DELAY_FACTOR = 0.2  # T = 0.2 T0 = 0.2 / f0 (Sec. 4, item 1)

@@ -1,6 +1,6 @@
 """Exact sampling of [K ⊗ u_a^(k)] on a uniform grid through a state-space realisation of R.
 
-A regular kernel is K(t) = sum_j w_j R(t - tau_j) (``core.Kernel``), so
+A regular kernel is K(t) = sum_j w_j R(t - tau_j) (``kernels.Kernel``), so
 
     K ⊗ u_a^(k) = R ⊗ v,    v(s) = sum_j w_j u_a^(k)(s - tau_j)
 
@@ -10,7 +10,7 @@ their *cascade*: one first-order cell x' = lam x + input per rate and power (a J
 for t^q e^(lam t), a real 2 x 2 block for a complex lam), each factor fed by the one before.
 Filtering v through it needs no partial fractions, so equal or near-equal rates (equal
 modes, the robust double zero, slow decays against the rate 0 of a polynomial) cost
-nothing, unlike the closed forms of ``core`` (which divide by rate differences).
+nothing, unlike the closed forms of ``closedform`` (which divide by rate differences).
 
 The filter is discretised exactly on the sample grid t_k = k h:
 
@@ -26,10 +26,10 @@ appended after the output give the running integrals (and, over the kernel alone
 exact moments that fix the amplitude, eqs. 15 and 19).
 
 At a jump of v (a window edge of a u_a^(k) that jumps there) a sample exactly on the jump
-takes the right limit; the Dirac impulses follow ``core._impulse_part``'s convention.
+takes the right limit; the Dirac impulses follow ``evaluation._impulse_part``'s convention.
 
-This is the fallback of ``design`` where ``core.closed_form`` declines (it is the faster
-and bit-for-bit established path elsewhere); ``core.shape_derivative_quadrature`` remains
+This is the fallback of ``design`` where ``closedform.closed_form`` declines (it is the faster
+and bit-for-bit established path elsewhere); ``evaluation.shape_derivative_quadrature`` remains
 the independent oracle of both.
 """
 
@@ -40,7 +40,8 @@ import math
 import numpy as np
 import scipy
 
-from . import core
+from .quadrature import moments
+from .unshaped import ua_elements
 
 _TAYLOR_TERMS = 14  # e^(A d) with ||A d|| <= 1/8: the 14th term is below 1e-20
 
@@ -158,9 +159,9 @@ def _train_rows(kernel, ua, k):
 
     Each row is c (s - shift)^q e^(nu (s - shift)) / q!, active from ``shift`` to the end of
     its copy's window (tau_j + t_a): inside a window only the copies that start in it are
-    summed (``core._ua_elements``), so no one-sided copy grows past its window to cancel.
+    summed (``unshaped.ua_elements``), so no one-sided copy grows past its window to cancel.
     """
-    elems = core._ua_elements(ua, k)
+    elems = ua_elements(ua, k)
     if elems is None:
         raise ValueError(f"no element form for {type(ua).__name__}")  # pragma: no cover
     rows = []
@@ -291,7 +292,7 @@ def _gauss_for(phase):
 def _impulses(kernel, ua, k):
     """(time, weight, left) of the Dirac impulses of v; ``left``: left-continuous at it.
 
-    The convention is ``core._impulse_part``'s: the copy of an impulse of u_a^(k) at
+    The convention is ``evaluation._impulse_part``'s: the copy of an impulse of u_a^(k) at
     s_i > 0 counts from t >= tau_j + s_i on, the one at s_i = 0 only for t > tau_j.
     """
     s_i, c_i = ua.impulses(k)
@@ -308,13 +309,13 @@ def sample(kernel, ua, k, rate, n, integrals=False):
 
     Parameters
     ----------
-    kernel : core.Kernel
+    kernel : kernels.Kernel
         A regular kernel, or an impulse shaper (R = delta: the shape is v, sampled
-        directly, its Dirac impulses left out as ``core.shape_derivative`` leaves them).
-    ua : core.Unshaped
+        directly, its Dirac impulses left out as ``evaluation.shape_derivative`` leaves them).
+    ua : unshaped.Unshaped
     k : int
         Derivative order of u_a (0, 1, 2); its Dirac impulses are included as
-        ``core.shape_derivative`` includes them.
+        ``evaluation.shape_derivative`` includes them.
     rate : float
         Sample rate (Hz).
     n : int
@@ -443,7 +444,7 @@ def shape_moments(kmom, kernel_length, ua):
     Moments of a convolution: int s = int K int u_a and int t s = int t K int u_a +
     int K int t u_a.
     """
-    u0, u_rest = core.moments(lambda x: ua.value(x, 0), ua.breakpoints(), ua.ta)
+    u0, u_rest = moments(lambda x: ua.value(x, 0), ua.breakpoints(), ua.ta)
     u1 = ua.ta * u0 - u_rest
     k0, k1 = kmom
     i0 = k0 * u0
