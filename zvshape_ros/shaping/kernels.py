@@ -28,6 +28,7 @@ import numpy as np
 from zvshape_ros.errors import InputError
 
 from .quadrature import support_nodes
+from .unshaped import COSINE_SERIES, cosine_series, trapezium_knots
 
 
 @dataclasses.dataclass(frozen=True)
@@ -160,12 +161,8 @@ TRAPEZIUM_BASE_RISE = 0.25  # rise fraction of the trapezium used as a *base* fu
 
 def _base_prototype(name):
     """Prototype b(s) on [0, 1] as a callable."""
-    if name == "pulse":
-        return lambda s: np.ones_like(s)
-    if name == "versine":
-        return lambda s: 1.0 - np.cos(2 * np.pi * s)
-    if name == "double_harmonic":
-        return lambda s: (1 - np.cos(2 * np.pi * s)) - 0.25 * (1 - np.cos(4 * np.pi * s))
+    if name in COSINE_SERIES:
+        return lambda s: cosine_series(COSINE_SERIES[name], s)
     if name == "trapezium":
         r = TRAPEZIUM_BASE_RISE
         return lambda s: np.clip(np.minimum(s, 1 - s) / r, 0.0, 1.0)
@@ -238,14 +235,11 @@ def base_kernel(name, mode, decay=None):
     tb = base_duration(name, mode.fd)
     e = math.exp(-a * tb)
     if name == "trapezium":
-        r = TRAPEZIUM_BASE_RISE * tb
-        s = np.array([0.0, r, tb - r, tb])
-        c = np.array([1.0, -1.0, -1.0, 1.0]) / r * np.exp(-a * s)
-        return Kernel(s, c, ((1.0 + 0j, 1, complex(-a)),), tb)
+        s, c = trapezium_knots(TRAPEZIUM_BASE_RISE * tb, tb)
+        return Kernel(s, c * np.exp(-a * s), ((1.0 + 0j, 1, complex(-a)),), tb)
     # pulse/versine/double harmonic: sum_m b_m cos(m w t) e^(-a t) on [0, tb), w tb = 2 pi,
     # so every harmonic is truncated by the same pair of impulses (delta - e^(-a tb) delta_tb).
-    coeffs = {"pulse": (1.0,), "versine": (1.0, -1.0), "double_harmonic": (0.75, -1.0, 0.25)}[name]
     w = 2 * math.pi / tb
-    terms = tuple((complex(b), 0, complex(-a, m * w)) for m, b in enumerate(coeffs))
+    terms = tuple((complex(b), 0, complex(-a, m * w)) for m, b in enumerate(COSINE_SERIES[name]))
     return Kernel(np.array([0.0, tb]), np.array([1.0, -e]), terms, tb)
 

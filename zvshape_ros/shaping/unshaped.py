@@ -5,6 +5,10 @@ Each u_a on [0, t_a] gives its value and first two derivatives (the regular part
 Dirac impulses where it jumps or kinks), and its structure (``ua_elements``): a sum of
 shifted one-sided exponential polynomials, which the closed forms (``closedform``) and the
 state-space sampler (``statespace``) convolve with the kernel.
+
+The pulse, the versine and the double harmonic are also base functions u_b (``kernels``);
+their cosine series (``COSINE_SERIES``) and the trapezium's knots (``trapezium_knots``)
+are written here once, for both uses.
 """
 
 from __future__ import annotations
@@ -17,6 +21,38 @@ import numpy as np
 from zvshape_ros.errors import InputError
 
 from .modes import finite_positive
+
+#: b_m of u(s) = sum_m b_m cos(2 pi m s), m = 0, 1, ..., on s in [0, 1]: the rectangular
+#: pulse (b_0 alone), the versine 1 - cos 2 pi s (eq. 26) and the double harmonic
+#: [1 - cos 2 pi s] - [1 - cos 4 pi s]/4 (eq. 27).  Used as u_a (``Trig``) and as the base
+#: functions u_b of the proposed method (``kernels.base_kernel``).
+COSINE_SERIES = {"pulse": (1.0,), "versine": (1.0, -1.0), "double_harmonic": (0.75, -1.0, 0.25)}
+
+
+def cosine_series(coeffs, s):
+    """u(s) = sum_m b_m cos(2 pi m s) for b = ``coeffs`` (see COSINE_SERIES), s in [0, 1].
+
+    Summed as u(0) - sum_(m >= 1) b_m [1 - cos(2 pi m s)], the paper's sum of versines
+    (eqs. 26-27): near s = 0 and 1, where u is small, nothing large cancels.
+
+    Examples
+    --------
+    >>> s = np.array([0.0, 0.5, 1.0])
+    >>> cosine_series(COSINE_SERIES["versine"], s).tolist()
+    [0.0, 2.0, 0.0]
+    >>> cosine_series(COSINE_SERIES["double_harmonic"], s).tolist()
+    [0.0, 2.0, 0.0]
+    """
+    out = np.full_like(s, sum(coeffs))
+    for m, b in enumerate(coeffs[1:], 1):
+        out = out - b * (1 - np.cos(2 * np.pi * m * s))
+    return out
+
+
+def trapezium_knots(rise, length):
+    """Knots s_i and weights c_i of a trapezium of height 1 on [0, length] with linear
+    slopes of ``rise`` (s): sum_i c_i (t - s_i)_+ (a truncated-power spline of power 1)."""
+    return np.array([0.0, rise, length - rise, length]), np.array([1.0, -1.0, -1.0, 1.0]) / rise
 
 
 class Unshaped:
@@ -69,14 +105,14 @@ class Versine(Trig):
     """Versine, eq. (26): u_a(s) = 1 - cos(2 pi s); C1 at both ends."""
 
     name = "versine"
-    coeffs = (1.0, -1.0)
+    coeffs = COSINE_SERIES["versine"]
 
 
 class DoubleHarmonic(Trig):
     """Double harmonic, eq. (27): [1 - cos 2 pi s] - [1 - cos 4 pi s]/4; C2 at both ends."""
 
     name = "double_harmonic"
-    coeffs = (0.75, -1.0, 0.25)
+    coeffs = COSINE_SERIES["double_harmonic"]
 
 
 class Spline(Unshaped):
@@ -141,8 +177,7 @@ class Trapezium(Spline):
         return min(self.slope, self.ta / 2)
 
     def knots(self):
-        r, ta = self.rise, self.ta
-        return np.array([0.0, r, ta - r, ta]), np.array([1.0, -1.0, -1.0, 1.0]) / r
+        return trapezium_knots(self.rise, self.ta)
 
     def integral(self):
         return self.ta - self.rise
