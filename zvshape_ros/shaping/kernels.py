@@ -107,6 +107,23 @@ def _merge_terms(terms):
     return tuple(v for v in merged.values() if abs(v[0]) > 0.0)
 
 
+def partial_fractions(m, n, d):
+    """1 / ((s - l1)^m (s - l2)^n) in partial fractions, for d = l1 - l2 != 0.
+
+    Yields (coef, q, side) for the terms coef / (s - l)^(q + 1), l = l1 (side 0) or l2
+    (side 1), i.e. coef t^q e^(l t) / q! in time: first the m powers of l1, then the n of l2.
+
+    Examples
+    --------
+    >>> [(coef, q, side) for coef, q, side in partial_fractions(1, 1, 2.0)]
+    [(0.5, 0, 0), (-0.5, 0, 1)]
+    """
+    for i in range(1, m + 1):  # coefficient of 1/(s - l1)^i
+        yield (-1) ** (m - i) * comb(n + m - i - 1, m - i) / d ** (n + m - i), i - 1, 0
+    for j in range(1, n + 1):  # coefficient of 1/(s - l2)^j
+        yield (-1) ** (n - j) * comb(m + n - j - 1, n - j) / (-d) ** (m + n - j), j - 1, 1
+
+
 def conv_terms(t1, t2):
     """Convolve two exponential polynomials term by term (Laplace partial fractions).
 
@@ -122,13 +139,8 @@ def conv_terms(t1, t2):
             if abs(l1 - l2) <= 1e-12 * max(1.0, abs(l1)):
                 out.append((c, m + n - 1, l1))
                 continue
-            d = l1 - l2
-            for i in range(1, m + 1):  # coefficient of 1/(s - l1)^i
-                coef = (-1) ** (m - i) * comb(n + m - i - 1, m - i) / d ** (n + m - i)
-                out.append((c * coef, i - 1, l1))
-            for j in range(1, n + 1):
-                coef = (-1) ** (n - j) * comb(m + n - j - 1, n - j) / (-d) ** (m + n - j)
-                out.append((c * coef, j - 1, l2))
+            for coef, q, side in partial_fractions(m, n, l1 - l2):
+                out.append((c * coef, q, (l1, l2)[side]))
     return _merge_terms(out)
 
 

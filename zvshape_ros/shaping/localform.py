@@ -31,6 +31,7 @@ from math import comb, factorial
 
 import numpy as np
 
+from .kernels import partial_fractions
 from .piecewise import PiecewiseExpPoly, expand_rows, rate_table
 from .unshaped import Trig, ua_elements
 
@@ -87,7 +88,7 @@ def _onesided_local(f_terms, g_terms, width):
     e^(delta tau) tau^q1/q1! = sum_k delta^k C(q1 + k, k) tau^(q1 + k)/(q1 + k)!, whose
     convolution with y^q2/q2! is x^(q1 + q2 + k + 1)/(q1 + q2 + k + 1)!: a series in
     (delta x)^k / k! (rate 0 is kept as the base where there is one, so that the result is
-    a plain polynomial there).  Otherwise partial fractions, as in ``conv_terms``.
+    a plain polynomial there).  Otherwise partial fractions (``kernels.partial_fractions``).
     """
     acc = {}
     for tf in f_terms:
@@ -109,13 +110,8 @@ def _onesided_local(f_terms, g_terms, width):
                 else:  # pragma: no cover - consecutive terms shrink by <= radius / (k + 1)
                     raise AssertionError("Taylor series did not converge")
                 continue
-            m, n = q1 + 1, q2 + 1
-            for i in range(1, m + 1):
-                coef = (-1) ** (m - i) * comb(n + m - i - 1, m - i) / d ** (n + m - i)
-                _add_term(acc, c * coef, i - 1, l1, mag * abs(coef))
-            for j in range(1, n + 1):
-                coef = (-1) ** (n - j) * comb(m + n - j - 1, n - j) / (-d) ** (m + n - j)
-                _add_term(acc, c * coef, j - 1, l2, mag * abs(coef))
+            for coef, q, side in partial_fractions(q1 + 1, q2 + 1, d):
+                _add_term(acc, c * coef, q, (l1, l2)[side], mag * abs(coef))
     return _terms(acc)
 
 
