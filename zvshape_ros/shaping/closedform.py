@@ -13,13 +13,11 @@ the caller samples another way (``evaluation``'s quadrature, ``statespace``).
 
 from __future__ import annotations
 
-from math import factorial
-
 import numpy as np
 
 from .kernels import conv_terms
 from .localform import closed_form_local
-from .piecewise import CLOSED_FORM_SEPARATION, PiecewiseExpPoly
+from .piecewise import CLOSED_FORM_SEPARATION, PiecewiseExpPoly, expand_rows
 from .unshaped import ua_elements
 
 
@@ -76,33 +74,13 @@ def closed_form(kernel, ua, k):
     if not s_e or not np.any(live):
         return PiecewiseExpPoly(np.array([0.0]), [], [], [], span)
     tau, w = kernel.times[live], kernel.weights[live]
-    n_t = len(s_e)
     S = (tau[:, None] + np.array(s_e)[None, :]).ravel()
     Cw = (w[:, None] * np.array(c_e, dtype=complex)[None, :]).ravel()
-    Q = np.tile(np.array(q_e), len(tau))
-    NU = np.tile(np.array([rates[g] for g in g_e]), len(tau))
-    onehot = np.zeros((n_t, len(rates)))
-    onehot[np.arange(n_t), g_e] = 1.0
-    onehot = np.tile(onehot, (len(tau), 1))
     edges = np.unique(S)
-    qmax = int(Q.max())
-    inv_fact = np.array([1.0 / factorial(i) for i in range(qmax + 1)])
-    # C[p, g, r] = sum over active terms e of rate g: w c e^(nu d) d^(q-r) / (r! (q-r)!),
-    # d = edges[p] - shift >= 0; M the same with absolute values (for the rounding bound)
-    C = np.zeros((len(edges), len(rates), qmax + 1), dtype=complex)
-    M = np.zeros((len(edges), len(rates), qmax + 1))
-    chunk = max(1, 200000 // len(S))
-    for p0 in range(0, len(edges), chunk):
-        d = edges[p0:p0 + chunk, None] - S[None, :]
-        active = d >= 0.0
-        d = np.where(active, d, 0.0)
-        base = np.where(active, Cw * np.exp(NU * d), 0.0)
-        for r in range(qmax + 1):
-            pw = np.clip(Q - r, 0, None)
-            fac = np.where(Q >= r, d ** pw * (inv_fact[r] * inv_fact[pw]), 0.0)
-            v = base * fac
-            C[p0:p0 + chunk, :, r] = v @ onehot
-            M[p0:p0 + chunk, :, r] = np.abs(v) @ onehot
+    # each copy is active from its shift on, to the end; summands bound themselves
+    C, M = expand_rows(edges, np.searchsorted(edges, S), np.full(len(S), len(edges)), S, Cw,
+                       np.tile(np.array(q_e), len(tau)), np.tile(np.array(g_e), len(tau)), rates,
+                       budget=200_000)
     coeffs = [C[:, g, :].real.copy() if nu.imag == 0.0 else C[:, g, :].copy()
               for g, nu in enumerate(rates)]
     mag = [M[:, g, :] for g in range(len(rates))]

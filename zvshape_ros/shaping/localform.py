@@ -165,7 +165,7 @@ def _kernel_pieces(kernel):
                 c, lam = np.conj(c), np.conj(lam)
             rows.append((np.searchsorted(edges, tau), tau, c, q, table[complex(lam)], abs(c)))
     first, shift, c, q, g, mag = (np.array(v) for v in zip(*rows))
-    C, M = expand_rows(edges, first, np.full(len(rows), len(edges)), shift, c, q, g, mag, rates)
+    C, M = expand_rows(edges, first, np.full(len(rows), len(edges)), shift, c, q, g, rates, mag)
     if np.max(np.abs(C[-1]), initial=0.0) > 1e-12 * np.max(M[-1], initial=0.0):
         return None  # not compact: the last copies must cancel past the support
     C[-1], M[-1] = 0.0, 0.0
@@ -193,7 +193,7 @@ def _ua_pieces(ua, k):
     shift, c, q, g = (np.array(v) for v in zip(*[(s, c, q, table[complex(nu)])
                                                    for s, c, q, nu in copies]))
     C, M = expand_rows(edges, np.searchsorted(edges, shift), np.full(len(copies), len(edges)),
-                        shift, c, q, g, np.abs(c), rates)
+                       shift, c, q, g, rates, np.abs(c))
     if np.max(np.abs(C[-1]), initial=0.0) > 1e-12 * np.max(M[-1], initial=0.0):
         return None
     pieces = []
@@ -234,7 +234,7 @@ def closed_form_local(kernel, ua, k):
                 c, nu = np.conj(c), np.conj(nu)
             rows.append((i0, i1, s, c, q, table[complex(nu)], mag))
     first, end, shift, c, q, g, mag = (np.array(v) for v in zip(*rows))
-    C, M = expand_rows(edges, first, end, shift, c, q, g, mag, rates)
+    C, M = expand_rows(edges, first, end, shift, c, q, g, rates, mag)
     coeffs = [C[:, i].real.copy() if nu.imag == 0.0 else C[:, i].copy() for i, nu in enumerate(rates)]
     mags = [M[:, i] for i in range(len(rates))]
     return PiecewiseExpPoly(edges, rates, coeffs, mags, span).checked()

@@ -161,34 +161,65 @@ class PiecewiseExpPoly:
         return PiecewiseExpPoly(self.edges, rates, coeffs, mags, self.span)
 
 
-def expand_rows(edges, first, end, shift, c, q, g, mag, rates):
+def expand_rows(edges, first, end, shift, c, q, g, rates, mag=None, bounds=True, budget=None):
     """Coefficients on pieces of terms c (t - shift)^q e^(nu_g (t - shift))/q! that are
     active on the pieces first <= p < end, re-expanded about each piece start edges[p].
 
-    Returns C[p, g, r] (complex), the coefficient of u^r e^(nu_g u) in u = t - edges[p]
-    (as in PiecewiseExpPoly): the sum of c e^(nu d) d^(q - r) / (r! (q - r)!) with
-    d = edges[p] - shift >= 0, and M[p, g, r], the same sum of absolute values (for the
-    rounding bound; ``mag`` bounds |c|).
+    Parameters
+    ----------
+    edges : ndarray
+        Piece starts (s), increasing; every shift is one of them.
+    first, end : array_like of int
+        Per term (row), the pieces it is active on: first <= p < end.
+    shift, c, q, g : array_like
+        Per term: its start (s), coefficient, power and index into ``rates``.
+    rates : sequence of complex
+        The distinct rates nu_g.
+    mag : array_like, optional
+        Per term, a bound on |c|; by default each summand is bounded by its own magnitude.
+    bounds : bool
+        Also return M (the rounding bounds); False skips them.
+    budget : int, optional
+        Most elements of a (pieces x terms) work array: the pieces are expanded in chunks
+        of at most ``budget // len(c)``; by default all at once.
+
+    Returns
+    -------
+    C : ndarray (pieces, rates, qmax + 1) of complex
+        C[p, g, r], the coefficient of u^r e^(nu_g u) in u = t - edges[p] (as in
+        PiecewiseExpPoly): the sum of c e^(nu d) d^(q - r) / (r! (q - r)!) over the terms
+        active on p, d = edges[p] - shift >= 0.
+    M : ndarray (pieces, rates, qmax + 1) or None
+        The same sums of magnitudes (``mag`` in place of |c|), for the rounding bound.
     """
     c = np.asarray(c, dtype=complex)
     q = np.asarray(q, dtype=int)
+    first, end, shift = np.asarray(first), np.asarray(end), np.asarray(shift)
     nu = np.asarray(rates, dtype=complex)[g]
     qmax = int(q.max())
     inv_fact = np.array([1.0 / factorial(i) for i in range(qmax + 1)])
-    p = np.arange(len(edges))[:, None]
-    active = (np.asarray(first)[None, :] <= p) & (p < np.asarray(end)[None, :])
-    d = np.where(active, np.clip(edges[:, None] - np.asarray(shift)[None, :], 0.0, None), 0.0)
-    ex = np.where(active, np.exp(nu * d), 0.0)
-    base, bmag = c * ex, np.asarray(mag) * np.abs(ex)
     onehot = np.zeros((len(c), len(rates)))
     onehot[np.arange(len(c)), g] = 1.0
-    C = np.zeros((len(edges), len(rates), qmax + 1), dtype=complex)
-    M = np.zeros((len(edges), len(rates), qmax + 1))
-    for r in range(qmax + 1):
-        pw = np.clip(q - r, 0, None)
-        fac = np.where(q >= r, d ** pw * (inv_fact[r] * inv_fact[pw]), 0.0)
-        C[:, :, r] = (base * fac) @ onehot
-        M[:, :, r] = (bmag * fac) @ onehot
+    P = len(edges)
+    C = np.zeros((P, len(rates), qmax + 1), dtype=complex)
+    M = np.zeros((P, len(rates), qmax + 1)) if bounds else None
+    chunk = P if budget is None else max(1, budget // len(c))
+    for p0 in range(0, P, chunk):
+        p = np.arange(p0, min(P, p0 + chunk))[:, None]
+        rows = slice(p0, p0 + chunk)
+        active = (first[None, :] <= p) & (p < end[None, :])
+        d = np.where(active, np.clip(edges[p] - shift[None, :], 0.0, None), 0.0)
+        ex = np.exp(nu * d)
+        base = np.where(active, c * ex, 0.0)
+        if bounds and mag is not None:
+            bmag = np.where(active, np.asarray(mag) * np.abs(ex), 0.0)
+        for r in range(qmax + 1):
+            pw = np.clip(q - r, 0, None)
+            fac = np.where(q >= r, d ** pw * (inv_fact[r] * inv_fact[pw]), 0.0)
+            v = base * fac
+            C[rows, :, r] = v @ onehot
+            if bounds:
+                M[rows, :, r] = (np.abs(v) if mag is None else bmag * fac) @ onehot
     return C, M
 
 

@@ -40,6 +40,7 @@ import math
 import numpy as np
 import scipy
 
+from .piecewise import expand_rows
 from .quadrature import moments
 from .unshaped import ua_elements
 
@@ -190,33 +191,17 @@ class _PiecewiseInput:
             else np.array([0.0])
         rates = sorted({r[4] for r in rows}, key=lambda z: (z.real, z.imag))
         self.rates = rates
-        qmax = max((r[3] for r in rows), default=0)
-        P, G = len(self.edges), len(rates)
-        C = np.zeros((P, G, qmax + 1), dtype=complex)
+        self.coeffs = []  # v = 0 without rows
         if rows:
             shift = np.array([r[0] for r in rows])
-            first = np.searchsorted(self.edges, shift)
-            end = np.searchsorted(self.edges, np.array([r[1] for r in rows]))
-            cc = np.array([r[2] for r in rows], dtype=complex)
-            q = np.array([r[3] for r in rows])
             index = {z: i for i, z in enumerate(rates)}
-            g = np.array([index[r[4]] for r in rows])
-            nu = np.array(rates, dtype=complex)[g]
-            onehot = np.zeros((len(rows), G))
-            onehot[np.arange(len(rows)), g] = 1.0
-            inv = np.array([1.0 / math.factorial(i) for i in range(qmax + 1)])
-            chunk = max(1, 400_000 // len(rows))
-            for p0 in range(0, P, chunk):
-                p = np.arange(p0, min(P, p0 + chunk))[:, None]
-                active = (first[None, :] <= p) & (p < end[None, :])
-                d = np.where(active, self.edges[p] - shift[None, :], 0.0)
-                base = np.where(active, cc * np.exp(nu * d), 0.0)
-                for r in range(qmax + 1):
-                    pw = np.clip(q - r, 0, None)
-                    fac = np.where(q >= r, d ** pw * (inv[r] * inv[pw]), 0.0)
-                    C[p0:p0 + len(p), :, r] = (base * fac) @ onehot
-        self.coeffs = [C[:, gi].real.copy() if z.imag == 0 else C[:, gi].copy()
-                       for gi, z in enumerate(rates)]
+            C, _ = expand_rows(self.edges, np.searchsorted(self.edges, shift),
+                               np.searchsorted(self.edges, np.array([r[1] for r in rows])), shift,
+                               [r[2] for r in rows], [r[3] for r in rows],
+                               np.array([index[r[4]] for r in rows]), rates, bounds=False,
+                               budget=400_000)
+            self.coeffs = [C[:, gi].real.copy() if z.imag == 0 else C[:, gi].copy()
+                           for gi, z in enumerate(rates)]
 
     def fastest(self):
         """Largest |rate| of v (1/s)."""
