@@ -221,12 +221,7 @@ class _PiecewiseInput:
             poly = Cp[..., -1]
             for r in range(Cp.shape[-1] - 2, -1, -1):
                 poly = poly * u + Cp[..., r]
-            if nu == 0:
-                out += poly.real
-            elif nu.imag == 0:
-                out += np.exp(nu.real * u) * poly
-            else:
-                out += (poly * np.exp(nu * u)).real
+            out += _times_exp(nu, poly, u)
         return np.where(s >= self.edges[0], out, 0.0)
 
     def grid(self, t0, delta):
@@ -241,12 +236,7 @@ class _PiecewiseInput:
                 poly = Cp[:, -1][:, None]
                 for r in range(Cp.shape[1] - 2, -1, -1):
                     poly = poly * u + Cp[:, r][:, None]
-                if nu == 0:
-                    out += poly.real
-                elif nu.imag == 0:
-                    out += np.exp(nu.real * u) * poly
-                else:
-                    out += (poly * np.exp(nu * u)).real
+                out += _times_exp(nu, poly, u)
                 continue
             c0 = Cp[:, 0]  # constant per piece: an outer product, one exp per row
             if nu == 0:
@@ -258,6 +248,16 @@ class _PiecewiseInput:
                 e = np.exp(nu * delta)
                 out += np.outer(a.real, e.real) - np.outer(a.imag, e.imag)
         return out
+
+
+def _times_exp(nu, poly, u):
+    """Re(e^(nu u) poly) for a rate folded into the upper half plane (real arithmetic for
+    real rates, none for rate 0)."""
+    if nu == 0:
+        return poly.real
+    if nu.imag == 0:
+        return np.exp(nu.real * u) * poly
+    return (poly * np.exp(nu * u)).real
 
 
 def _fastest(A):
