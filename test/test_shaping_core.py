@@ -249,4 +249,4 @@ def test_min_durations_registry():
     assert METHODS["proposed"].min_duration(m) == pytest.approx(1 / m.fd)
     assert METHODS["zv"].min_duration(m) == pytest.approx(0.5 / m.fd)
     assert METHODS["oat"].min_duration(m) == pytest.approx(0.4)
-    assert METHODS["oat"].min_duration(m, oat_delay=0.3) == pytest.approx(0.6)
+    assert METHODS["oat"].min_duration(m, delay=0.3) == pytest.approx(0.6)

@@ -253,7 +253,7 @@ def _modes_for(rng, method, count=None):
 def _kernel_length(method, freqs, zetas, oat):
     modes = [Mode.from_damped(f, z) for f, z in zip(freqs, zetas)] or list(Defaults().modes)
     rec = METHODS[method]
-    return sum(rec.min_duration(m, base="pulse", oat_delay=oat) for m in modes), modes
+    return sum(rec.min_duration(m, base="pulse", delay=oat) for m in modes), modes
 
 
 def _valid(rng, limits, method=None, freqs=None, zetas=None):

@@ -41,7 +41,7 @@ from . import design as _design
 from .design import RATE_FACTOR, USES, Trajectory, design_move
 from .modes import Mode
 from .response import predict
-from .shapers import METHODS, oat_delay as _oat_delay
+from .shapers import METHODS, oat_delay
 from .unshaped import UNSHAPED
 
 #: The MoveRequest fields read here, with the value an absent field takes (the message's).
@@ -268,11 +268,11 @@ def plan_request(fields, defaults=None, limits=None):
     if method == "oat":
         oat = x["oat_delay"] or None
         for m in modes:
-            _oat_delay(m, oat)  # refuses (as oat_delay) a delay whose filter degenerates
+            oat_delay(m, oat)  # refuses (as oat_delay) a delay whose filter degenerates
     lengths = []
     for k, m in enumerate(modes):
         try:  # (the negative ZV and EI lengths come from their solvers, bounded above)
-            lengths.append(rec.min_duration(m, base="pulse", oat_delay=oat))
+            lengths.append(rec.min_duration(m, base="pulse", delay=oat))
         except InputError as err:
             if err.field != "zeta":
                 raise

@@ -107,8 +107,8 @@ def oat_gain(mode, T):
     return 1.0 - 2.0 * e * math.cos(mode.wd * T) + e * e
 
 
-def oat_delay(mode, oat_delay=None):
-    """OAT time delay T (s): given, or 0.2/f0.
+def oat_delay(mode, delay=None):
+    """OAT time delay T (s): ``delay`` checked, or 0.2/f0 if it is None.
 
     Raises
     ------
@@ -118,32 +118,32 @@ def oat_delay(mode, oat_delay=None):
         near a multiple of 1/f_d on a lightly damped mode, where the numerator degenerates
         to (1 - e^(-aT) z^-1)^2).
     """
-    if oat_delay is None:
+    if delay is None:
         return OAT_DELAY_FACTOR / mode.f0
     try:
-        T = float(oat_delay)
+        T = float(delay)
     except (TypeError, ValueError):
-        raise InputError("oat_delay", oat_delay, "a positive finite number (s)") from None
+        raise InputError("oat_delay", delay, "a positive finite number (s)") from None
     if not math.isfinite(T) or T <= 0:
-        raise InputError("oat_delay", oat_delay, "a positive finite number (s)")
+        raise InputError("oat_delay", delay, "a positive finite number (s)")
     if T * mode.wd > 1e9:  # sin/cos of it would be meaningless (and inf a domain error)
-        raise InputError("oat_delay", oat_delay, f"<= {1e9 / mode.wd:.4g} s")
+        raise InputError("oat_delay", delay, f"<= {1e9 / mode.wd:.4g} s")
     if abs(math.sin(mode.wd * T)) < 1e-6 and math.cos(mode.wd * T) > 0:
-        raise InputError("oat_delay", oat_delay, "not a multiple of 1/f_d",
+        raise InputError("oat_delay", delay, "not a multiple of 1/f_d",
                          "the filter numerator degenerates to (1 - e^(-aT) z^-1)^2")
     gain = oat_gain(mode, T)
     if gain < OAT_MIN_GAIN:
         near = round(T * mode.fd)
         why = (f"T is close to {near}/f_d" if near >= 1 else "T is much shorter than 1/f0")
-        raise InputError("oat_delay", oat_delay, "a delay whose OAT filter has a DC gain >= "
+        raise InputError("oat_delay", delay, "a delay whose OAT filter has a DC gain >= "
                          f"{OAT_MIN_GAIN:g}", f"gain {gain:.3g}: {why}, and the impulses, "
                          f"divided by the gain, would be ~{2 / max(gain, 1e-300):.3g}")
     return T
 
 
-def oat_kernel(mode, oat_delay=None, **_):
+def oat_kernel(mode, delay=None, **_):
     """OAT filter (Magee & Book 1998): zeros of the 3-tap FIR on the discrete poles."""
-    T = globals()["oat_delay"](mode, oat_delay)
+    T = oat_delay(mode, delay)
     e = math.exp(-mode.decay * T)
     a = np.array([1.0, -2.0 * e * math.cos(mode.wd * T), e * e])
     return impulse_kernel([0.0, T, 2 * T], a / a.sum())
@@ -255,11 +255,13 @@ class Method:
     ----------
     name : str
     kernel : callable
-        ``kernel(mode, base=..., oat_delay=...) -> Kernel`` for one mode; several modes
-        are handled by convolving the kernels (eq. 23).
+        ``kernel(mode, base=..., delay=...) -> Kernel`` for one mode (``base``: the base
+        u_b of the proposed methods; ``delay``: the OAT delay T in s, None for 0.2/f0;
+        each method ignores what it does not use); several modes are handled by
+        convolving the kernels (eq. 23).
     min_duration : callable
-        ``min_duration(mode, **options) -> float``: the shortest total command for one
-        mode (s), reached as t_a -> 0; the multi-mode minimum is the sum.
+        ``min_duration(mode, base=..., delay=...) -> float``: the shortest total command
+        for one mode (s), reached as t_a -> 0; the multi-mode minimum is the sum.
     description : str
     zero_vibration : bool
         True if the method cancels the nominal mode exactly (EI deliberately leaves 5 %;
@@ -279,7 +281,8 @@ class Method:
         How many rescaled bases one mode's kernel convolves (1 proposed, 2 robust; 0 for
         impulse shapers).
     options : tuple of str
-        Request options the method uses besides the modes (``"oat_delay"``).
+        Request options the method uses besides the modes (``"oat_delay"``, passed to
+        ``kernel`` and ``min_duration`` as ``delay``).
     """
 
     name: str
@@ -360,7 +363,7 @@ METHODS = {m.name: m for m in (
     Method("zvd", zvd_kernel, lambda m, **_: 1.0 / m.fd, "ZVD shaper; minimum 1/f_d", impulses=3),
     Method("ei", ei_kernel, _len(ei_kernel), "EI shaper, 5 % tolerance; minimum ~1/f_d",
            zero_vibration=False, max_damping_ratio=0.6, impulses=3),
-    Method("oat", oat_kernel, lambda m, oat_delay=None, **_: 2 * globals()["oat_delay"](m, oat_delay),
+    Method("oat", oat_kernel, lambda m, delay=None, **_: 2 * oat_delay(m, delay),
            "OAT filter (Magee & Book 1998), 3 impulses at 0, T, 2T; T = 0.2/f0 by default; minimum 2T",
            max_damping_ratio=0.9, impulses=3, options=("oat_delay",)),
     Method("unshaped", _unit_kernel, lambda m, **_: 0.0,
@@ -368,7 +371,7 @@ METHODS = {m.name: m for m in (
 )}
 
 
-def build_kernel(method, modes, base="pulse", oat_delay=None):
+def build_kernel(method, modes, base="pulse", delay=None):
     """The multi-mode kernel of ``method``: the single-mode kernels convolved (eq. 23).
 
     Parameters
@@ -379,7 +382,7 @@ def build_kernel(method, modes, base="pulse", oat_delay=None):
         The modes to cancel.
     base : str
         Base function u_b of the proposed methods (ignored by impulse shapers).
-    oat_delay : float, optional
+    delay : float, optional
         OAT delay T (s), default 0.2/f0 (ignored by the other methods).
 
     Returns
@@ -399,6 +402,6 @@ def build_kernel(method, modes, base="pulse", oat_delay=None):
                          f"(the product over the modes, eq. 23) > {MAX_KERNEL_IMPULSES}")
     k = None
     for m in modes:
-        km = rec.kernel(m, base=base, oat_delay=oat_delay)
+        km = rec.kernel(m, base=base, delay=delay)
         k = km if k is None else convolve(k, km)
     return k
