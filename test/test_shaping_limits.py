@@ -12,9 +12,10 @@ import types
 
 import numpy as np
 import pytest
+import scipy
 
 from zvshape_ros.errors import InputError, echo
-from zvshape_ros.shaping import METHODS, Mode, design_move, predict
+from zvshape_ros.shaping import METHODS, Mode, design_move, feasible_slope, predict
 from zvshape_ros.shaping import shapers
 from zvshape_ros.shaping.request import Defaults, Limits, Plan, plan_request
 
@@ -114,6 +115,28 @@ def test_every_method_carries_its_damping_limit(method):
     if rec.zero_vibration:
         pr = predict(tr)
         assert pr["residual"] < 1e-6 * pr["peak_transient"]
+
+
+@pytest.mark.parametrize("method", ["ei", "zv_negative", "zv_negative_unity"])
+def test_damping_limit_refuses_before_any_solver_runs(monkeypatch, method):
+    # the methods whose kernels come from fsolve: beyond max_damping_ratio no solver is tried
+    def no_solver(*args, **kwargs):
+        raise AssertionError("fsolve ran for a refused damping ratio")
+
+    monkeypatch.setattr(scipy.optimize, "fsolve", no_solver)
+    rec = METHODS[method]
+    z = round(rec.max_damping_ratio + 0.01, 6)
+    limit = rf"must be <= {rec.max_damping_ratio:g} for {method}"
+    err = refused(rf"damping_ratios\[0\] = {z!r}: {limit}", method=method,
+                  mode_frequencies=[1.0], damping_ratios=[z])
+    assert (err.field, err.value) == ("damping_ratios[0]", z)
+    mode = Mode.from_damped(1.0, z)
+    with pytest.raises(InputError, match=rf"zeta = {z!r}: {limit}"):
+        design_move(method, modes=mode, unshaped_duration=1.0)
+    with pytest.raises(InputError, match=rf"zeta = {z!r}: {limit}"):
+        shapers.build_kernel(method, [mode])
+    with pytest.raises(InputError, match=rf"zeta = {z!r}: {limit}"):
+        feasible_slope(method, mode)
 
 
 def test_negative_zv_refused_beyond_its_limit_not_by_fsolve():

@@ -392,9 +392,13 @@ def build_kernel(method, modes, base="pulse", delay=None):
     Raises
     ------
     InputError
-        If the kernel would have more than MAX_KERNEL_IMPULSES impulses (checked first).
+        If a mode is beyond the method's damping limit (``Method.check_mode``, field
+        "zeta") or the kernel would have more than MAX_KERNEL_IMPULSES impulses: both are
+        checked before any kernel is built, so no solver runs for a refused request.
     """
     rec = METHODS[method]
+    for m in modes:
+        rec.check_mode(m)
     count = rec.impulses_per_mode(base) ** len(modes)
     if count > MAX_KERNEL_IMPULSES:
         raise InputError("modes", len(modes), f"at most {rec.max_modes_for(MAX_KERNEL_IMPULSES, base)} "
