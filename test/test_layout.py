@@ -1,0 +1,113 @@
+"""The package's floors, read from the source: who may import whom, no cycles, module sizes.
+
+Every import statement counts, the ones inside functions included (a function-level
+import hides a cycle from Python, not from this test).
+"""
+
+import ast
+import sys
+from pathlib import Path
+
+import pytest
+
+from zvshape_ros.errors import InputError
+
+PACKAGE = Path(__file__).resolve().parents[1] / "zvshape_ros"
+#: Third-party imports the pure floors may use (the rig reads its YAML configuration).
+PURE_FLOORS = {"zvshape_ros.shaping": {"numpy", "scipy"},
+               "zvshape_ros.rig": {"numpy", "scipy", "yaml"}}
+MAX_LINES = 600
+
+
+def _modules():
+    """{dotted name: (path, is_package)} of every module of the package."""
+    out = {}
+    for path in sorted(PACKAGE.rglob("*.py")):
+        parts = list(path.relative_to(PACKAGE.parent).with_suffix("").parts)
+        is_package = parts[-1] == "__init__"
+        out[".".join(parts[:-1] if is_package else parts)] = (path, is_package)
+    return out
+
+
+MODULES = _modules()
+
+
+def _imports(name):
+    """Absolute names of everything module ``name`` imports (a submodule where one is named)."""
+    path, is_package = MODULES[name]
+    here = name.split(".") if is_package else name.split(".")[:-1]
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            out.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module != "__future__":
+            base = node.module or ""
+            if node.level:
+                base = ".".join(here[:len(here) - node.level + 1] + ([base] if base else []))
+            for alias in node.names:
+                sub = f"{base}.{alias.name}"
+                out.add(sub if sub in MODULES else base)
+    return out
+
+
+def _package_edges(name):
+    """The package's own modules that ``name`` imports."""
+    edges = set()
+    for target in _imports(name):
+        while target and target not in MODULES:
+            target = target.rpartition(".")[0]
+        if target and target != name:
+            edges.add(target)
+    return edges
+
+
+def test_no_import_cycle_in_the_package():
+    graph = {name: _package_edges(name) for name in MODULES}
+    done, path = set(), []
+
+    def visit(name):
+        if name in path:
+            cycle = path[path.index(name):] + [name]
+            pytest.fail("import cycle: " + " -> ".join(cycle))
+        if name in done:
+            return
+        path.append(name)
+        for target in sorted(graph[name]):
+            visit(target)
+        path.pop()
+        done.add(name)
+
+    for name in sorted(graph):
+        visit(name)
+
+
+@pytest.mark.parametrize("floor", sorted(PURE_FLOORS))
+def test_pure_floors_import_numpy_scipy_and_the_error_type_only(floor):
+    allowed = PURE_FLOORS[floor] | set(sys.stdlib_module_names)
+    wrong = {}
+    for name in MODULES:
+        if name != floor and not name.startswith(floor + "."):
+            continue
+        for target in _imports(name):
+            if target.split(".")[0] == "zvshape_ros":
+                ok = target in ("zvshape_ros.errors", floor) or target.startswith(floor + ".")
+            else:
+                ok = target.split(".")[0] in allowed
+            if not ok:
+                wrong.setdefault(name, []).append(target)
+    assert not wrong, wrong
+
+
+@pytest.mark.parametrize("path", sorted((PACKAGE / "shaping").glob("*.py")), ids=lambda p: p.name)
+def test_shaping_modules_stay_small(path):
+    lines = len(path.read_text().splitlines())
+    assert lines <= MAX_LINES, f"{path.name} has {lines} lines > {MAX_LINES}: split it along a seam"
+
+
+def test_one_error_type():
+    from zvshape_ros.nodes.parameters import ConfigError
+
+    err = ConfigError("seed = -1: must be in [0, 2147483647]", "seed", -1)
+    assert isinstance(err, InputError) and isinstance(err, ValueError)
+    assert (str(err), err.field, err.value) == ("seed = -1: must be in [0, 2147483647]", "seed", -1)
+    assert not (PACKAGE / "shaping" / "errors.py").exists()
