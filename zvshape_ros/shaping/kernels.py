@@ -24,6 +24,7 @@ import math
 from math import comb, factorial
 
 import numpy as np
+import scipy
 
 from zvshape_ros.errors import InputError
 
@@ -194,8 +195,6 @@ def first_spectral_zero(name):
     >>> round(first_spectral_zero("pulse"), 9), round(first_spectral_zero("versine"), 9)
     (1.0, 2.0)
     """
-    from scipy.optimize import brentq
-
     b = _base_prototype(name)
     edges = np.array([0.0, TRAPEZIUM_BASE_RISE, 1 - TRAPEZIUM_BASE_RISE, 1.0])
     s, w = support_nodes(edges)
@@ -210,7 +209,7 @@ def first_spectral_zero(name):
     if not idx.size:
         raise InputError("base", name, "a function with a spectral zero")
     i = idx[0]
-    return brentq(ct, grid[i], grid[i + 1], xtol=1e-15, rtol=1e-15)
+    return scipy.optimize.brentq(ct, grid[i], grid[i + 1], xtol=1e-15, rtol=1e-15)
 
 
 _ZERO_CACHE = {}
