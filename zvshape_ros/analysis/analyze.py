@@ -300,7 +300,7 @@ def free_oscillation(run, t_start=None, t_end=None, rest_window=0.5, max_modes=2
 
     Raises
     ------
-    zvshape_ros.shaping.errors.ShapingError
+    zvshape_ros.errors.InputError
         Too few samples or periods in the span.
     """
     from zvshape_ros.analysis.identify import identify_free_oscillation
@@ -352,7 +352,7 @@ def identify_bag(path, *, gyro_topic=GYRO_TOPIC, gyro_axis="z", carriage_topic=C
     ------
     zvshape_ros.bag.errors.BagError
         Unreadable bag, missing or mistyped gyro topic.
-    zvshape_ros.shaping.errors.ShapingError
+    zvshape_ros.errors.InputError
         Too short a free oscillation.
     """
     from zvshape_ros.analysis.identify import identify_free_oscillation
@@ -430,7 +430,7 @@ def analyze_bag(path, *, gyro_topic=GYRO_TOPIC, carriage_topic=CARRIAGE_TOPIC,
     ValueError
         ``move_start`` without ``duration``.
     """
-    from zvshape_ros.shaping.errors import ShapingError
+    from zvshape_ros.errors import InputError
 
     if (move_start is None) != (duration is None):
         raise ValueError("--move-start and --duration go together (the move's start [s after "
@@ -453,7 +453,7 @@ def analyze_bag(path, *, gyro_topic=GYRO_TOPIC, carriage_topic=CARRIAGE_TOPIC,
                                   window, rest_window=rest_window,
                                   settling_threshold=settling_threshold)
             fields = report_to_msg_fields(report)
-        except ShapingError as err:
+        except InputError as err:
             error = str(err)
         hi = start_ns + int(round((duration + window) * 1e9))
         moves.append(MoveSummary(str(path), None, "", "manual", start_ns, float(duration),
@@ -477,7 +477,7 @@ def analyze_bag(path, *, gyro_topic=GYRO_TOPIC, carriage_topic=CARRIAGE_TOPIC,
                      f"oscillation of {gyro_topic} (give --move-start and --duration for a move)")
         try:
             t, theta, ident = free_oscillation(run, rest_window=rest_window)
-        except ShapingError as err:
+        except InputError as err:
             moves.append(MoveSummary(str(path), None, "", "free", int(run.gyro_stamp_ns[0]), 0.0,
                                      0.0, None, setpoint_statistics(run), [], error=str(err)))
         else:

@@ -8,10 +8,14 @@ import math
 import numpy as np
 import scipy
 
-from . import core, statespace
-from .core import Mode, as_modes, make_unshaped  # noqa: F401 - Mode: the doctests
-from .errors import ShapingError
-from .shapers import METHODS
+from zvshape_ros.errors import InputError
+
+from . import closedform, evaluation, quadrature, statespace
+from .foh import foh_integral_rows, foh_row
+from .kernels import BASES
+from .modes import Mode, as_modes, finite_positive  # noqa: F401 - Mode: the doctests
+from .shapers import METHODS, build_kernel
+from .unshaped import UNSHAPED, UNSHAPED_CLASSES, make_unshaped
 
 USES = ("velocity", "acceleration", "displacement")
 RATE_FACTOR = 20.0  # the sample rate must be >= 20 x the highest f_d (>= 20 samples per period)
@@ -22,9 +26,6 @@ AMOUNT_LIMIT = 1e6
 #: Hard cap on the samples of one design, before anything is allocated (a request layer
 #: such as ``request.plan_request`` sets a tighter one).
 MAX_SAMPLES = 10_000_001
-#: Hard cap on the impulses of a multi-mode kernel (their number is the product over the
-#: modes, eq. 23: 50 ZV modes would be 2^50), checked before it is built.
-MAX_KERNEL_IMPULSES = 4096
 #: Kernels of more factors than this (three or more modes, two or more for the robust
 #: design) skip the closed form: it declines most of them after a costly attempt (about a
 #: second for four robust modes), and ``statespace`` samples them exactly in O(N).
@@ -134,38 +135,17 @@ class Trajectory:
 
 def _check_name(field, value, valid):
     if value not in valid:
-        raise ShapingError(field, value, f"one of {', '.join(valid)}")
+        raise InputError(field, value, f"one of {', '.join(valid)}")
 
 
 def _finite(field, value):
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ShapingError(field, value, "a finite number") from None
+        raise InputError(field, value, "a finite number") from None
     if not math.isfinite(v):
-        raise ShapingError(field, value, "a finite number")
+        raise InputError(field, value, "a finite number")
     return v
-
-
-def build_kernel(method, modes, base="pulse", oat_delay=None):
-    """The multi-mode kernel of ``method``: the single-mode kernels convolved (eq. 23).
-
-    Raises
-    ------
-    ShapingError
-        If the kernel would have more than MAX_KERNEL_IMPULSES impulses (checked first).
-    """
-    rec = METHODS[method]
-    count = rec.impulses_per_mode(base) ** len(modes)
-    if count > MAX_KERNEL_IMPULSES:
-        raise ShapingError("modes", len(modes), f"at most {rec.max_modes_for(MAX_KERNEL_IMPULSES, base)} "
-                           f"modes for {method}", f"its kernel would have {count:.3g} impulses "
-                           f"(the product over the modes, eq. 23) > {MAX_KERNEL_IMPULSES}")
-    k = None
-    for m in modes:
-        km = rec.kernel(m, base=base, oat_delay=oat_delay)
-        k = km if k is None else core.convolve(k, km)
-    return k
 
 
 #: Sample shapes the closed form declines through ``statespace`` (False: the per-sample
@@ -179,7 +159,7 @@ class _Shape:
     def __init__(self, kernel, ua, post_decay=0.0, cache=None):
         self.kernel, self.ua, self.a = kernel, ua, post_decay
         self.length = kernel.length + ua.ta
-        bps = core.shape_breakpoints(kernel, ua)
+        bps = evaluation.shape_breakpoints(kernel, ua)
         self.breakpoints = bps
         self._forms = {}  # closed forms of d^k/dt^k [K ⊗ u_a] (Dirac part excluded)
         self._full = {}  # closed forms of d^k/dt^k of the whole shape, or None
@@ -195,7 +175,7 @@ class _Shape:
         if self.form(k) is not None:
             return False
         if k not in self._forms:
-            self._forms[k] = core.closed_form(self.kernel, self.ua, k) if self._closed else None
+            self._forms[k] = closedform.closed_form(self.kernel, self.ua, k) if self._closed else None
         return self._forms[k] is None
 
     def sample(self, k, rate, n):
@@ -216,12 +196,12 @@ class _Shape:
             if "kernel" not in self._cache:
                 self._cache["kernel"] = statespace.kernel_moments(self.kernel)
             return statespace.shape_moments(self._cache["kernel"], self.kernel.length, self.ua)
-        return core.moments(self, self.breakpoints, self.length)
+        return quadrature.moments(self, self.breakpoints, self.length)
 
     def form(self, k):
         """Closed form of d^k/dt^k of the shape (post-decay included), or None.
 
-        k = 0 from ``core.closed_form`` (times e^(-a t) for input i); k >= 1 by exact
+        k = 0 from ``closedform.closed_form`` (times e^(-a t) for input i); k >= 1 by exact
         differentiation of the coefficients while u_a^(k) has no Dirac impulses (those
         make the derivative of the k-1 form differ from the regular part returned here).
         """
@@ -229,7 +209,7 @@ class _Shape:
             f = None
             if self._closed:
                 if k == 0:
-                    f = core.closed_form(self.kernel, self.ua, 0)
+                    f = closedform.closed_form(self.kernel, self.ua, 0)
                     self._forms[0] = f
                     if f is not None and self.a != 0.0:
                         f = f.times_exp(self.a).checked()
@@ -253,10 +233,10 @@ class _Shape:
     def _g(self, k, t):
         """d^k/dt^k [K ⊗ u_a] (closed form built once per k, else quadrature)."""
         if self.kernel.is_impulsive:
-            return core.shape_derivative(self.kernel, self.ua, k, t)
+            return evaluation.shape_derivative(self.kernel, self.ua, k, t)
         if k not in self._forms:
-            self._forms[k] = core.closed_form(self.kernel, self.ua, k) if self._closed else None
-        return core.shape_derivative(self.kernel, self.ua, k, t, form=self._forms[k])
+            self._forms[k] = closedform.closed_form(self.kernel, self.ua, k) if self._closed else None
+        return evaluation.shape_derivative(self.kernel, self.ua, k, t, form=self._forms[k])
 
     def __call__(self, t, k=0):
         t = np.asarray(t, dtype=float)
@@ -273,7 +253,7 @@ class _Shape:
         return e * out
 
     def impulses(self, k):
-        times, w = core.shape_impulses(self.kernel, self.ua, k)
+        times, w = evaluation.shape_impulses(self.kernel, self.ua, k)
         return times, w * np.exp(-self.a * times)
 
 
@@ -286,8 +266,6 @@ def _sampled_zero_correction(g, t, modes, rows_extra):
     eta_N vanishes and the integral (and, for acceleration use, the first moment) of the
     interpolated command is unchanged.  Its size is the interpolation error, O((w h)^2).
     """
-    from .response import foh_row
-
     h = t[1] - t[0]
     T = t[-1]
     win = np.sin(np.pi * t / T) ** 2
@@ -374,11 +352,11 @@ def design_move(method="proposed", *, unshaped="versine", use="velocity", modes,
 
     Raises
     ------
-    ShapingError
+    InputError
         Unknown names, bad modes, rate too low, duration below the method minimum,
         zero, non-finite or huge (> AMOUNT_LIMIT) amounts, a velocity/distance pair outside
         the feasible region (eqs. 31, 35), a t_f beyond ``max_duration``, more samples than
-        ``max_samples``, or a kernel beyond MAX_KERNEL_IMPULSES.
+        ``max_samples``, or a kernel beyond ``shapers.MAX_KERNEL_IMPULSES``.
 
     Examples
     --------
@@ -387,32 +365,32 @@ def design_move(method="proposed", *, unshaped="versine", use="velocity", modes,
     (1.0, 1)
     """
     _check_name("method", method, tuple(METHODS))
-    _check_name("unshaped", unshaped, core.UNSHAPED)
+    _check_name("unshaped", unshaped, UNSHAPED)
     _check_name("use", use, USES)
-    _check_name("base", base, core.BASES)
+    _check_name("base", base, BASES)
     modes = as_modes(modes)
     rec = METHODS[method]
-    rate = core._finite_positive("rate", rate, " (Hz)")
+    rate = finite_positive("rate", rate, " (Hz)")
     fmax = max(m.fd for m in modes)
     if rate < RATE_FACTOR * fmax:
-        raise ShapingError("rate", rate, f">= {RATE_FACTOR * fmax:g} Hz (20 x the highest f_d {fmax:g} Hz)")
+        raise InputError("rate", rate, f">= {RATE_FACTOR * fmax:g} Hz (20 x the highest f_d {fmax:g} Hz)")
     if rec.input_i and len(modes) > 1:
-        raise ShapingError("modes", len(modes), "1 for proposed_i",
-                           "input i multiplies by one exponential; use 'proposed' for several modes")
+        raise InputError("modes", len(modes), "1 for proposed_i",
+                         "input i multiplies by one exponential; use 'proposed' for several modes")
     if rec.max_modes is not None and len(modes) > rec.max_modes:
-        raise ShapingError("modes", len(modes), f"at most {rec.max_modes} for {method}")
+        raise InputError("modes", len(modes), f"at most {rec.max_modes} for {method}")
     for m in modes:  # the method's damping limit, before any solver runs
         rec.check_mode(m)
     if use == "displacement" and unshaped == "pulse":
-        raise ShapingError("unshaped", unshaped, "continuous for use='displacement'",
-                           "a position pulse jumps; choose versine, double_harmonic or trapezium")
+        raise InputError("unshaped", unshaped, "continuous for use='displacement'",
+                         "a position pulse jumps; choose versine, double_harmonic or trapezium")
     if velocity_change is not None:
         velocity_change = _amount("velocity_change", velocity_change, " m/s")
     if distance is not None:
         distance = _amount("distance", distance, " m" if use == "velocity" else "")
     kernel = build_kernel(method, modes, base, oat_delay)
     L = kernel.length
-    min_ta = max(core.UNSHAPED_CLASSES[unshaped].min_duration, 2.0 / rate)
+    min_ta = max(UNSHAPED_CLASSES[unshaped].min_duration, 2.0 / rate)
     post = modes[0].decay if rec.input_i else 0.0
 
     fig6 = (use == "acceleration" and velocity_change is not None and distance is not None
@@ -422,34 +400,34 @@ def design_move(method="proposed", *, unshaped="versine", use="velocity", modes,
         ta = _fig6_ta(kernel, unshaped, post, velocity_change, distance, min_ta, method, max_ta)
         source = "distance"
     elif duration is not None:
-        duration = core._finite_positive("duration", duration, " (s)")
+        duration = finite_positive("duration", duration, " (s)")
         ta = duration - L
         if ta < min_ta - 1e-12:
-            raise ShapingError("duration", duration, f">= {L + min_ta:.6g} s",
-                               f"{method} needs {L:.6g} s for its shaper ({rec.description}) plus "
-                               f"t_a >= {min_ta:g} s for the {unshaped}")
+            raise InputError("duration", duration, f">= {L + min_ta:.6g} s",
+                             f"{method} needs {L:.6g} s for its shaper ({rec.description}) plus "
+                             f"t_a >= {min_ta:g} s for the {unshaped}")
         if unshaped_duration is not None and abs(unshaped_duration - ta) > 1e-9:
-            raise ShapingError("unshaped_duration", unshaped_duration, f"= duration - {L:.6g} s = {ta:.6g} s",
-                               "give duration or unshaped_duration, not both")
+            raise InputError("unshaped_duration", unshaped_duration, f"= duration - {L:.6g} s = {ta:.6g} s",
+                             "give duration or unshaped_duration, not both")
         source = "duration"
     elif unshaped_duration is not None:
-        ta = core._finite_positive("unshaped_duration", unshaped_duration, " (s)")
+        ta = finite_positive("unshaped_duration", unshaped_duration, " (s)")
         if ta < min_ta:
-            raise ShapingError("unshaped_duration", ta, f">= {min_ta:g} s")
+            raise InputError("unshaped_duration", ta, f">= {min_ta:g} s")
         source = "unshaped_duration"
     else:
-        raise ShapingError("duration", None, "given (or unshaped_duration, or for use='acceleration' "
-                           "both velocity_change and distance)")
+        raise InputError("duration", None, "given (or unshaped_duration, or for use='acceleration' "
+                         "both velocity_change and distance)")
     tf = L + ta
     # Bounds on the work, before anything is allocated.
     if max_duration is not None and tf > max_duration + 1e-9:
         value = {"distance": distance, "duration": duration, "unshaped_duration": ta}[source]
-        raise ShapingError(source, value, f"a move of at most {max_duration:g} s",
-                           f"{method} lasts {L:.6g} s + t_a {ta:.6g} s = {tf:.6g} s")
+        raise InputError(source, value, f"a move of at most {max_duration:g} s",
+                         f"{method} lasts {L:.6g} s + t_a {ta:.6g} s = {tf:.6g} s")
     n = int(math.ceil(tf * rate - 1e-9))
     if n + 1 > max_samples:
-        raise ShapingError("rate", rate, f"<= {(max_samples - 1) / tf:.6g} Hz for a {tf:.6g} s move",
-                           f"{n + 1} samples > the {max_samples} allowed")
+        raise InputError("rate", rate, f"<= {(max_samples - 1) / tf:.6g} Hz for a {tf:.6g} s move",
+                         f"{n + 1} samples > the {max_samples} allowed")
     ua = make_unshaped(unshaped, ta)
     shape = _Shape(kernel, ua, post)
 
@@ -483,11 +461,11 @@ def design_move(method="proposed", *, unshaped="versine", use="velocity", modes,
             arrays[slot] = A * shape.sample(k, rate, n)
     imp_t, imp_w = shape.impulses(orders[2])
     if use == "velocity" and len(shape.impulses(0)[0]):
-        raise ShapingError("unshaped", unshaped, "regular as a velocity")
+        raise InputError("unshaped", unshaped, "regular as a velocity")
     if use != "displacement":
         vp = running if running is not None else shape.running_integrals(t, A)
         if vp is None:
-            vp = core.cumulative_integrals(lambda x: A * shape(x, 0), shape.breakpoints, t)
+            vp = quadrature.cumulative_integrals(lambda x: A * shape(x, 0), shape.breakpoints, t)
         v, p = vp
         if use == "velocity":
             arrays[0] = v
@@ -496,8 +474,6 @@ def design_move(method="proposed", *, unshaped="versine", use="velocity", modes,
     slot = {"displacement": 0, "velocity": 1, "acceleration": 2}[use]
     if exact_sampled_zero and (rec.zero_vibration or (method == "proposed_undamped"
                                                        and all(m.zeta == 0 for m in modes))):
-        from .response import foh_integral_rows
-
         g = arrays[slot]
         extra = foh_integral_rows(t, first_moment=(use == "acceleration"))
         d = _sampled_zero_correction(g, t, modes, extra)
@@ -522,8 +498,8 @@ def design_move(method="proposed", *, unshaped="versine", use="velocity", modes,
             and all(math.isfinite(b) for _, b in impulses)):
         # every bound above keeps the numbers finite; this is the last line of defence
         zmax = max(modes, key=lambda m: m.zeta)
-        raise ShapingError("zeta", zmax.zeta, f"a damping ratio {method} stays finite for",
-                           "the sampled command over- or underflows")
+        raise InputError("zeta", zmax.zeta, f"a damping ratio {method} stays finite for",
+                         "the sampled command over- or underflows")
     return Trajectory(t, arrays[0], arrays[1], arrays[2], float(tf), float(ta), rate, method,
                       unshaped, use, modes, float(A), impulses, base)
 
@@ -532,8 +508,8 @@ def _amount(field, value, unit):
     """A finite, non-zero amount within +-AMOUNT_LIMIT."""
     v = _finite(field, value)
     if v == 0.0 or abs(v) > AMOUNT_LIMIT:
-        raise ShapingError(field, value, f"non-zero and within +-{AMOUNT_LIMIT:g}{unit}",
-                           "a zero amount designs no move; larger ones overflow the arrays")
+        raise InputError(field, value, f"non-zero and within +-{AMOUNT_LIMIT:g}{unit}",
+                         "a zero amount designs no move; larger ones overflow the arrays")
     return v
 
 
@@ -544,8 +520,8 @@ def _fig6_ta(kernel, unshaped, post, dv, dy, min_ta, method, max_ta=None):
     before the root is sought (Delta y / Delta v grows with t_a).
     """
     if dv == 0 or dy / dv <= 0:
-        raise ShapingError("distance", dy, "of the same sign as velocity_change and non-zero",
-                           f"velocity_change = {dv!r}")
+        raise InputError("distance", dy, "of the same sign as velocity_change and non-zero",
+                         f"velocity_change = {dv!r}")
     target = dy / dv
     cache = {}  # the kernel's moments, the same for every t_a
 
@@ -557,15 +533,15 @@ def _fig6_ta(kernel, unshaped, post, dv, dy, min_ta, method, max_ta=None):
     lo = min_ta
     rmin = ratio(lo)
     if target <= rmin:
-        raise ShapingError("distance", dy, f"> {rmin * dv:.6g} m for velocity_change = {dv:g} m/s",
-                           f"distance/velocity_change = {target:.6g} s is below {rmin:.6g} s, the "
-                           f"shortest {method} with a {unshaped} reaches (feasible region, Sec. 4.3)")
+        raise InputError("distance", dy, f"> {rmin * dv:.6g} m for velocity_change = {dv:g} m/s",
+                         f"distance/velocity_change = {target:.6g} s is below {rmin:.6g} s, the "
+                         f"shortest {method} with a {unshaped} reaches (feasible region, Sec. 4.3)")
     top = 1e4 if max_ta is None else max_ta
     if top <= lo or ratio(top) < target:
         rmax = ratio(top) if top > lo else rmin
-        raise ShapingError("distance", dy, f"<= {rmax * dv:.6g} m for velocity_change = {dv:g} m/s",
-                           f"a longer Fig. 6 design would need t_a > {top:.6g} s"
-                           + ("" if max_ta is None else ", beyond max_duration"))
+        raise InputError("distance", dy, f"<= {rmax * dv:.6g} m for velocity_change = {dv:g} m/s",
+                         f"a longer Fig. 6 design would need t_a > {top:.6g} s"
+                         + ("" if max_ta is None else ", beyond max_duration"))
     hi = min(max(2 * lo, 1.0), top)
     while ratio(hi) < target:
         hi = min(2 * hi, top)

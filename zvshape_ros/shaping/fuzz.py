@@ -33,10 +33,11 @@ import time
 
 import numpy as np
 
-from .errors import ShapingError
+from zvshape_ros.errors import InputError
+
+from .modes import Mode
 from .request import FLOAT_FIELDS, REQUEST_FIELDS, Defaults, Limits, plan_request
 from .shapers import METHODS, oat_gain
-from .core import Mode
 
 #: Longest refusal message accepted (a value echo is at most 80 characters of it).
 MAX_MESSAGE = 400
@@ -111,7 +112,7 @@ def run(fields, defaults=None, limits=None):
     start = time.perf_counter()
     try:
         plan = plan_request(fields, defaults, limits)
-    except ShapingError as err:
+    except InputError as err:
         return Outcome(False, err.field, str(err), elapsed=time.perf_counter() - start)
     except Exception as err:  # noqa: BLE001 - a crash is what the check reports
         return Outcome(False, message=str(err)[:MAX_MESSAGE], elapsed=time.perf_counter() - start,
@@ -252,7 +253,7 @@ def _modes_for(rng, method, count=None):
 def _kernel_length(method, freqs, zetas, oat):
     modes = [Mode.from_damped(f, z) for f, z in zip(freqs, zetas)] or list(Defaults().modes)
     rec = METHODS[method]
-    return sum(rec.min_duration(m, base="pulse", oat_delay=oat) for m in modes), modes
+    return sum(rec.min_duration(m, base="pulse", delay=oat) for m in modes), modes
 
 
 def _valid(rng, limits, method=None, freqs=None, zetas=None):

@@ -34,8 +34,9 @@ from typing import Callable
 import numpy as np
 import scipy
 
-from .core import base_duration, base_kernel, impulse_kernel
-from .errors import ShapingError
+from zvshape_ros.errors import InputError
+
+from .kernels import base_duration, base_kernel, convolve, impulse_kernel
 
 EI_TOLERANCE = 0.05
 OAT_DELAY_FACTOR = 0.2  # T = 0.2 T0 = 0.2 / f0 (Sec. 4, item 1)
@@ -44,6 +45,9 @@ OAT_DELAY_FACTOR = 0.2  # T = 0.2 T0 = 0.2 / f0 (Sec. 4, item 1)
 OAT_MIN_GAIN = 0.1
 #: Solved EI shapers kept (per damping ratio): a client sending many ratios cannot grow it.
 EI_CACHE_SIZE = 256
+#: Hard cap on the impulses of a multi-mode kernel (their number is the product over the
+#: modes, eq. 23: 50 ZV modes would be 2^50), checked before it is built.
+MAX_KERNEL_IMPULSES = 4096
 
 
 def _zv_K(mode):
@@ -78,8 +82,8 @@ def _solve_times(mode, amps, guess_periods):
         res = max(abs(v) for v in eq(x))
     # judge by the residual: fsolve reports "xtol too small" once it is at rounding level
     if not res <= 1e-11 or not (0 < x[0] < x[1]):
-        raise ShapingError("zeta", mode.zeta, "a damping ratio the negative shaper can be solved for",
-                           "fsolve: " + " ".join(str(msg).split()))
+        raise InputError("zeta", mode.zeta, "a damping ratio the negative shaper can be solved for",
+                         "fsolve: " + " ".join(str(msg).split()))
     return np.concatenate([[0.0], x * scale])
 
 
@@ -103,43 +107,43 @@ def oat_gain(mode, T):
     return 1.0 - 2.0 * e * math.cos(mode.wd * T) + e * e
 
 
-def oat_delay(mode, oat_delay=None):
-    """OAT time delay T (s): given, or 0.2/f0.
+def oat_delay(mode, delay=None):
+    """OAT time delay T (s): ``delay`` checked, or 0.2/f0 if it is None.
 
     Raises
     ------
-    ShapingError
+    InputError
         If T is not a positive finite number, or the filter's DC gain (``oat_gain``) is
         below OAT_MIN_GAIN: the impulses, normalised by it, would be huge (T -> 0, or T
         near a multiple of 1/f_d on a lightly damped mode, where the numerator degenerates
         to (1 - e^(-aT) z^-1)^2).
     """
-    if oat_delay is None:
+    if delay is None:
         return OAT_DELAY_FACTOR / mode.f0
     try:
-        T = float(oat_delay)
+        T = float(delay)
     except (TypeError, ValueError):
-        raise ShapingError("oat_delay", oat_delay, "a positive finite number (s)") from None
+        raise InputError("oat_delay", delay, "a positive finite number (s)") from None
     if not math.isfinite(T) or T <= 0:
-        raise ShapingError("oat_delay", oat_delay, "a positive finite number (s)")
+        raise InputError("oat_delay", delay, "a positive finite number (s)")
     if T * mode.wd > 1e9:  # sin/cos of it would be meaningless (and inf a domain error)
-        raise ShapingError("oat_delay", oat_delay, f"<= {1e9 / mode.wd:.4g} s")
+        raise InputError("oat_delay", delay, f"<= {1e9 / mode.wd:.4g} s")
     if abs(math.sin(mode.wd * T)) < 1e-6 and math.cos(mode.wd * T) > 0:
-        raise ShapingError("oat_delay", oat_delay, "not a multiple of 1/f_d",
-                           "the filter numerator degenerates to (1 - e^(-aT) z^-1)^2")
+        raise InputError("oat_delay", delay, "not a multiple of 1/f_d",
+                         "the filter numerator degenerates to (1 - e^(-aT) z^-1)^2")
     gain = oat_gain(mode, T)
     if gain < OAT_MIN_GAIN:
         near = round(T * mode.fd)
         why = (f"T is close to {near}/f_d" if near >= 1 else "T is much shorter than 1/f0")
-        raise ShapingError("oat_delay", oat_delay, "a delay whose OAT filter has a DC gain >= "
-                           f"{OAT_MIN_GAIN:g}", f"gain {gain:.3g}: {why}, and the impulses, "
-                           f"divided by the gain, would be ~{2 / max(gain, 1e-300):.3g}")
+        raise InputError("oat_delay", delay, "a delay whose OAT filter has a DC gain >= "
+                         f"{OAT_MIN_GAIN:g}", f"gain {gain:.3g}: {why}, and the impulses, "
+                         f"divided by the gain, would be ~{2 / max(gain, 1e-300):.3g}")
     return T
 
 
-def oat_kernel(mode, oat_delay=None, **_):
+def oat_kernel(mode, delay=None, **_):
     """OAT filter (Magee & Book 1998): zeros of the 3-tap FIR on the discrete poles."""
-    T = globals()["oat_delay"](mode, oat_delay)
+    T = oat_delay(mode, delay)
     e = math.exp(-mode.decay * T)
     a = np.array([1.0, -2.0 * e * math.cos(mode.wd * T), e * e])
     return impulse_kernel([0.0, T, 2 * T], a / a.sum())
@@ -207,7 +211,7 @@ def _ei_solution(zeta, vtol=EI_TOLERANCE):
             if res > 1e-8:
                 break
     if res > 1e-8:
-        raise ShapingError("zeta", zeta, "a damping ratio the EI shaper can be solved for", msg)
+        raise InputError("zeta", zeta, "a damping ratio the EI shaper can be solved for", msg)
     return np.array([x[0], x[1], 1.0 - x[0] - x[1]]), np.array([0.0, x[2], x[3]])
 
 
@@ -239,8 +243,6 @@ def proposed_undamped_kernel(mode, base="pulse", **_):
 
 def proposed_robust_kernel(mode, base="pulse", **_):
     """The eq. (6) design convolved with itself: a double spectral zero at f_d."""
-    from .core import convolve
-
     k = base_kernel(base, mode)
     return convolve(k, k)
 
@@ -253,11 +255,13 @@ class Method:
     ----------
     name : str
     kernel : callable
-        ``kernel(mode, base=..., oat_delay=...) -> Kernel`` for one mode; several modes
-        are handled by convolving the kernels (eq. 23).
+        ``kernel(mode, base=..., delay=...) -> Kernel`` for one mode (``base``: the base
+        u_b of the proposed methods; ``delay``: the OAT delay T in s, None for 0.2/f0;
+        each method ignores what it does not use); several modes are handled by
+        convolving the kernels (eq. 23).
     min_duration : callable
-        ``min_duration(mode, **options) -> float``: the shortest total command for one
-        mode (s), reached as t_a -> 0; the multi-mode minimum is the sum.
+        ``min_duration(mode, base=..., delay=...) -> float``: the shortest total command
+        for one mode (s), reached as t_a -> 0; the multi-mode minimum is the sum.
     description : str
     zero_vibration : bool
         True if the method cancels the nominal mode exactly (EI deliberately leaves 5 %;
@@ -277,7 +281,8 @@ class Method:
         How many rescaled bases one mode's kernel convolves (1 proposed, 2 robust; 0 for
         impulse shapers).
     options : tuple of str
-        Request options the method uses besides the modes (``"oat_delay"``).
+        Request options the method uses besides the modes (``"oat_delay"``, passed to
+        ``kernel`` and ``min_duration`` as ``delay``).
     """
 
     name: str
@@ -305,10 +310,10 @@ class Method:
         return n if self.max_modes is None else min(n, self.max_modes)
 
     def check_mode(self, mode):
-        """Raise ShapingError("zeta", ...) if ``mode`` is beyond this method's damping limit."""
+        """Raise InputError("zeta", ...) if ``mode`` is beyond this method's damping limit."""
         if mode.zeta > self.max_damping_ratio:
-            raise ShapingError("zeta", mode.zeta, f"<= {self.max_damping_ratio:g} for {self.name}",
-                               MAX_DAMPING_WHY.get(self.name, MAX_DAMPING_WHY_DEFAULT))
+            raise InputError("zeta", mode.zeta, f"<= {self.max_damping_ratio:g} for {self.name}",
+                             MAX_DAMPING_WHY.get(self.name, MAX_DAMPING_WHY_DEFAULT))
 
 
 def _unit_kernel(mode, **_):
@@ -358,9 +363,49 @@ METHODS = {m.name: m for m in (
     Method("zvd", zvd_kernel, lambda m, **_: 1.0 / m.fd, "ZVD shaper; minimum 1/f_d", impulses=3),
     Method("ei", ei_kernel, _len(ei_kernel), "EI shaper, 5 % tolerance; minimum ~1/f_d",
            zero_vibration=False, max_damping_ratio=0.6, impulses=3),
-    Method("oat", oat_kernel, lambda m, oat_delay=None, **_: 2 * globals()["oat_delay"](m, oat_delay),
+    Method("oat", oat_kernel, lambda m, delay=None, **_: 2 * oat_delay(m, delay),
            "OAT filter (Magee & Book 1998), 3 impulses at 0, T, 2T; T = 0.2/f0 by default; minimum 2T",
            max_damping_ratio=0.9, impulses=3, options=("oat_delay",)),
     Method("unshaped", _unit_kernel, lambda m, **_: 0.0,
            "The unshaped function alone (baseline)", zero_vibration=False, impulses=1),
 )}
+
+
+def build_kernel(method, modes, base="pulse", delay=None):
+    """The multi-mode kernel of ``method``: the single-mode kernels convolved (eq. 23).
+
+    Parameters
+    ----------
+    method : str
+        A key of ``METHODS``.
+    modes : sequence of Mode
+        The modes to cancel.
+    base : str
+        Base function u_b of the proposed methods (ignored by impulse shapers).
+    delay : float, optional
+        OAT delay T (s), default 0.2/f0 (ignored by the other methods).
+
+    Returns
+    -------
+    Kernel
+
+    Raises
+    ------
+    InputError
+        If a mode is beyond the method's damping limit (``Method.check_mode``, field
+        "zeta") or the kernel would have more than MAX_KERNEL_IMPULSES impulses: both are
+        checked before any kernel is built, so no solver runs for a refused request.
+    """
+    rec = METHODS[method]
+    for m in modes:
+        rec.check_mode(m)
+    count = rec.impulses_per_mode(base) ** len(modes)
+    if count > MAX_KERNEL_IMPULSES:
+        raise InputError("modes", len(modes), f"at most {rec.max_modes_for(MAX_KERNEL_IMPULSES, base)} "
+                         f"modes for {method}", f"its kernel would have {count:.3g} impulses "
+                         f"(the product over the modes, eq. 23) > {MAX_KERNEL_IMPULSES}")
+    k = None
+    for m in modes:
+        km = rec.kernel(m, base=base, delay=delay)
+        k = km if k is None else convolve(k, km)
+    return k

@@ -1,6 +1,6 @@
 """Exact sampling of [K ⊗ u_a^(k)] on a uniform grid through a state-space realisation of R.
 
-A regular kernel is K(t) = sum_j w_j R(t - tau_j) (``core.Kernel``), so
+A regular kernel is K(t) = sum_j w_j R(t - tau_j) (``kernels.Kernel``), so
 
     K ⊗ u_a^(k) = R ⊗ v,    v(s) = sum_j w_j u_a^(k)(s - tau_j)
 
@@ -10,7 +10,7 @@ their *cascade*: one first-order cell x' = lam x + input per rate and power (a J
 for t^q e^(lam t), a real 2 x 2 block for a complex lam), each factor fed by the one before.
 Filtering v through it needs no partial fractions, so equal or near-equal rates (equal
 modes, the robust double zero, slow decays against the rate 0 of a polynomial) cost
-nothing, unlike the closed forms of ``core`` (which divide by rate differences).
+nothing, unlike the closed forms of ``closedform`` (which divide by rate differences).
 
 The filter is discretised exactly on the sample grid t_k = k h:
 
@@ -26,10 +26,10 @@ appended after the output give the running integrals (and, over the kernel alone
 exact moments that fix the amplitude, eqs. 15 and 19).
 
 At a jump of v (a window edge of a u_a^(k) that jumps there) a sample exactly on the jump
-takes the right limit; the Dirac impulses follow ``core._impulse_part``'s convention.
+takes the right limit; the Dirac impulses follow ``evaluation._impulse_part``'s convention.
 
-This is the fallback of ``design`` where ``core.closed_form`` declines (it is the faster
-and bit-for-bit established path elsewhere); ``core.shape_derivative_quadrature`` remains
+This is the fallback of ``design`` where ``closedform.closed_form`` declines (it is the faster
+and bit-for-bit established path elsewhere); ``evaluation.shape_derivative_quadrature`` remains
 the independent oracle of both.
 """
 
@@ -40,7 +40,9 @@ import math
 import numpy as np
 import scipy
 
-from . import core
+from .piecewise import expand_rows
+from .quadrature import moments
+from .unshaped import ua_elements
 
 _TAYLOR_TERMS = 14  # e^(A d) with ||A d|| <= 1/8: the 14th term is below 1e-20
 
@@ -158,9 +160,9 @@ def _train_rows(kernel, ua, k):
 
     Each row is c (s - shift)^q e^(nu (s - shift)) / q!, active from ``shift`` to the end of
     its copy's window (tau_j + t_a): inside a window only the copies that start in it are
-    summed (``core._ua_elements``), so no one-sided copy grows past its window to cancel.
+    summed (``unshaped.ua_elements``), so no one-sided copy grows past its window to cancel.
     """
-    elems = core._ua_elements(ua, k)
+    elems = ua_elements(ua, k)
     if elems is None:
         raise ValueError(f"no element form for {type(ua).__name__}")  # pragma: no cover
     rows = []
@@ -189,33 +191,17 @@ class _PiecewiseInput:
             else np.array([0.0])
         rates = sorted({r[4] for r in rows}, key=lambda z: (z.real, z.imag))
         self.rates = rates
-        qmax = max((r[3] for r in rows), default=0)
-        P, G = len(self.edges), len(rates)
-        C = np.zeros((P, G, qmax + 1), dtype=complex)
+        self.coeffs = []  # v = 0 without rows
         if rows:
             shift = np.array([r[0] for r in rows])
-            first = np.searchsorted(self.edges, shift)
-            end = np.searchsorted(self.edges, np.array([r[1] for r in rows]))
-            cc = np.array([r[2] for r in rows], dtype=complex)
-            q = np.array([r[3] for r in rows])
             index = {z: i for i, z in enumerate(rates)}
-            g = np.array([index[r[4]] for r in rows])
-            nu = np.array(rates, dtype=complex)[g]
-            onehot = np.zeros((len(rows), G))
-            onehot[np.arange(len(rows)), g] = 1.0
-            inv = np.array([1.0 / math.factorial(i) for i in range(qmax + 1)])
-            chunk = max(1, 400_000 // len(rows))
-            for p0 in range(0, P, chunk):
-                p = np.arange(p0, min(P, p0 + chunk))[:, None]
-                active = (first[None, :] <= p) & (p < end[None, :])
-                d = np.where(active, self.edges[p] - shift[None, :], 0.0)
-                base = np.where(active, cc * np.exp(nu * d), 0.0)
-                for r in range(qmax + 1):
-                    pw = np.clip(q - r, 0, None)
-                    fac = np.where(q >= r, d ** pw * (inv[r] * inv[pw]), 0.0)
-                    C[p0:p0 + len(p), :, r] = (base * fac) @ onehot
-        self.coeffs = [C[:, gi].real.copy() if z.imag == 0 else C[:, gi].copy()
-                       for gi, z in enumerate(rates)]
+            C, _ = expand_rows(self.edges, np.searchsorted(self.edges, shift),
+                               np.searchsorted(self.edges, np.array([r[1] for r in rows])), shift,
+                               [r[2] for r in rows], [r[3] for r in rows],
+                               np.array([index[r[4]] for r in rows]), rates, bounds=False,
+                               budget=400_000)
+            self.coeffs = [C[:, gi].real.copy() if z.imag == 0 else C[:, gi].copy()
+                           for gi, z in enumerate(rates)]
 
     def fastest(self):
         """Largest |rate| of v (1/s)."""
@@ -235,12 +221,7 @@ class _PiecewiseInput:
             poly = Cp[..., -1]
             for r in range(Cp.shape[-1] - 2, -1, -1):
                 poly = poly * u + Cp[..., r]
-            if nu == 0:
-                out += poly.real
-            elif nu.imag == 0:
-                out += np.exp(nu.real * u) * poly
-            else:
-                out += (poly * np.exp(nu * u)).real
+            out += _times_exp(nu, poly, u)
         return np.where(s >= self.edges[0], out, 0.0)
 
     def grid(self, t0, delta):
@@ -255,12 +236,7 @@ class _PiecewiseInput:
                 poly = Cp[:, -1][:, None]
                 for r in range(Cp.shape[1] - 2, -1, -1):
                     poly = poly * u + Cp[:, r][:, None]
-                if nu == 0:
-                    out += poly.real
-                elif nu.imag == 0:
-                    out += np.exp(nu.real * u) * poly
-                else:
-                    out += (poly * np.exp(nu * u)).real
+                out += _times_exp(nu, poly, u)
                 continue
             c0 = Cp[:, 0]  # constant per piece: an outer product, one exp per row
             if nu == 0:
@@ -272,6 +248,16 @@ class _PiecewiseInput:
                 e = np.exp(nu * delta)
                 out += np.outer(a.real, e.real) - np.outer(a.imag, e.imag)
         return out
+
+
+def _times_exp(nu, poly, u):
+    """Re(e^(nu u) poly) for a rate folded into the upper half plane (real arithmetic for
+    real rates, none for rate 0)."""
+    if nu == 0:
+        return poly.real
+    if nu.imag == 0:
+        return np.exp(nu.real * u) * poly
+    return (poly * np.exp(nu * u)).real
 
 
 def _fastest(A):
@@ -291,7 +277,7 @@ def _gauss_for(phase):
 def _impulses(kernel, ua, k):
     """(time, weight, left) of the Dirac impulses of v; ``left``: left-continuous at it.
 
-    The convention is ``core._impulse_part``'s: the copy of an impulse of u_a^(k) at
+    The convention is ``evaluation._impulse_part``'s: the copy of an impulse of u_a^(k) at
     s_i > 0 counts from t >= tau_j + s_i on, the one at s_i = 0 only for t > tau_j.
     """
     s_i, c_i = ua.impulses(k)
@@ -308,13 +294,13 @@ def sample(kernel, ua, k, rate, n, integrals=False):
 
     Parameters
     ----------
-    kernel : core.Kernel
+    kernel : kernels.Kernel
         A regular kernel, or an impulse shaper (R = delta: the shape is v, sampled
-        directly, its Dirac impulses left out as ``core.shape_derivative`` leaves them).
-    ua : core.Unshaped
+        directly, its Dirac impulses left out as ``evaluation.shape_derivative`` leaves them).
+    ua : unshaped.Unshaped
     k : int
         Derivative order of u_a (0, 1, 2); its Dirac impulses are included as
-        ``core.shape_derivative`` includes them.
+        ``evaluation.shape_derivative`` includes them.
     rate : float
         Sample rate (Hz).
     n : int
@@ -328,7 +314,7 @@ def sample(kernel, ua, k, rate, n, integrals=False):
 
     Raises
     ------
-    ShapingError
+    InputError
         If u_a^(k) contains derivatives of Dirac impulses (``Unshaped.impulses``).
     """
     h = 1.0 / rate
@@ -443,7 +429,7 @@ def shape_moments(kmom, kernel_length, ua):
     Moments of a convolution: int s = int K int u_a and int t s = int t K int u_a +
     int K int t u_a.
     """
-    u0, u_rest = core.moments(lambda x: ua.value(x, 0), ua.breakpoints(), ua.ta)
+    u0, u_rest = moments(lambda x: ua.value(x, 0), ua.breakpoints(), ua.ta)
     u1 = ua.ta * u0 - u_rest
     k0, k1 = kmom
     i0 = k0 * u0
