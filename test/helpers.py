@@ -3,12 +3,14 @@
 import contextlib
 import math
 import os
+import shutil
 import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from zvshape_ros.nodes.launcher import spawn, stop_processes
@@ -147,3 +149,141 @@ def tmpfs(folder, size):
     finally:
         if subprocess.run(["umount", str(folder)]).returncode:
             subprocess.run(["umount", "-l", str(folder)])
+
+
+# ---------------------------------------------------------------------------- synthetic bags
+# A pendulum whose angle is known in closed form (the oracle of the analysis tests), written
+# with BagRecorder; and the example bags recorded with the real node suite.
+
+EXAMPLES = sorted(p for p in (REPO / "bags" / "examples").glob("*") if (p / "metadata.yaml").is_file())
+T0 = 1_700_000_000  # [s] epoch of the synthetic bags
+FD, ZETA, AMP = 1.42, 0.15, 0.05  # synthetic pendulum: f_d [Hz], zeta, amplitude [rad]
+START, TF = 1.0, 0.76  # move start [s after the first sample], t_f [s]
+
+
+def theta_true(t):
+    """Closed-form angle: at rest before the move end, then a free decaying swing."""
+    w = 2 * math.pi * FD
+    s = w * ZETA / math.sqrt(1 - ZETA ** 2)
+    tau = np.clip(t - START - TF, 0.0, None)
+    return np.where(t > START + TF, AMP * np.exp(-s * tau) * np.sin(w * tau), 0.0)
+
+
+def rate_true(t, amp=AMP, tf=TF, bump=0.0):
+    """Rate of the synthetic pendulum: a swing ``bump sin^2(pi tau / t_f)`` during the move
+    (peak ``bump`` at t_f / 2), then the free decaying swing of amplitude ``amp`` from t_f."""
+    w = 2 * math.pi * FD
+    s = w * ZETA / math.sqrt(1 - ZETA ** 2)
+    tau = np.clip(t - START - tf, 0.0, None)
+    free = np.where(t > START + tf, amp * np.exp(-s * tau) * (w * np.cos(w * tau) - s * np.sin(w * tau)), 0.0)
+    during = (t >= START) & (t <= START + tf)
+    return free + np.where(during, bump * math.pi / tf * np.sin(2 * math.pi * (t - START) / tf), 0.0)
+
+
+STARTED_EV, FINISHED, CANCELLED, ABORTED, STOPPED = 1, 2, 3, 4, 5  # MoveEvent constants
+HOLD, PREROLL, MOVING, STOP = 0, 1, 2, 3  # Setpoint.phase
+
+
+def make_bag(root, *, seconds=6.0, events=True, drop=(), gyro_type="sensor_msgs/msg/Imu",
+             name="synthetic", gyro_topic="/zvshape/gyro", bias=0.01, amp=AMP, noise=0.0, move_id=1,
+             end_event=FINISHED, tf=TF, planned_tf=None, stop_time=math.nan, reason="",
+             bump=0.0, plan=False, preroll=0.5, custom_data=None, abandon=False):
+    """A bag with a 1 kHz gyro (Imu, rate on z), carriage JointState, setpoints and events.
+
+    ``drop`` is a (t_lo, t_hi) span [s] with no gyro message (a gap); ``amp`` the swing
+    [rad]; ``noise`` the std of white gyro noise [rad/s] (seeded).
+
+    The move starts at START: a pre-roll of ``preroll`` s before it (setpoints of phase
+    PREROLL with the move id), then ``tf`` s of phase MOVE (STOP from ``stop_time`` on),
+    its STARTED event (duration ``planned_tf``, default ``tf``) and, unless ``end_event``
+    is None, its terminal event at START + tf (duration ``tf``). ``plan`` adds its
+    MovePlan. Every stream ends after ``seconds``. ``abandon``: the recorder is left
+    unclosed and the bag is what a SIGKILL leaves (a copy taken after a flush); the
+    BagRecorder is then closed in a copy of its own.
+    """
+    from zvshape_ros.analysis import bags
+
+    store = bags.typestore()
+    T = store.types
+    n = int(seconds * 1000)
+    t = np.arange(n) * 1e-3
+    rate = rate_true(t, amp, tf, bump) + bias + noise * np.random.default_rng(1).standard_normal(n)
+    planned_tf = tf if planned_tf is None else planned_tf
+
+    def hdr(i):
+        return T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](
+            sec=T0 + i // 1000, nanosec=(i % 1000) * 1_000_000), frame_id="gyro")
+    v3, q = T["geometry_msgs/msg/Vector3"], T["geometry_msgs/msg/Quaternion"]
+    cov = np.zeros(9)
+    topics = {gyro_topic: gyro_type, "/zvshape/carriage/joint_states": bags.JOINT_STATE,
+              "/zvshape/setpoint": bags.SETPOINT}
+    if events:
+        topics["/zvshape/move_event"] = "zvshape_interfaces/msg/MoveEvent"
+    if plan:
+        topics["/zvshape/move_plan"] = bags.PLAN
+    # offered QoS as the suite's recorder stores it: the plan latched
+    topics = [(k, v, {"durability": "transient_local", "depth": 1} if k.endswith("move_plan") else None)
+              for k, v in topics.items()]
+    pos = np.clip((t - START) / tf, 0, 1) * 0.16
+    i_start, i_end = int(round(START * 1000)), int(round((START + tf) * 1000))
+    i_stop = int(round((START + stop_time) * 1000)) if math.isfinite(stop_time) else n + 1
+    rec = bags.BagRecorder(root, name, topics, custom_data=custom_data)
+    if plan:
+        req = T["zvshape_interfaces/msg/MoveRequest"](
+            distance=0.16, velocity_change=0.0, duration=planned_tf, unshaped_duration=0.0,
+            method="proposed", unshaped="versine", use="velocity", mode_frequencies=np.array([FD]),
+            damping_ratios=np.array([ZETA]), oat_delay=0.0, sample_rate=1000.0, start_position=0.0)
+        dur = T["builtin_interfaces/msg/Duration"]
+        pts = [T["trajectory_msgs/msg/JointTrajectoryPoint"](
+            positions=np.array([x]), velocities=np.array([0.0]), accelerations=np.array([0.0]),
+            effort=np.zeros(0), time_from_start=dur(sec=int(tt), nanosec=int(round((tt % 1) * 1e9))))
+            for tt, x in ((0.0, 0.0), (planned_tf, 0.16))]
+        traj = T["trajectory_msgs/msg/JointTrajectory"](header=hdr(0), joint_names=["carriage"], points=pts)
+        rec.write_message("/zvshape/move_plan", T0 * 10**9, T[bags.PLAN](
+            header=hdr(0), move_id=move_id, request=req, trajectory=traj,
+            mode_frequencies=np.array([FD]), damping_ratios=np.array([ZETA]),
+            predicted_peak=0.0, predicted_residual=0.0))
+    for i in range(n):
+        log = (T0 * 1000 + i) * 1_000_000 + 200_000
+        if not (drop and drop[0] <= t[i] < drop[1]):
+            if gyro_type == bags.IMU:
+                msg = T[bags.IMU](header=hdr(i), orientation=q(x=0.0, y=0.0, z=0.0, w=1.0),
+                                  orientation_covariance=cov,
+                                  angular_velocity=v3(x=0.0, y=0.0, z=float(rate[i])),
+                                  angular_velocity_covariance=cov,
+                                  linear_acceleration=v3(x=0.0, y=0.0, z=9.81),
+                                  linear_acceleration_covariance=cov)
+            else:
+                msg = T[gyro_type](header=hdr(i), name=["x"], position=np.array([rate[i]]),
+                                   velocity=np.zeros(0), effort=np.zeros(0))
+            rec.write_message(gyro_topic, log, msg)
+        rec.write_message("/zvshape/carriage/joint_states", log, T[bags.JOINT_STATE](
+            header=hdr(i), name=["carriage"], position=np.array([pos[i]]),
+            velocity=np.array([0.0]), effort=np.zeros(0)))
+        moving = i_start <= i <= i_end
+        phase = (STOP if i >= i_stop else MOVING) if moving else (
+            PREROLL if i_start - preroll * 1000 <= i < i_start else HOLD)
+        rec.write_message("/zvshape/setpoint", log, T[bags.SETPOINT](
+            header=hdr(i), seq=i, move_id=move_id if phase != HOLD else 0,
+            move_sample=i - i_start if moving else 0, phase=phase, position=float(pos[i]),
+            velocity=0.16 / tf if moving else 0.0, acceleration=0.0, last=i == i_end))
+        kind = STARTED_EV if i == i_start else (end_event if i == i_end else None)
+        if events and kind:
+            stats = T["zvshape_interfaces/msg/SetpointStats"](
+                planned=int(planned_tf * 1000) + 1, sent=i_end - i_start + 1, late=0, missed=0,
+                received=0, missing=0, mean_period=1e-3, p99_period_error=0.0, max_lateness=0.0)
+            rec.write_message("/zvshape/move_event", log, T["zvshape_interfaces/msg/MoveEvent"](
+                header=hdr(i_start), move_id=move_id, event=kind, start_seq=i_start,
+                method="proposed", duration=planned_tf if kind == STARTED_EV else tf,
+                start_position=0.0, distance=0.16, settle_time=3.0,
+                stop_time=stop_time if kind != STARTED_EV else math.nan,
+                message=reason if kind != STARTED_EV else "", setpoint_stats=stats))
+    if abandon:  # what a SIGKILL leaves: the flushed chunks, no summary, no metadata.yaml
+        rec.flush(force=True)
+        killed = shutil.copytree(rec.path, Path(root) / (rec.path.name + "_killed"))
+        rec.close()
+        shutil.rmtree(rec.path)
+        return killed
+    rec.close()
+    return rec.path
+

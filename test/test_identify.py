@@ -11,7 +11,7 @@ import math
 import pytest
 import yaml
 
-from test_analyze_cli import EXAMPLES, FD, ZETA, make_bag
+from helpers import EXAMPLES, FD, ZETA, make_bag
 from zvshape_ros.cli import main
 from zvshape_ros.rig.config import load_rig_config
 

@@ -1,6 +1,6 @@
 """zvshape replay: a bag republished into a live graph is consumed by the real evaluator.
 
-The synthetic bag of test_analyze_cli (known pendulum, a move event) is replayed by the
+The synthetic bag of ``helpers.make_bag`` (known pendulum, a move event) is replayed by the
 ``zvshape replay`` CLI in its own process; the installed evaluator node integrates the
 replayed gyro and publishes a ResidualReport, which must equal what ``zvshape analyze``
 computes from the same bag (same samples, same functions) within 1e-9 rad.
@@ -11,8 +11,7 @@ import sys
 
 import pytest
 
-from conftest import spin_until
-from test_analyze_cli import make_bag
+from helpers import make_bag, spin_until
 from zvshape_ros import rosenv
 from zvshape_ros.analysis import analyze as A
 from zvshape_ros.cli.replay import load_messages
