@@ -6,26 +6,55 @@ import pytest
 from zvshape_ros.shaping import Mode, build_kernel, design_move
 from zvshape_ros.shaping import core, design, statespace
 
-MODESETS = [(Mode(1.0, 0.2),), (Mode(1.3, 0.0),), (Mode(1.0, 0.1), Mode(2.7, 0.05))]
+TWO_MODES = (Mode(1.0, 0.1), Mode(2.7, 0.05))
+MODESETS = [(Mode(1.0, 0.2),), (Mode(1.3, 0.0),), TWO_MODES]
 # The quadrature oracle (8 x 12 nodes per piece) is itself at rounding level for k = 0 only:
 # for k >= 1 the large u_a^(k) cancel inside its sums (checked against 40-digit mpmath, the
 # closed form was the accurate one, <= 2e-14, where the two differed).
 ORACLE_TOL = {0: 1e-12, 1: 2e-11, 2: 2e-10}
 
 
-# Every combination except the robust two-mode designs on non-pulse bases: their kernels
-# have 64-256 impulses (slow for the oracle), and the robust two-mode pulse case covers the
-# same code path.
-CASES = [pytest.param(method, modes, base, unshaped,
-                      id=f"{method}-{'+'.join(f'{x.f0}/{x.zeta}' for x in modes)}-{base}-{unshaped}")
+# (method, modes, base) -> the unshaped commands for which the closed form declines at every
+# t_a and order tested (its rounding amplification is too large): there is nothing to compare
+# with the oracle, so they are not cases below. The design samples them with the state-space
+# cascade (test_state_space_matches_quadrature); test_closed_form_still_declines checks that
+# they still decline (if one no longer does, make it a case again).
+DECLINED = {  # core.closed_form: the one-sided form, then the local pieces
+    ("proposed", TWO_MODES, "trapezium"): ("versine", "double_harmonic"),
+    ("proposed_robust", TWO_MODES, "pulse"): ("versine", "double_harmonic"),
+}
+DECLINED_LOCAL = {  # core._closed_form_local on its own
+    ("proposed", TWO_MODES, "trapezium"): core.UNSHAPED,
+    ("proposed_robust", TWO_MODES, "pulse"): core.UNSHAPED,
+    ("proposed_robust", (Mode(1.42, 0.6),), "double_harmonic"): core.UNSHAPED,
+}
+TAS, TAS_LOCAL = (0.3, 0.98, 2.5), (0.05, 0.98)  # [s] t_a of the unshaped command
+
+
+def _id(method, modes, base, unshaped):
+    return f"{method}-{'+'.join(f'{x.f0}/{x.zeta}' for x in modes)}-{base}-{unshaped}"
+
+
+# Every combination except the robust two-mode designs on non-pulse bases (their kernels
+# have 64-256 impulses, slow for the oracle, and the robust two-mode pulse case covers the
+# same code path) and the DECLINED ones.
+CASES = [pytest.param(method, modes, base, unshaped, id=_id(method, modes, base, unshaped))
          for method in ("proposed", "proposed_undamped", "proposed_robust")
          for modes in MODESETS for base in core.BASES for unshaped in core.UNSHAPED
-         if not (method == "proposed_robust" and len(modes) > 1 and base != "pulse")]
+         if not (method == "proposed_robust" and len(modes) > 1 and base != "pulse")
+         and unshaped not in DECLINED.get((method, modes, base), ())]
 
 
 def checked_against_oracle(K, unshaped, tas, make_form):
     """For each t_a and derivative order k with a form, assert ``make_form(K, ua, k)``
-    against the quadrature oracle; yield (ua, k, t, closed-form values)."""
+    against the quadrature oracle; return [(ua, k, t, closed-form values)], one per
+    comparison made (at least one: a case where no order has a form checks nothing)."""
+    compared = list(_against_oracle(K, unshaped, tas, make_form))
+    assert compared, "no t_a and order had a form: nothing was compared"
+    return compared
+
+
+def _against_oracle(K, unshaped, tas, make_form):
     for ta in tas:
         ua = core.make_unshaped(unshaped, ta)
         t = np.linspace(-0.05, K.length + ta + 0.1, 301)
@@ -47,7 +76,7 @@ def checked_against_oracle(K, unshaped, tas, make_form):
 @pytest.mark.parametrize("method, modes, base, unshaped", CASES)
 def test_closed_form_matches_quadrature(method, modes, base, unshaped):
     K = build_kernel(method, modes, base)
-    for ua, k, t, fast in checked_against_oracle(K, unshaped, (0.3, 0.98, 2.5), core.closed_form):
+    for ua, k, t, fast in checked_against_oracle(K, unshaped, TAS, core.closed_form):
         assert np.array_equal(core.shape_derivative(K, ua, k, t), fast)
 
 
@@ -73,12 +102,17 @@ def test_ill_conditioned_sum_falls_back_to_quadrature():
     assert core.closed_form(K, core.make_unshaped("trapezium", 0.05), 0) is None
 
 
-@pytest.mark.parametrize("method", ["proposed", "proposed_i", "proposed_robust", "proposed_undamped"])
-@pytest.mark.parametrize("use", ["velocity", "acceleration", "displacement"])
-@pytest.mark.parametrize("unshaped", ["versine", "trapezium", "pulse"])
+# A pulse as displacement is refused (a position pulse jumps; test_shaping_limits checks the
+# message): there is no design to compare.
+DESIGN_CASES = [pytest.param(method, use, unshaped, id=f"{unshaped}-{use}-{method}")
+                for unshaped in ("versine", "trapezium", "pulse")
+                for use in ("velocity", "acceleration", "displacement")
+                for method in ("proposed", "proposed_i", "proposed_robust", "proposed_undamped")
+                if not (use == "displacement" and unshaped == "pulse")]
+
+
+@pytest.mark.parametrize("method, use, unshaped", DESIGN_CASES)
 def test_design_move_same_as_quadrature(monkeypatch, method, use, unshaped):
-    if use == "displacement" and unshaped == "pulse":
-        return
     modes = Mode(1.0, 0.2) if method in ("proposed_i", "proposed_robust") else (Mode(1.0, 0.2), Mode(2.3, 0.1))
     assert_same_as_quadrature(monkeypatch, method, unshaped=unshaped, use=use, modes=modes,
                               duration=3.0)
@@ -111,6 +145,7 @@ def test_shape_forms_derivatives_and_integrals(method, unshaped, zeta):
     K = build_kernel(method, (m,))
     sh = _Shape(K, core.make_unshaped(unshaped, 0.7), m.decay if rec.input_i else 0.0)
     t = np.arange(int(sh.length * 1000) + 2) / 1000.0
+    compared = []
     for k in range(3):
         try:
             f = sh.form(k)
@@ -118,13 +153,15 @@ def test_shape_forms_derivatives_and_integrals(method, unshaped, zeta):
             continue
         if f is None:
             continue
-        ref = core.shape_derivative_quadrature(K, sh.ua, 0, t, sub=8) if sh.a == 0 and k == 0 else None
         direct = sum(np.asarray(__import__("math").comb(k, i) * (-sh.a) ** (k - i)
                                 * core.shape_derivative_quadrature(K, sh.ua, i, t, sub=8))
                      for i in range(k + 1)) * np.exp(-sh.a * t)
-        if ref is not None:
-            assert np.max(np.abs(direct - ref)) == 0.0
+        if k == 0:  # the oracle itself against a third way: the state-space cascade on the grid
+            cascade = statespace.sample(K, sh.ua, 0, 1000.0, t.size - 1) * np.exp(-sh.a * t)
+            assert np.max(np.abs(direct - cascade)) <= 10 * ORACLE_TOL[0] * np.max(np.abs(direct))
         assert np.max(np.abs(f(t) - direct)) <= ORACLE_TOL[k] * np.max(np.abs(direct)), k
+        compared.append(k)
+    assert 0 in compared, compared  # the shape itself always has a form here
     vp = sh.running_integrals(t)
     if vp is not None:
         v, p = core.cumulative_integrals(lambda x: core.shape_derivative_quadrature(K, sh.ua, 0, x, sub=8)
@@ -175,19 +212,37 @@ def test_formerly_ill_conditioned_design_move_same_as_quadrature(monkeypatch, me
 
 
 # The local-piece form on its own (not only where it is the fallback), against the oracle.
-LOCAL_DIRECT = [pytest.param(method, modes, base, unshaped,
-                             id=f"{method}-{'+'.join(f'{x.f0}/{x.zeta}' for x in modes)}-{base}-{unshaped}")
+LOCAL_DIRECT = [pytest.param(method, modes, base, unshaped, id=_id(method, modes, base, unshaped))
                 for method in ("proposed", "proposed_undamped", "proposed_robust")
                 for modes in MODESETS + [(Mode(1.0, 0.01),), (Mode(1.42, 0.6),)]
                 for base in core.BASES for unshaped in core.UNSHAPED
-                if not (method == "proposed_robust" and len(modes) > 1 and base != "pulse")]
+                if not (method == "proposed_robust" and len(modes) > 1 and base != "pulse")
+                and unshaped not in DECLINED_LOCAL.get((method, modes, base), ())]
 
 
 @pytest.mark.parametrize("method, modes, base, unshaped", LOCAL_DIRECT)
 def test_local_form_matches_quadrature(method, modes, base, unshaped):
     K = build_kernel(method, modes, base)
-    for _ in checked_against_oracle(K, unshaped, (0.05, 0.98), core._closed_form_local):
-        pass
+    checked_against_oracle(K, unshaped, TAS_LOCAL, core._closed_form_local)
+
+
+@pytest.mark.parametrize("make_form, declined, tas", [(core.closed_form, DECLINED, TAS),
+                                                      (core._closed_form_local, DECLINED_LOCAL, TAS_LOCAL)],
+                         ids=["closed_form", "local"])
+def test_closed_form_still_declines(make_form, declined, tas):
+    def has_form(K, ua, k):
+        try:
+            ua.impulses(k)
+        except core.ShapingError:  # no such order (as in checked_against_oracle)
+            return False
+        return make_form(K, ua, k) is not None
+
+    for (method, modes, base), unshaped_list in declined.items():
+        K = build_kernel(method, modes, base)
+        for unshaped in unshaped_list:
+            formed = [(ta, k) for ta in tas for k in range(3)
+                      if has_form(K, core.make_unshaped(unshaped, ta), k)]
+            assert formed == [], (_id(method, modes, base, unshaped), formed)
 
 
 # The state-space sampler (``statespace``): the cascade of the kernel's factors, exact on the

@@ -165,6 +165,14 @@ def test_velocity_jump_counts_as_acceleration():
     assert err.field == "unshaped"
 
 
+@pytest.mark.parametrize("method", ["proposed", "proposed_i", "proposed_robust", "proposed_undamped", "zv"])
+def test_a_pulse_as_displacement_is_refused(method):
+    with pytest.raises(ShapingError, match=r"^unshaped = 'pulse': must be continuous for "
+                       r"use='displacement' \(a position pulse jumps; choose versine, "
+                       r"double_harmonic or trapezium\)$"):
+        design_move(method, unshaped="pulse", use="displacement", modes=Mode(1.0, 0.2), duration=3.0)
+
+
 def test_acceleration_use_must_end_at_rest():
     # the stream stepped from 0.115 m/s to rest in one sample
     err = refused(r"velocity_change = 0.115: must be within \+-0.02 m/s \(max_acceleration / "
