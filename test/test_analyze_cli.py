@@ -126,10 +126,14 @@ def test_truncated_mcap_is_recovered_and_loss_reported(synthetic, tmp_path, caps
     cut = tmp_path / "cut.mcap"
     data = src.read_bytes()
     cut.write_bytes(data[: int(len(data) * 0.8)])
-    rc = main(["analyze", str(cut), "--move-start", str(START), "--duration", str(TF), "-q"])
-    err = capsys.readouterr().err
+    rc = main(["analyze", str(cut), "--move-start", str(START), "--duration", str(TF), "-q",
+               "--json", "-"])
+    out, err = capsys.readouterr()
     assert "truncated MCAP" in err and "lost" in err and str(cut) in err
-    assert rc in (0, 2)  # 80 % of 6 s holds the move and most of its window
+    # 80 % of 6 s holds the move and its residual window: analysed from what was recovered
+    assert rc == 0
+    (m,) = json.loads(out)["bags"][0]["moves"]
+    assert m["report"]["residual_amplitude"] == pytest.approx(AMP, rel=2e-3)
 
 
 def test_bag_without_needed_topics_lists_what_it_has(tmp_path, capsys):

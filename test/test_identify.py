@@ -31,12 +31,13 @@ def check(doc, rig):
     assert ident["clear"] is True and ident["warnings"] == []
 
 
-@pytest.mark.parametrize("bag", [p for p in EXAMPLES if p.name in RIGS], ids=lambda p: p.name)
-def test_identify_example_bag(bag, tmp_path, capsys):
+@pytest.mark.parametrize("name", sorted(RIGS))
+def test_identify_example_bag(name, tmp_path, capsys):
+    (bag,) = [p for p in EXAMPLES if p.name == name]  # a missing example bag fails here
     out = tmp_path / "modes.yaml"
     assert main(["identify", str(bag), "--write", str(out), "--json", "-"]) == 0
     doc = json.loads(capsys.readouterr().out)
-    check(doc, RIGS[bag.name])
+    check(doc, RIGS[name])
     params = yaml.safe_load(out.read_text())["zvshape_shaper"]["ros__parameters"]
     assert params["mode_frequencies"][0] == pytest.approx(doc["identification"]["fd"])
     assert params["damping_ratios"][0] == pytest.approx(doc["identification"]["zeta"])
