@@ -256,14 +256,6 @@ def test_a_bad_parameter_at_start_is_one_line_not_a_traceback(start_node, node, 
     assert len([line for line in out.splitlines() if "error" in line.lower()]) == 1, out
 
 
-def test_config_yaml_is_generated_from_the_parameter_table():
-    from helpers import REPO
-    from zvshape_ros.nodes.parameters import render_yaml
-
-    assert (REPO / "config" / "zvshape.yaml").read_text() == render_yaml(), \
-        "regenerate with: python -m zvshape_ros.nodes.parameters > config/zvshape.yaml"
-
-
 def _theta_record(suite, distance):
     """One lockstep move on a fresh suite: (report, relative gyro stamps, rates)."""
     from zvshape_ros.analysis.bags import load_run

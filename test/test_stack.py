@@ -47,6 +47,14 @@ def test_installed_layout_is_what_ros2_run_and_launch_need():
         assert exe.is_file() and os.access(exe, os.X_OK), exe
 
 
+def test_config_yaml_is_generated_from_the_parameter_table():
+    from helpers import REPO
+    from zvshape_ros.nodes.parameters import render_yaml
+
+    assert (REPO / "config" / "zvshape.yaml").read_text() == render_yaml(), \
+        "regenerate with: python -m zvshape_ros.nodes.parameters > config/zvshape.yaml"
+
+
 @pytest.mark.ros
 @pytest.mark.parametrize("name", NODES)
 def test_installed_executable_starts_and_stops_on_sigint(name, start_node, ros_node, ros_domain):
