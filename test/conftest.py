@@ -186,3 +186,12 @@ def busy():
     """Two busy-loop processes on the cores for the whole test (a loaded CI machine)."""
     with Busy(2) as loops:
         yield loops
+
+
+@pytest.fixture(scope="session")
+def paper_cells():
+    """``paper.reproduce(scan=True)``: every Section 4 cell, computed once per test run
+    (the slowest computation of the suite), shared by the table and the compare tests."""
+    from zvshape_ros.shaping import paper
+
+    return paper.reproduce(scan=True)

@@ -18,9 +18,14 @@ def _args(module, argv):
 
 
 @pytest.mark.timeout(300)
-def test_compare_writes_tables_plots_json(tmp_path, capsys):
+def test_compare_writes_tables_plots_json(tmp_path, capsys, monkeypatch, paper_cells):
+    # the verb's tables, plots and JSON of the session's cells (paper.reproduce runs once
+    # per test run; test_paper_tables checks the cells themselves)
+    asked = []
+    monkeypatch.setattr(paper, "reproduce", lambda scan: asked.append(scan) or paper_cells)
     out, js = tmp_path / "figs", tmp_path / "cells.json"
     assert compare.run(_args(compare, ["--out", str(out), "--json", str(js)])) == 0
+    assert asked == [True]
     text = capsys.readouterr().out
     assert "Table 1" in text and "rel diff" in text
     assert (out / "fig10_xmax_vs_ta.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

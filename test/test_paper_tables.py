@@ -1,7 +1,5 @@
 """Every published Section 4 cell, one test id per cell; known differences at stated tolerances."""
 
-import functools
-
 import pytest
 
 from zvshape_ros.shaping import paper
@@ -9,9 +7,9 @@ from zvshape_ros.shaping import paper
 PUB = paper.published()
 
 
-@functools.lru_cache(maxsize=None)
-def _records():
-    recs, _ = paper.reproduce(scan=True)
+@pytest.fixture(scope="module")
+def records(paper_cells):
+    recs, _ = paper_cells
     return {(r["zeta"], r["use"], r["unshaped"], r["method"], r["metric"]): r for r in recs}
 
 
@@ -21,8 +19,8 @@ def _id(key):
 
 @pytest.mark.timeout(300)
 @pytest.mark.parametrize("key", sorted(PUB, key=str), ids=_id)
-def test_published_cell(key):
-    rec = _records()[key]
+def test_published_cell(key, records):
+    rec = records[key]
     value, pub = rec["value"], rec["paper"]
     metric = key[-1]
     if key in paper.KNOWN_DIFFERENCES:
