@@ -21,12 +21,25 @@ os.environ["ROS_LOG_DIR"] = os.path.join(os.environ["ROS_HOME"], "log")
 os.environ.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
 
 ALL_NODES = ("shaper", "rig_simulator", "evaluator", "recorder", "player")
+#: Fixtures that start nodes or join the test's own ROS domain (tests that run
+#: `zvshape launch` / `zvshape demo` take ros_domain too): a test using one is marked ros.
+ROS_FIXTURES = frozenset({"start_node", "suite", "ros_node", "ros_context", "ros_domain"})
 
 
 def pytest_report_header(config):
     return (f"zvshape_ros: ROS_DOMAIN_ID={DOMAIN_ID}, ROS_AUTOMATIC_DISCOVERY_RANGE="
             f"{os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']}, FASTRTPS_DEFAULT_PROFILES_FILE="
             f"{os.environ.get('FASTRTPS_DEFAULT_PROFILES_FILE', '')}")
+
+
+def pytest_collection_modifyitems(config, items):
+    """`make test-fast` (-m "not ros") must not start nodes: refuse an unmarked node test."""
+    unmarked = [item.nodeid for item in items
+                if ROS_FIXTURES & set(getattr(item, "fixturenames", ()))
+                and item.get_closest_marker("ros") is None]
+    if unmarked:
+        raise pytest.UsageError(f"tests using {', '.join(sorted(ROS_FIXTURES))} must be marked "
+                                "ros (they start nodes); these are not:\n  " + "\n  ".join(unmarked))
 
 
 @pytest.fixture
