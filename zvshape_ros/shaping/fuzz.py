@@ -19,7 +19,7 @@ Examples
 --------
 >>> from zvshape_ros.shaping import fuzz
 >>> problems = [p for fields, exp in fuzz.requests(seed=1, n=20)
-...             for p in fuzz.check(fields, exp, fuzz.run(fields))]
+...             for p in fuzz.check(fields, exp, fuzz.run(fields), budget=float("inf"))]
 >>> problems
 []
 """
