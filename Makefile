@@ -10,13 +10,18 @@ VPY    := $(VENV)/bin/python
 RUN    := env -u _ROS_WHEELS_BOOTSTRAP_COMPLETE -u PYTHONPATH
 PYTEST_ARGS ?=
 
-.PHONY: setup test soak demo bench lock clean distclean
+.PHONY: setup test test-fast soak demo bench lock clean distclean
 
 setup:
 	@$(PYTHON) tools/bootstrap.py
 
 test: setup
 	@$(RUN) $(VPY) -m pytest $(PYTEST_ARGS)
+
+# What starts no ROS node and is not marked slow (the library, analysis, CLI, docstring
+# examples): under a minute.
+test-fast: setup
+	@$(RUN) $(VPY) -m pytest -m "not ros and not slow" $(PYTEST_ARGS)
 
 # The node and fuzz tests (long versions) with two busy loops on the cores.
 soak: setup

@@ -163,6 +163,7 @@ def test_residual_of_a_simulated_move_matches_true_angle():
 
 
 # ------------------------------------------------------------------- identification
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["measured", "table4", "ideal"])
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_identification_accuracy_on_simulated_rigs(name, seed):
@@ -179,6 +180,7 @@ def test_identification_accuracy_on_simulated_rigs(name, seed):
     assert 0 < idn.fd_std < 0.01 * idn.fd and 0 < idn.zeta_std < 0.05 * idn.zeta
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("zeta", [0.05, 0.2, 0.4])
 def test_a_swing_is_clear_and_integrated_noise_is_not(zeta):
     t = np.arange(0, 5, 1e-3)
@@ -186,6 +188,7 @@ def test_a_swing_is_clear_and_integrated_noise_is_not(zeta):
     idn = identify_free_oscillation(t, damped(t, 0, 0.05, 1.42, zeta) + walk)
     assert idn.clear and idn.warnings == () and abs(idn.zeta / zeta - 1) < 0.05
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", range(6))
 def test_integrated_gyro_noise_is_never_a_clear_oscillation(seed):
     # the gyro noise alone, integrated: a random walk, which the fit takes for a slow swing;

@@ -26,6 +26,7 @@ def answers():
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(120)
 def test_no_problem_in_2500_requests(answers):
     problems = [p for fields, expected, outcome in answers
@@ -33,6 +34,7 @@ def test_no_problem_in_2500_requests(answers):
     assert problems == [], "\n".join(problems[:20])
 
 
+@pytest.mark.slow
 def test_the_fuzz_is_not_vacuous(answers):
     kinds = collections.Counter(e.category for _, e, _ in answers)
     assert 0.25 < kinds["valid"] / N < 0.35

@@ -48,6 +48,7 @@ def test_missing_cmake_and_compilers_are_named_before_anything_is_installed(tmp_
     assert not (tmp_path / "venv").exists()
 
 
+@pytest.mark.slow
 def test_no_route_to_the_package_index_is_named(tmp_path):
     # a closed port on loopback stands in for a registry that cannot be reached
     proc = _run_bootstrap(tmp_path, os.environ["PATH"].split(os.pathsep),
@@ -59,6 +60,7 @@ def test_no_route_to_the_package_index_is_named(tmp_path):
     assert "PIP_INDEX_URL" in proc.stderr
 
 
+@pytest.mark.slow
 def test_a_venv_whose_python_is_broken_is_rebuilt(bootstrap):
     (bootstrap.VENV / "bin").mkdir(parents=True)
     bootstrap.PY.write_text("#!/bin/sh\nexit 1\n")

@@ -73,6 +73,7 @@ def _against_oracle(K, unshaped, tas, make_form):
             yield ua, k, t, fast
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method, modes, base, unshaped", CASES)
 def test_closed_form_matches_quadrature(method, modes, base, unshaped):
     K = build_kernel(method, modes, base)
@@ -111,6 +112,7 @@ DESIGN_CASES = [pytest.param(method, use, unshaped, id=f"{unshaped}-{use}-{metho
                 if not (use == "displacement" and unshaped == "pulse")]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method, use, unshaped", DESIGN_CASES)
 def test_design_move_same_as_quadrature(monkeypatch, method, use, unshaped):
     modes = Mode(1.0, 0.2) if method in ("proposed_i", "proposed_robust") else (Mode(1.0, 0.2), Mode(2.3, 0.1))
@@ -133,6 +135,7 @@ def assert_same_as_quadrature(monkeypatch, method, **kw):
         assert fast.amplitude == pytest.approx(other.amplitude, rel=1e-13)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", ["proposed", "proposed_i", "proposed_robust"])
 @pytest.mark.parametrize("unshaped", core.UNSHAPED)
 @pytest.mark.parametrize("zeta", [0.0, 0.05, 0.3])
@@ -205,6 +208,7 @@ def test_formerly_ill_conditioned_cases_get_a_closed_form(monkeypatch, method, u
     assert core.closed_form(K, ua, 0) is None
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method, unshaped, zeta", LOCAL_CASES)
 def test_formerly_ill_conditioned_design_move_same_as_quadrature(monkeypatch, method, unshaped, zeta):
     assert_same_as_quadrature(monkeypatch, method, unshaped=unshaped, distance=0.3, duration=2.2,
@@ -220,6 +224,7 @@ LOCAL_DIRECT = [pytest.param(method, modes, base, unshaped, id=_id(method, modes
                 and unshaped not in DECLINED_LOCAL.get((method, modes, base), ())]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method, modes, base, unshaped", LOCAL_DIRECT)
 def test_local_form_matches_quadrature(method, modes, base, unshaped):
     K = build_kernel(method, modes, base)
@@ -260,6 +265,7 @@ CASCADE_CASES = [pytest.param(method, modes, base, unshaped,
                  for unshaped in core.UNSHAPED]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method, modes, base, unshaped", CASCADE_CASES)
 def test_state_space_matches_quadrature(method, modes, base, unshaped):
     K = build_kernel(method, modes, base)
