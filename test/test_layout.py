@@ -17,6 +17,14 @@ PACKAGE = Path(__file__).resolve().parents[1] / "zvshape_ros"
 PURE_FLOORS = {"zvshape_ros.shaping": {"numpy", "scipy"},
                "zvshape_ros.rig": {"numpy", "scipy", "yaml"}}
 MAX_LINES = 600
+#: The floors, bottom up: a module may import its own floor and the floors below it only.
+FLOORS = {"zvshape_ros.errors": 0, "zvshape_ros.names": 0, "zvshape_ros.rosenv": 0,
+          "zvshape_ros.shaping": 1, "zvshape_ros.rig": 1,
+          "zvshape_ros.bag": 2, "zvshape_ros.analysis": 3,
+          "zvshape_ros.nodes": 4, "zvshape_ros.cli": 4}
+#: Floors that run without ROS (a bag is read and analysed on a machine without rclpy).
+WITHOUT_ROS = ("zvshape_ros.errors", "zvshape_ros.names", "zvshape_ros.shaping",
+               "zvshape_ros.rig", "zvshape_ros.bag", "zvshape_ros.analysis")
 
 
 def _modules():
@@ -96,6 +104,37 @@ def test_pure_floors_import_numpy_scipy_and_the_error_type_only(floor):
             if not ok:
                 wrong.setdefault(name, []).append(target)
     assert not wrong, wrong
+
+
+def _floor(name):
+    for top, level in FLOORS.items():
+        if name == top or name.startswith(top + "."):
+            return top, level
+    return None, None
+
+
+def test_every_module_stands_on_a_floor():
+    assert {name for name in MODULES if _floor(name)[0] is None} == {"zvshape_ros"}
+
+
+def test_no_floor_imports_one_above_it():
+    wrong = []
+    for name in MODULES:
+        top, level = _floor(name)
+        if top is None:
+            continue
+        for target in _package_edges(name):
+            their, above = _floor(target)
+            if their is not None and above > level:
+                wrong.append(f"{name} -> {target}")
+    assert not wrong, wrong
+
+
+@pytest.mark.parametrize("floor", WITHOUT_ROS)
+def test_the_floors_below_the_nodes_never_import_rclpy(floor):
+    users = [name for name in MODULES if (name == floor or name.startswith(floor + "."))
+             and any(t.split(".")[0] in ("rclpy", "rosbag2_py") for t in _imports(name))]
+    assert not users, users
 
 
 @pytest.mark.parametrize("path", sorted((PACKAGE / "shaping").glob("*.py")), ids=lambda p: p.name)
