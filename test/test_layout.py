@@ -137,10 +137,11 @@ def test_the_floors_below_the_nodes_never_import_rclpy(floor):
     assert not users, users
 
 
-@pytest.mark.parametrize("path", sorted((PACKAGE / "shaping").glob("*.py")), ids=lambda p: p.name)
-def test_shaping_modules_stay_small(path):
+@pytest.mark.parametrize("name", sorted(MODULES))
+def test_modules_stay_small(name):
+    path = MODULES[name][0]
     lines = len(path.read_text().splitlines())
-    assert lines <= MAX_LINES, f"{path.name} has {lines} lines > {MAX_LINES}: split it along a seam"
+    assert lines <= MAX_LINES, f"{name} has {lines} lines > {MAX_LINES}: split it along a seam"
 
 
 def test_one_error_type():
