@@ -10,9 +10,11 @@ executable): the warm-up goals earlier versions sent before the first real goal 
 A client that gets no answer in time says so in one line naming the service; PlanMove,
 being idempotent, is called once more first.
 
->>> with MoveClient("my_tool") as client:                       # doctest: +SKIP
-...     client.wait_ready(30.0)
-...     result = client.execute(distance=0.16, duration=0.76, method="proposed")
+Example (it needs a running suite, so it is a code block, not a doctest)::
+
+    with MoveClient("my_tool") as client:
+        client.wait_ready(30.0)
+        result = client.execute(distance=0.16, duration=0.76, method="proposed")
 """
 
 import signal
