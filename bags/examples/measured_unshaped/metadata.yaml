@@ -2,114 +2,27 @@ rosbag2_bagfile_information:
   compression_format: ''
   compression_mode: ''
   custom_data:
-    move_id: '2'
+    move_id: '1797451045198715'
+    outcome: finished
     recorder: zvshape_ros
   duration:
-    nanoseconds: 4456808250
+    nanoseconds: 5370869361
   files:
   - duration:
-      nanoseconds: 4456808250
-    message_count: 17824
-    path: 20261213-214346_unshaped.mcap
+      nanoseconds: 5370869361
+    message_count: 21492
+    path: 20261216-195725_unshaped.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797198226951262303
-  message_count: 17824
+      nanoseconds_since_epoch: 1797451045324508813
+  message_count: 21492
   relative_file_paths:
-  - 20261213-214346_unshaped.mcap
+  - 20261216-195725_unshaped.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1797198226951262303
+    nanoseconds_since_epoch: 1797451045324508813
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 1
-    topic_metadata:
-      name: /zvshape/request
-      offered_qos_profiles:
-      - avoid_ros_namespace_conventions: false
-        deadline:
-          nsec: 0
-          sec: 0
-        depth: 20
-        durability: transient_local
-        history: keep_last
-        lifespan:
-          nsec: 0
-          sec: 0
-        liveliness: system_default
-        liveliness_lease_duration:
-          nsec: 0
-          sec: 0
-        reliability: reliable
-      serialization_format: cdr
-      type: zvshape_interfaces/msg/MoveRequest
-      type_description_hash: RIHS01_da2d75ad442c151c232b8ca66036861bcdc6d8b1910bfafc7495c3e8b3c65e9d
-  - message_count: 1
-    topic_metadata:
-      name: /zvshape/planned_trajectory
-      offered_qos_profiles:
-      - avoid_ros_namespace_conventions: false
-        deadline:
-          nsec: 0
-          sec: 0
-        depth: 20
-        durability: transient_local
-        history: keep_last
-        lifespan:
-          nsec: 0
-          sec: 0
-        liveliness: system_default
-        liveliness_lease_duration:
-          nsec: 0
-          sec: 0
-        reliability: reliable
-      serialization_format: cdr
-      type: trajectory_msgs/msg/JointTrajectory
-      type_description_hash: RIHS01_179b33eba59d676f6d967ac71fe35e7ca2f64b2f3928f4a018cec115e213796e
-  - message_count: 2
-    topic_metadata:
-      name: /zvshape/move_event
-      offered_qos_profiles:
-      - avoid_ros_namespace_conventions: false
-        deadline:
-          nsec: 0
-          sec: 0
-        depth: 20
-        durability: transient_local
-        history: keep_last
-        lifespan:
-          nsec: 0
-          sec: 0
-        liveliness: system_default
-        liveliness_lease_duration:
-          nsec: 0
-          sec: 0
-        reliability: reliable
-      serialization_format: cdr
-      type: zvshape_interfaces/msg/MoveEvent
-      type_description_hash: RIHS01_deb8f6e693821d20c0b00c26499a445fc5d12dcf4798dd77963a4caf961d97b8
-  - message_count: 1
-    topic_metadata:
-      name: /zvshape/report
-      offered_qos_profiles:
-      - avoid_ros_namespace_conventions: false
-        deadline:
-          nsec: 0
-          sec: 0
-        depth: 20
-        durability: transient_local
-        history: keep_last
-        lifespan:
-          nsec: 0
-          sec: 0
-        liveliness: system_default
-        liveliness_lease_duration:
-          nsec: 0
-          sec: 0
-        reliability: reliable
-      serialization_format: cdr
-      type: zvshape_interfaces/msg/ResidualReport
-      type_description_hash: RIHS01_ed10bcee232c11b43d54f41d954233e693ee7d920f8e7685e77d22e5ae4260c2
-  - message_count: 4456
+  - message_count: 5372
     topic_metadata:
       name: /zvshape/setpoint
       offered_qos_profiles:
@@ -130,8 +43,8 @@ rosbag2_bagfile_information:
         reliability: reliable
       serialization_format: cdr
       type: zvshape_interfaces/msg/Setpoint
-      type_description_hash: RIHS01_42ca7045d33c8c3a1e80ecf1e0dd7febc254def13531a8111a26225ef82aff60
-  - message_count: 4455
+      type_description_hash: RIHS01_2bff923855c4830bce71662c42f8d31669eed8bda72a196967b9c16cb29e4cf3
+  - message_count: 5372
     topic_metadata:
       name: /zvshape/carriage/joint_states
       offered_qos_profiles:
@@ -153,7 +66,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: sensor_msgs/msg/JointState
       type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 4454
+  - message_count: 5372
     topic_metadata:
       name: /zvshape/gyro
       offered_qos_profiles:
@@ -175,7 +88,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: sensor_msgs/msg/Imu
       type_description_hash: RIHS01_7d9a00ff131080897a5ec7e26e315954b8eae3353c3f995c55faf71574000b5b
-  - message_count: 4453
+  - message_count: 5371
     topic_metadata:
       name: /zvshape/rig/pendulum_truth
       offered_qos_profiles:
@@ -199,13 +112,13 @@ rosbag2_bagfile_information:
       type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
   - message_count: 1
     topic_metadata:
-      name: /zvshape/rig/move_stats
+      name: /zvshape/move_plan
       offered_qos_profiles:
       - avoid_ros_namespace_conventions: false
         deadline:
           nsec: 0
           sec: 0
-        depth: 20
+        depth: 1
         durability: transient_local
         history: keep_last
         lifespan:
@@ -217,6 +130,72 @@ rosbag2_bagfile_information:
           sec: 0
         reliability: reliable
       serialization_format: cdr
+      type: zvshape_interfaces/msg/MovePlan
+      type_description_hash: RIHS01_5e93a7bd10907e01a95935c3e2bb7999505444dad198fb8a615b9040fb5fb2d4
+  - message_count: 2
+    topic_metadata:
+      name: /zvshape/move_event
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 0
+          sec: 0
+        depth: 100
+        durability: volatile
+        history: keep_last
+        lifespan:
+          nsec: 0
+          sec: 0
+        liveliness: system_default
+        liveliness_lease_duration:
+          nsec: 0
+          sec: 0
+        reliability: reliable
+      serialization_format: cdr
+      type: zvshape_interfaces/msg/MoveEvent
+      type_description_hash: RIHS01_8fd9fbe020993dd5e63c6064ee2bd642b3522f59c9e2267a0767e762d00b9214
+  - message_count: 1
+    topic_metadata:
+      name: /zvshape/report
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 0
+          sec: 0
+        depth: 1
+        durability: transient_local
+        history: keep_last
+        lifespan:
+          nsec: 0
+          sec: 0
+        liveliness: system_default
+        liveliness_lease_duration:
+          nsec: 0
+          sec: 0
+        reliability: reliable
+      serialization_format: cdr
+      type: zvshape_interfaces/msg/ResidualReport
+      type_description_hash: RIHS01_87a99a3745805e38fb79b8eebec7e067f4d1148ba0ceb1253f215e50a316a714
+  - message_count: 1
+    topic_metadata:
+      name: /zvshape/rig/move_stats
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 0
+          sec: 0
+        depth: 100
+        durability: volatile
+        history: keep_last
+        lifespan:
+          nsec: 0
+          sec: 0
+        liveliness: system_default
+        liveliness_lease_duration:
+          nsec: 0
+          sec: 0
+        reliability: reliable
+      serialization_format: cdr
       type: zvshape_interfaces/msg/RigMoveStats
-      type_description_hash: RIHS01_88bdc1527cf3270309caaf1db3f7243cc3426bad373c8fda17bf439cb3cf1b42
+      type_description_hash: RIHS01_61914c4c4c5ecbb32d43237d2386a105f0d11d77c024205ac58efc141ab2b383
   version: 9
