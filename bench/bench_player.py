@@ -97,7 +97,7 @@ def player_and_shaper(priority=0):
     from zvshape_ros.nodes.launcher import Suite, run_parameters
 
     overrides = run_parameters("ideal", "lockstep")
-    overrides["player"]["realtime_priority"] = priority
+    overrides.setdefault("player", {})["realtime_priority"] = priority
     suite = Suite(overrides, nodes=("shaper", "rig_simulator", "evaluator", "player")).start()
     try:
         with MoveClient("bench_client") as client:
