@@ -106,6 +106,12 @@ def ros_node(ros_context):
     executor.add_node(node)
     node.executor_for_test = executor
     yield node
+    # Node.destroy_node() leaves action clients (waitables) to the garbage collector, and a
+    # collection in a later test deadlocked in their finaliser (rcl_action_client_fini ->
+    # Fast DDS DataReaderImpl::stop waiting for its event thread): destroy them here.
+    for waitable in list(node.waitables):
+        if hasattr(waitable, "destroy"):
+            waitable.destroy()
     executor.remove_node(node)
     executor.shutdown()
     node.destroy_node()

@@ -197,5 +197,6 @@ class MoveClient:
 
     def close(self):
         self.executor.shutdown()
+        self.action.destroy()  # destroy_node() leaves it to the garbage collector (a hang)
         self.node.destroy_node()
         self.context.try_shutdown()
