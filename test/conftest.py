@@ -12,7 +12,7 @@ import time
 
 import pytest
 
-from helpers import Busy, NodeProcess, goal_from, ros_args, spin_until, wait_future
+from helpers import ALL_NODES, Busy, NodeProcess, goal_from, ros_args, spin_until, wait_future
 from zvshape_ros import rosenv
 
 _MODE, DOMAIN_ID = rosenv.apply_for_run(network="loopback")
@@ -20,7 +20,6 @@ os.environ.setdefault("ROS_HOME", tempfile.mkdtemp(prefix="zvshape-test-roshome-
 os.environ["ROS_LOG_DIR"] = os.path.join(os.environ["ROS_HOME"], "log")
 os.environ.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
 
-ALL_NODES = ("shaper", "rig_simulator", "evaluator", "recorder", "player")
 #: Fixtures that start nodes or join the test's own ROS domain (tests that run
 #: `zvshape launch` / `zvshape demo` take ros_domain too): a test using one is marked ros.
 ROS_FIXTURES = frozenset({"start_node", "suite", "ros_node", "ros_context", "ros_domain"})
@@ -106,15 +105,11 @@ def ros_node(ros_context):
     executor.add_node(node)
     node.executor_for_test = executor
     yield node
-    # Node.destroy_node() leaves action clients (waitables) to the garbage collector, and a
-    # collection in a later test deadlocked in their finaliser (rcl_action_client_fini ->
-    # Fast DDS DataReaderImpl::stop waiting for its event thread): destroy them here.
-    for waitable in list(node.waitables):
-        if hasattr(waitable, "destroy"):
-            waitable.destroy()
+    from zvshape_ros.nodes.common import destroy_node
+
     executor.remove_node(node)
     executor.shutdown()
-    node.destroy_node()
+    destroy_node(node)  # its action clients too (a garbage collector's finaliser can hang)
 
 
 class SuiteUnderTest:

@@ -196,7 +196,8 @@ class MoveClient:
         return result.result().result
 
     def close(self):
+        from zvshape_ros.nodes.common import destroy_node
+
         self.executor.shutdown()
-        self.action.destroy()  # destroy_node() leaves it to the garbage collector (a hang)
-        self.node.destroy_node()
+        destroy_node(self.node)  # the action client too (the garbage collector's can hang)
         self.context.try_shutdown()

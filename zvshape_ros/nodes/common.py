@@ -177,6 +177,22 @@ def spin(node, executor=None):
         executor.shutdown()
 
 
+def destroy_node(node):
+    """``node.destroy_node()``, its action servers and clients first.
+
+    rclpy destroys a node's publishers, clients, timers ... eagerly (ros2/build_cop#248)
+    but leaves its waitables to the garbage collector, whose finaliser of an action client
+    or server can deadlock with Fast DDS's event thread (seen: ``rcl_action_client_fini``
+    waiting in ``DataReaderImpl::stop`` with the GIL held, in a later, unrelated test).
+    """
+    from rclpy.action import ActionClient, ActionServer
+
+    for waitable in list(node.waitables):
+        if isinstance(waitable, (ActionClient, ActionServer)):
+            waitable.destroy()
+    node.destroy_node()
+
+
 def run_node(node_class, args=None):
     """The Jazzy main pattern (demo_nodes_py add_two_ints_server.py), with a drained shutdown.
 
@@ -202,7 +218,7 @@ def run_node(node_class, args=None):
     finally:
         if node is not None:
             node.close()
-            node.destroy_node()
+            destroy_node(node)
         rclpy.try_shutdown()
     if code:
         sys.exit(code)

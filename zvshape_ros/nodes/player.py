@@ -321,9 +321,6 @@ class PlayerNode(common.SuiteNode):
 
     def close(self):
         self.stream.close()
-        # Node.destroy_node() leaves action servers and clients (waitables) to the garbage
-        # collector, whose finaliser can deadlock with Fast DDS's event thread: destroy it.
-        self.action.destroy()
         self.monitor.destroy_node()
 
 
