@@ -19,6 +19,9 @@ REPO = Path(__file__).resolve().parent.parent
 #: `make soak` sets this: the long versions of the fuzz and many-clients tests
 SOAK = os.environ.get("ZVSHAPE_SOAK", "") not in ("", "0")
 GOAL_FIELDS = ("settle_time", "skip_recording", "bag_name")
+#: Every node of the suite, in the order the tests start them (the player last: it takes
+#: its hold position from the rig).
+ALL_NODES = ("shaper", "rig_simulator", "evaluator", "recorder", "player")
 
 
 def wait_for(predicate, timeout, period=0.02):

@@ -13,8 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import ALL_NODES
-from helpers import spin_until, tmpfs, wait_for, wait_future
+from helpers import ALL_NODES, spin_until, tmpfs, wait_for, wait_future
 from zvshape_ros import names, rosenv
 
 pytestmark = pytest.mark.ros
