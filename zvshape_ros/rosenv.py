@@ -1,7 +1,9 @@
 """The one place that decides where DDS traffic may go.
 
-Every entry point of the project (node executables, the ``zvshape`` CLI, the demo
-launcher, the test session, the benchmarks) calls :func:`apply` before rclpy starts.
+Every harness of the project (the ``zvshape`` CLI with its launcher and demo, the test
+session, the benchmarks) calls :func:`apply` before rclpy starts; the nodes it starts
+inherit the confinement. The node executables themselves (``ros2 run``, ``ros2 launch``)
+obey the user's ROS environment, as every ROS node does.
 By default DDS stays on loopback: ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and no
 static peers. Only the deliberate option ``ZVSHAPE_NETWORK=rig`` (or ``--network rig``
 on the CLI) leaves the discovery range to the user's environment, for a real rig network.

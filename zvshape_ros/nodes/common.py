@@ -199,8 +199,12 @@ def run_node(node_class, args=None):
     A :class:`~zvshape_ros.nodes.parameters.ConfigError` at start-up (a parameter out of
     range, an unknown choice, an unreadable rig config) is printed as one line and the
     process exits with status 2.
+
+    The node obeys the ROS environment it is started in (``ROS_DOMAIN_ID``,
+    ``ROS_AUTOMATIC_DISCOVERY_RANGE``, ``ROS_STATIC_PEERS``, ``RMW_IMPLEMENTATION``), as
+    every ROS node does; confining DDS to loopback is the job of the project's harnesses
+    (tests, ``zvshape launch``/``demo``, benchmarks), which set it before starting nodes.
     """
-    rosenv.apply()
     rosenv.use_service_profile()
     rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     signal.signal(signal.SIGINT, _request_stop)
