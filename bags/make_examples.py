@@ -33,9 +33,10 @@ EXAMPLES = (
     ("table4_zv", "table4", "zv", 0.16, 0.76, 4.0),
 )
 # the analysis needs gyro, carriage, setpoints and the per-move messages; the evaluator's
-# /zvshape/theta and the simulator's truth are left out to keep a clone small
-KEEP = (names.GYRO_TOPIC, names.CARRIAGE_TOPIC, names.SETPOINT_TOPIC, names.EVENT_TOPIC,
-        names.REPORT_TOPIC, names.PLAN_TOPIC, names.TRUTH_TOPIC, names.RIG_STATS_TOPIC)
+# theta is left out to keep a clone small (resolved in the suite's default namespace)
+KEEP = tuple(names.resolve(t) for t in (
+    names.GYRO_TOPIC, names.CARRIAGE_TOPIC, names.SETPOINT_TOPIC, names.EVENT_TOPIC,
+    names.REPORT_TOPIC, names.PLAN_TOPIC, names.TRUTH_TOPIC, names.RIG_STATS_TOPIC))
 
 
 def record(rig, method, distance, duration, settle, root, log_dir):
@@ -67,7 +68,8 @@ def stream_gaps(bag):
     """'' if the bag's gyro stream has no gap, else the analysis' warning text."""
     from zvshape_ros.analysis.analyze import analyze_bag, stream_gap_warnings
     from zvshape_ros.bag.run import load_run
-    text = "; ".join(stream_gap_warnings(load_run(bag), names.GYRO_TOPIC))
+    run = load_run(bag)
+    text = "; ".join(stream_gap_warnings(run, run.resolved["gyro"]))
     for m in analyze_bag(bag).moves:  # and the evaluator must have had every sample too
         if m.live is None or m.fields is None or m.fields["gyro_samples"] != m.live["gyro_samples"]:
             text += (f"; move {m.move_id}: live report used "

@@ -54,7 +54,9 @@ def messages(seconds, rate=1000):
     return raws
 
 
-TOPICS = {names.GYRO_TOPIC: IMU, names.CARRIAGE_TOPIC: JOINT_STATE, names.SETPOINT_TOPIC: SETPOINT}
+GYRO, CARRIAGE, SETPOINTS = (names.resolve(t) for t in (names.GYRO_TOPIC, names.CARRIAGE_TOPIC,
+                                                          names.SETPOINT_TOPIC))
+TOPICS = {GYRO: IMU, CARRIAGE: JOINT_STATE, SETPOINTS: SETPOINT}
 
 
 def _timed_writes(write, raws):
@@ -62,9 +64,9 @@ def _timed_writes(write, raws):
     for i, (a, b, c) in enumerate(raws):
         t = 1_700_000_000_000_000_000 + i * 1_000_000  # log times 1 ms apart, as received
         t0 = time.perf_counter()
-        write(names.GYRO_TOPIC, t, a)
-        write(names.CARRIAGE_TOPIC, t, b)
-        write(names.SETPOINT_TOPIC, t, c)
+        write(GYRO, t, a)
+        write(CARRIAGE, t, b)
+        write(SETPOINTS, t, c)
         t_write += time.perf_counter() - t0
     return t_write
 

@@ -82,7 +82,7 @@ def fuzz_service(root, loaded):
     node = rclpy.create_node("bench_fuzz", context=ctx)
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
-    client = node.create_client(PlanMove, names.PLAN_SERVICE, qos_profile=qos.SERVICE_QOS)
+    client = node.create_client(PlanMove, names.resolve(names.PLAN_SERVICE), qos_profile=qos.SERVICE_QOS)
     times, refused = [], 0
     try:
         while not client.service_is_ready():

@@ -3,7 +3,7 @@
 # Copy it, edit the values and pass it with --ros-args --params-file FILE.
 # 'read-only' parameters are fixed at start-up; the others apply from the next
 # request, move or recording on when changed with `ros2 param set`.
-zvshape_shaper:
+/**/zvshape_shaper:
   ros__parameters:
     # damped frequencies f_d of the modes to cancel (Sec. 5: measured) (in [0.01, 1000] Hz)
     mode_frequencies: [1.42]
@@ -40,7 +40,7 @@ zvshape_shaper:
     # design processes (a design that runs over its time is killed with its process) (in [1, 16]; read-only)
     design_workers: 2
 
-zvshape_player:
+/**/zvshape_player:
   ros__parameters:
     # setpoint rate (in [50, 10000] Hz; read-only)
     rate: 1000.0
@@ -71,7 +71,7 @@ zvshape_player:
     # SCHED_FIFO priority of the setpoint loop thread; 0 = normal scheduling (needs root or CAP_SYS_NICE) (in [0, 99]; read-only)
     realtime_priority: 0
 
-zvshape_rig_simulator:
+/**/zvshape_rig_simulator:
   ros__parameters:
     # rig config: measured | table4 | ideal, or a YAML path (read-only)
     config: measured
@@ -87,10 +87,10 @@ zvshape_rig_simulator:
     realtime_delay: 0.05
     # a setpoint further than this per tick from the one before is refused and the rig holds (a restarted player or rig never jumps the carriage) (in [1e-06, 10] m)
     max_setpoint_step: 0.005
-    # publish the true pendulum angle on /zvshape/rig/pendulum_truth
+    # publish the true pendulum angle on rig/pendulum_truth
     publish_truth: false
 
-zvshape_evaluator:
+/**/zvshape_evaluator:
   ros__parameters:
     # gyro bias averaged over this rest before the move (in [0.01, 10] s)
     rest_window: 0.5
@@ -101,7 +101,7 @@ zvshape_evaluator:
     # gyro samples kept (in [1, 3600] s; read-only)
     history: 60.0
 
-zvshape_recorder:
+/**/zvshape_recorder:
   ros__parameters:
     # folder that receives one rosbag2 directory per run (applies from the next recording)
     bag_root: bags/runs

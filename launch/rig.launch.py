@@ -2,12 +2,15 @@
 
 Arguments: ``rig:=measured|table4|ideal|<yaml>``, ``clock:=lockstep|realtime``,
 ``bag_root:=<folder>``, ``respawn:=true|false`` (default true: a node that exits is
-started again after 1 s). The per-node parameters come from the same function as
+started again after 1 s), ``namespace:=<ns>`` (default zvshape: every topic, service and
+the action under /zvshape/...; ``namespace:=crane_a`` moves the whole suite to
+/crane_a/..., so several suites, one per rig, share a graph). The per-node parameters come from the same function as
 ``zvshape launch`` uses (:func:`zvshape_ros.nodes.launcher.run_parameters`), on top of
 the installed ``config/zvshape.yaml``. Ctrl-C: each node stops in a controlled way
 within 3 s (a move in progress is brought to rest and its goal answered), below the
-5 s after which ``ros2 launch`` escalates to SIGTERM. DDS confinement: each node applies
-zvshape_ros.rosenv (loopback unless ZVSHAPE_NETWORK=rig is set on purpose).
+5 s after which ``ros2 launch`` escalates to SIGTERM. The nodes obey the ROS environment
+the launch runs in (ROS_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE, ROS_STATIC_PEERS,
+RMW_IMPLEMENTATION), as every ROS node does: set it before launching.
 """
 
 import os
@@ -18,6 +21,7 @@ from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
+from zvshape_ros import names
 from zvshape_ros.nodes.launcher import NODES, run_parameters
 
 
@@ -29,9 +33,11 @@ def _nodes(context):
                                LaunchConfiguration("clock").perform(context),
                                LaunchConfiguration("bag_root").perform(context))
     respawn = LaunchConfiguration("respawn").perform(context).lower() in ("true", "1", "yes")
+    namespace = names.namespace(LaunchConfiguration("namespace").perform(context))
     env = {} if os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE") else \
         {"FASTRTPS_DEFAULT_PROFILES_FILE": profile}
-    return [Node(package="zvshape_ros", executable=name, output="screen", respawn=respawn,
+    return [Node(package="zvshape_ros", executable=name, namespace=namespace,
+                 output="screen", respawn=respawn,
                  respawn_delay=1.0, additional_env=env,
                  parameters=[params] + ([overrides[name]] if name in overrides else []))
             for name in NODES]
@@ -43,5 +49,6 @@ def generate_launch_description():
         DeclareLaunchArgument("clock", default_value="lockstep"),
         DeclareLaunchArgument("bag_root", default_value="bags/runs"),
         DeclareLaunchArgument("respawn", default_value="true"),
+        DeclareLaunchArgument("namespace", default_value=names.DEFAULT_NAMESPACE.lstrip("/")),
         OpaqueFunction(function=_nodes),
     ])

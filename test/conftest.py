@@ -95,12 +95,16 @@ def ros_context(ros_domain):
 
 @pytest.fixture
 def ros_node(ros_context):
-    """A node in the test's own context with an executor spun by ``spin_until``."""
+    """A node in the test's own context with an executor spun by ``spin_until``, in the
+    suite's default namespace: the relative names of ``zvshape_ros.names`` resolve as the
+    nodes' do."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
+    from zvshape_ros import names
+
     node = rclpy.create_node(f"test_client_{os.getpid()}_{time.monotonic_ns()}",
-                             context=ros_context)
+                             namespace=names.DEFAULT_NAMESPACE, context=ros_context)
     executor = SingleThreadedExecutor(context=ros_context)
     executor.add_node(node)
     node.executor_for_test = executor
@@ -113,9 +117,13 @@ def ros_node(ros_context):
 
 
 class SuiteUnderTest:
-    """The node suite in separate processes and the test node's clients of it."""
+    """The node suite in separate processes and the test node's clients of it.
 
-    def __init__(self, start_node, ros_node, tmp_path):
+    ``namespace`` given: every node is started with ``-r __ns:=<namespace>`` and the
+    clients use the names resolved in it; None: the nodes' own default namespace.
+    """
+
+    def __init__(self, start_node, ros_node, tmp_path, namespace=None):
         from rclpy.action import ActionClient
 
         from zvshape_interfaces.action import ExecuteMove
@@ -124,12 +132,20 @@ class SuiteUnderTest:
         from zvshape_ros.nodes import qos
 
         self._start_node, self.node, self.tmp = start_node, ros_node, tmp_path
+        self.remap = [] if namespace is None else ["-r", f"__ns:={names.namespace(namespace)}"]
+        self.namespace = names.namespace(namespace)
         self.bag_root = tmp_path / "bags"
         self.procs, self.args = {}, {}
-        self.action = ActionClient(ros_node, ExecuteMove, names.EXECUTE_ACTION,
+        self.action = ActionClient(ros_node, ExecuteMove, self.name(names.EXECUTE_ACTION),
                                    **qos.action_client_profiles())
-        self.plan_client = ros_node.create_client(PlanMove, names.PLAN_SERVICE,
+        self.plan_client = ros_node.create_client(PlanMove, self.name(names.PLAN_SERVICE),
                                                   qos_profile=qos.SERVICE_QOS)
+
+    def name(self, relative):
+        """A name of the suite, resolved in its namespace (``/zvshape/gyro``)."""
+        from zvshape_ros import names
+
+        return names.resolve(relative, self.namespace)
 
     def start(self, rig="ideal", nodes=ALL_NODES, clock="lockstep", **overrides):
         """Start ``nodes``; ``overrides`` maps a node name to its extra parameters."""
@@ -141,7 +157,7 @@ class SuiteUnderTest:
         for name in nodes:
             params = {**base.get(name, {}), **overrides.get(name, {})}
             self.args[name] = ["--ros-args", "--params-file", str(params_file()),
-                               *ros_args(params)[1:]]
+                               *ros_args(params)[1:], *self.remap]
             self.launch(name)
         for name in nodes:
             self.wait_serving(name)

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from zvshape_ros import names
 from zvshape_ros.nodes.launcher import spawn, stop_processes
 
 REPO = Path(__file__).resolve().parent.parent
@@ -188,9 +189,10 @@ HOLD, PREROLL, MOVING, STOP = 0, 1, 2, 3  # Setpoint.phase
 
 
 def make_bag(root, *, seconds=6.0, events=True, drop=(), gyro_type="sensor_msgs/msg/Imu",
-             name="synthetic", gyro_topic="/zvshape/gyro", bias=0.01, amp=AMP, noise=0.0, move_id=1,
+             name="synthetic", gyro_topic=None, bias=0.01, amp=AMP, noise=0.0, move_id=1,
              end_event=FINISHED, tf=TF, planned_tf=None, stop_time=math.nan, reason="",
-             bump=0.0, plan=False, preroll=0.5, custom_data=None, abandon=False):
+             bump=0.0, plan=False, preroll=0.5, custom_data=None, abandon=False, namespace=None,
+             suites=None):
     """A bag with a 1 kHz gyro (Imu, rate on z), carriage JointState, setpoints and events.
 
     ``drop`` is a (t_lo, t_hi) span [s] with no gyro message (a gap); ``amp`` the swing
@@ -203,7 +205,16 @@ def make_bag(root, *, seconds=6.0, events=True, drop=(), gyro_type="sensor_msgs/
     MovePlan. Every stream ends after ``seconds``. ``abandon``: the recorder is left
     unclosed and the bag is what a SIGKILL leaves (a copy taken after a flush); the
     BagRecorder is then closed in a copy of its own.
+
+    The suite's topics are resolved in ``namespace`` (default /zvshape); ``gyro_topic``
+    (default the suite's) may name another. ``suites``: a dict namespace -> amplitude
+    writes one such suite (the same move, its own swing amplitude) under each namespace
+    into the same bag, as a recorder of several rigs would.
     """
+    if suites:
+        streams = [(ns, a) for ns, a in suites.items()]
+    else:
+        streams = [(namespace, amp)]
     from zvshape_ros.bag import types as bags
     from zvshape_ros.bag.writer import BagRecorder
 
@@ -211,7 +222,6 @@ def make_bag(root, *, seconds=6.0, events=True, drop=(), gyro_type="sensor_msgs/
     T = store.types
     n = int(seconds * 1000)
     t = np.arange(n) * 1e-3
-    rate = rate_true(t, amp, tf, bump) + bias + noise * np.random.default_rng(1).standard_normal(n)
     planned_tf = tf if planned_tf is None else planned_tf
 
     def hdr(i):
@@ -219,12 +229,17 @@ def make_bag(root, *, seconds=6.0, events=True, drop=(), gyro_type="sensor_msgs/
             sec=T0 + i // 1000, nanosec=(i % 1000) * 1_000_000), frame_id="gyro")
     v3, q = T["geometry_msgs/msg/Vector3"], T["geometry_msgs/msg/Quaternion"]
     cov = np.zeros(9)
-    topics = {gyro_topic: gyro_type, "/zvshape/carriage/joint_states": bags.JOINT_STATE,
-              "/zvshape/setpoint": bags.SETPOINT}
-    if events:
-        topics["/zvshape/move_event"] = "zvshape_interfaces/msg/MoveEvent"
-    if plan:
-        topics["/zvshape/move_plan"] = bags.PLAN
+    jitter = noise * np.random.default_rng(1).standard_normal(n)
+    rates = [rate_true(t, a, tf, bump) + bias + jitter for _, a in streams]  # each its own swing
+    topics = {}
+    for ns, _ in streams:
+        topics[names.resolve(gyro_topic or names.GYRO_TOPIC, ns)] = gyro_type
+        topics[names.resolve(names.CARRIAGE_TOPIC, ns)] = bags.JOINT_STATE
+        topics[names.resolve(names.SETPOINT_TOPIC, ns)] = bags.SETPOINT
+        if events:
+            topics[names.resolve(names.EVENT_TOPIC, ns)] = "zvshape_interfaces/msg/MoveEvent"
+        if plan:
+            topics[names.resolve(names.PLAN_TOPIC, ns)] = bags.PLAN
     # offered QoS as the suite's recorder stores it: the plan latched
     topics = [(k, v, {"durability": "transient_local", "depth": 1} if k.endswith("move_plan") else None)
               for k, v in topics.items()]
@@ -243,45 +258,17 @@ def make_bag(root, *, seconds=6.0, events=True, drop=(), gyro_type="sensor_msgs/
             effort=np.zeros(0), time_from_start=dur(sec=int(tt), nanosec=int(round((tt % 1) * 1e9))))
             for tt, x in ((0.0, 0.0), (planned_tf, 0.16))]
         traj = T["trajectory_msgs/msg/JointTrajectory"](header=hdr(0), joint_names=["carriage"], points=pts)
-        rec.write_message("/zvshape/move_plan", T0 * 10**9, T[bags.PLAN](
-            header=hdr(0), move_id=move_id, request=req, trajectory=traj,
-            mode_frequencies=np.array([FD]), damping_ratios=np.array([ZETA]),
-            predicted_peak=0.0, predicted_residual=0.0))
+        for ns, _ in streams:
+            rec.write_message(names.resolve(names.PLAN_TOPIC, ns), T0 * 10**9, T[bags.PLAN](
+                header=hdr(0), move_id=move_id, request=req, trajectory=traj,
+                mode_frequencies=np.array([FD]), damping_ratios=np.array([ZETA]),
+                predicted_peak=0.0, predicted_residual=0.0))
     for i in range(n):
         log = (T0 * 1000 + i) * 1_000_000 + 200_000
-        if not (drop and drop[0] <= t[i] < drop[1]):
-            if gyro_type == bags.IMU:
-                msg = T[bags.IMU](header=hdr(i), orientation=q(x=0.0, y=0.0, z=0.0, w=1.0),
-                                  orientation_covariance=cov,
-                                  angular_velocity=v3(x=0.0, y=0.0, z=float(rate[i])),
-                                  angular_velocity_covariance=cov,
-                                  linear_acceleration=v3(x=0.0, y=0.0, z=9.81),
-                                  linear_acceleration_covariance=cov)
-            else:
-                msg = T[gyro_type](header=hdr(i), name=["x"], position=np.array([rate[i]]),
-                                   velocity=np.zeros(0), effort=np.zeros(0))
-            rec.write_message(gyro_topic, log, msg)
-        rec.write_message("/zvshape/carriage/joint_states", log, T[bags.JOINT_STATE](
-            header=hdr(i), name=["carriage"], position=np.array([pos[i]]),
-            velocity=np.array([0.0]), effort=np.zeros(0)))
-        moving = i_start <= i <= i_end
-        phase = (STOP if i >= i_stop else MOVING) if moving else (
-            PREROLL if i_start - preroll * 1000 <= i < i_start else HOLD)
-        rec.write_message("/zvshape/setpoint", log, T[bags.SETPOINT](
-            header=hdr(i), seq=i, move_id=move_id if phase != HOLD else 0,
-            move_sample=i - i_start if moving else 0, phase=phase, position=float(pos[i]),
-            velocity=0.16 / tf if moving else 0.0, acceleration=0.0, last=i == i_end))
-        kind = STARTED_EV if i == i_start else (end_event if i == i_end else None)
-        if events and kind:
-            stats = T["zvshape_interfaces/msg/SetpointStats"](
-                planned=int(planned_tf * 1000) + 1, sent=i_end - i_start + 1, late=0, missed=0,
-                received=0, missing=0, mean_period=1e-3, p99_period_error=0.0, max_lateness=0.0)
-            rec.write_message("/zvshape/move_event", log, T["zvshape_interfaces/msg/MoveEvent"](
-                header=hdr(i_start), move_id=move_id, event=kind, start_seq=i_start,
-                method="proposed", duration=planned_tf if kind == STARTED_EV else tf,
-                start_position=0.0, distance=0.16, settle_time=3.0,
-                stop_time=stop_time if kind != STARTED_EV else math.nan,
-                message=reason if kind != STARTED_EV else "", setpoint_stats=stats))
+        for (ns, _), rate in zip(streams, rates):
+            _write_sample(rec, T, ns, i, log, rate, t, pos, drop, gyro_type, gyro_topic, hdr, q,
+                          v3, cov, i_start, i_end, i_stop, preroll, move_id, tf, planned_tf,
+                          events, end_event, stop_time, reason)
     if abandon:  # what a SIGKILL leaves: the flushed chunks, no summary, no metadata.yaml
         rec.flush(force=True)
         killed = shutil.copytree(rec.path, Path(root) / (rec.path.name + "_killed"))
@@ -291,3 +278,43 @@ def make_bag(root, *, seconds=6.0, events=True, drop=(), gyro_type="sensor_msgs/
     rec.close()
     return rec.path
 
+
+def _write_sample(rec, T, ns, i, log, rate, t, pos, drop, gyro_type, gyro_topic, hdr, q, v3, cov,
+                  i_start, i_end, i_stop, preroll, move_id, tf, planned_tf, events, end_event,
+                  stop_time, reason):
+    """Sample ``i`` of every stream of the suite in namespace ``ns`` (for :func:`make_bag`)."""
+    from zvshape_ros.bag import types as bags
+
+    if not (drop and drop[0] <= t[i] < drop[1]):
+        if gyro_type == bags.IMU:
+            msg = T[bags.IMU](header=hdr(i), orientation=q(x=0.0, y=0.0, z=0.0, w=1.0),
+                              orientation_covariance=cov,
+                              angular_velocity=v3(x=0.0, y=0.0, z=float(rate[i])),
+                              angular_velocity_covariance=cov,
+                              linear_acceleration=v3(x=0.0, y=0.0, z=9.81),
+                              linear_acceleration_covariance=cov)
+        else:
+            msg = T[gyro_type](header=hdr(i), name=["x"], position=np.array([rate[i]]),
+                               velocity=np.zeros(0), effort=np.zeros(0))
+        rec.write_message(names.resolve(gyro_topic or names.GYRO_TOPIC, ns), log, msg)
+    rec.write_message(names.resolve(names.CARRIAGE_TOPIC, ns), log, T[bags.JOINT_STATE](
+        header=hdr(i), name=["carriage"], position=np.array([pos[i]]),
+        velocity=np.array([0.0]), effort=np.zeros(0)))
+    moving = i_start <= i <= i_end
+    phase = (STOP if i >= i_stop else MOVING) if moving else (
+        PREROLL if i_start - preroll * 1000 <= i < i_start else HOLD)
+    rec.write_message(names.resolve(names.SETPOINT_TOPIC, ns), log, T[bags.SETPOINT](
+        header=hdr(i), seq=i, move_id=move_id if phase != HOLD else 0,
+        move_sample=i - i_start if moving else 0, phase=phase, position=float(pos[i]),
+        velocity=0.16 / tf if moving else 0.0, acceleration=0.0, last=i == i_end))
+    kind = STARTED_EV if i == i_start else (end_event if i == i_end else None)
+    if events and kind:
+        stats = T["zvshape_interfaces/msg/SetpointStats"](
+            planned=int(planned_tf * 1000) + 1, sent=i_end - i_start + 1, late=0, missed=0,
+            received=0, missing=0, mean_period=1e-3, p99_period_error=0.0, max_lateness=0.0)
+        rec.write_message(names.resolve(names.EVENT_TOPIC, ns), log, T["zvshape_interfaces/msg/MoveEvent"](
+            header=hdr(i_start), move_id=move_id, event=kind, start_seq=i_start,
+            method="proposed", duration=planned_tf if kind == STARTED_EV else tf,
+            start_position=0.0, distance=0.16, settle_time=3.0,
+            stop_time=stop_time if kind != STARTED_EV else math.nan,
+            message=reason if kind != STARTED_EV else "", setpoint_stats=stats))

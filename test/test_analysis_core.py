@@ -9,6 +9,7 @@ from numpy.testing import assert_allclose
 
 from zvshape_ros.analysis.identify import identify_free_oscillation, write_modes_yaml
 from zvshape_ros.analysis.residual import evaluate_move
+from zvshape_ros import names
 from zvshape_ros.analysis.theta import GyroIntegrator, integrate_gyro
 from zvshape_ros.rig import find_config, load_rig_config, rig_config_from_dict, simulate
 from zvshape_ros.errors import InputError
@@ -238,7 +239,7 @@ def test_write_modes_yaml_round_trip(tmp_path):
     text = path.read_text()
     assert text.startswith("# Modes identified") and "# source: sim table4 seed 0" in text
     doc = yaml.safe_load(text)
-    params = doc["zvshape_shaper"]["ros__parameters"]
+    params = doc[names.parameter_key(names.SHAPER_NODE)]["ros__parameters"]
     assert_allclose(params["mode_frequencies"], [idn.fd])
     assert_allclose(params["damping_ratios"], [idn.zeta])
 

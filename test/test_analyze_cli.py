@@ -15,12 +15,18 @@ import pytest
 
 from helpers import (AMP, EXAMPLES, FD, FINISHED, PREROLL, START, STOPPED, TF, ZETA, make_bag,
                      rate_true, theta_true)
+from zvshape_ros import names
 from zvshape_ros.analysis import analyze as A
 from zvshape_ros.analysis.report import moves_from_run
 from zvshape_ros.bag.run import load_run
 from zvshape_ros.bag.types import JOINT_STATE
 from zvshape_ros.bag.writer import BagRecorder
 from zvshape_ros.cli import main
+
+# the suite's names as the nodes of the default namespace resolve them
+CARRIAGE = names.resolve(names.CARRIAGE_TOPIC)
+GYRO = names.resolve(names.GYRO_TOPIC)
+SETPOINTS = names.resolve(names.SETPOINT_TOPIC)
 
 
 @pytest.fixture(scope="module")
@@ -151,7 +157,7 @@ def test_bag_without_needed_topics_lists_what_it_has(tmp_path, capsys):
     rc = main(["analyze", str(rec.path)])
     err = capsys.readouterr().err
     assert rc == 2
-    assert "topic /zvshape/gyro not found" in err and "/chatter [std_msgs/msg/String, 1]" in err
+    assert f"topic {GYRO} not found" in err and "/chatter [std_msgs/msg/String, 1]" in err
 
 
 def test_gyro_topic_of_wrong_type(tmp_path, capsys):
@@ -165,7 +171,7 @@ def test_gyro_topic_of_wrong_type(tmp_path, capsys):
 def test_gap_in_gyro_stream_is_reported_not_integrated_across(tmp_path, capsys):
     bag = make_bag(tmp_path, drop=(2.5, 2.6))
     a = A.analyze_bag(bag)
-    assert any("gap(s) in the gyro stream" in w and "/zvshape/gyro" in w and "101.0 ms" in w
+    assert any("gap(s) in the gyro stream" in w and GYRO in w and "101.0 ms" in w
                for w in a.warnings)
     (m,) = a.moves
     assert m.gaps and m.gaps[0][0] == pytest.approx(2.5 - 1e-3 - START, abs=1e-9)
@@ -231,7 +237,7 @@ def test_stopped_move_too_short_a_residual_is_nan_and_says_why(tmp_path, capsys)
     assert m.note == ("residual not evaluated: the gyro data ends 0.31 s after t_f = 2.00 s, the fit "
                       "needs >= 0.70 s (one period of the planned f_d, 1.420 Hz)")
     assert m.setpoints["count"] == 2001 and m.setpoints["stop_count"] == 501
-    assert any("/zvshape/gyro, /zvshape/carriage/joint_states, /zvshape/setpoint end 2.31 s after "
+    assert any(f"{GYRO}, {CARRIAGE}, {SETPOINTS} end 2.31 s after "
                "the move start, before the end of its residual window" in x for x in a.lost), a.lost
     assert main(["analyze", str(bag), "--json", str(tmp_path / "a.json")]) == 0
     text = capsys.readouterr().out

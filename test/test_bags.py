@@ -21,6 +21,7 @@ import pytest
 import yaml
 
 from helpers import tmpfs
+from zvshape_ros import names
 from zvshape_ros.bag.errors import BagError, BagWriteError
 from zvshape_ros.bag.reader import list_topics, open_bag, read_messages
 from zvshape_ros.bag.run import find_gaps, load_run
@@ -36,11 +37,20 @@ from zvshape_interfaces.msg import MoveRequest, ResidualReport, Setpoint  # noqa
 ser = rclpy_ser.serialize_message
 T0 = 1_700_000_000  # [s] epoch of the synthetic run
 REPO = Path(__file__).resolve().parent.parent
+# the suite's topics as bags of the default namespace hold them (/zvshape/...)
+CARRIAGE = names.resolve(names.CARRIAGE_TOPIC)
+GYRO = names.resolve(names.GYRO_TOPIC)
+PLANNED = names.resolve(names.LEGACY_TRAJECTORY_TOPIC)
+PLAN_T = names.resolve(names.PLAN_TOPIC)
+REPORT = names.resolve(names.REPORT_TOPIC)
+REQUEST = names.resolve(names.LEGACY_REQUEST_TOPIC)
+SETPOINTS = names.resolve(names.SETPOINT_TOPIC)
+THETA = names.resolve(names.THETA_TOPIC)
 # the layout of bags recorded before MovePlan: request and planned trajectory on topics of their own
-TOPICS = {"/zvshape/gyro": IMU, "/zvshape/carriage/joint_states": JOINT_STATE,
-          "/zvshape/setpoint": SETPOINT, "/zvshape/request": "zvshape_interfaces/msg/MoveRequest",
-          "/zvshape/report": "zvshape_interfaces/msg/ResidualReport",
-          "/zvshape/planned_trajectory": "trajectory_msgs/msg/JointTrajectory"}
+TOPICS = {GYRO: IMU, CARRIAGE: JOINT_STATE,
+          SETPOINTS: SETPOINT, REQUEST: "zvshape_interfaces/msg/MoveRequest",
+          REPORT: "zvshape_interfaces/msg/ResidualReport",
+          PLANNED: "trajectory_msgs/msg/JointTrajectory"}
 
 
 def stamp(msg, i, rate=1000):
@@ -96,14 +106,14 @@ def record(root, n=10, name="run", **kw):
     """A bag of n samples per 1 kHz topic plus one request, trajectory, report."""
     with BagRecorder(root, name, TOPICS, **kw) as rec:
         t = T0 * 10**9
-        rec.write("/zvshape/request", t, ser(request()))
-        rec.write("/zvshape/planned_trajectory", t, ser(trajectory()))
+        rec.write(REQUEST, t, ser(request()))
+        rec.write(PLANNED, t, ser(trajectory()))
         for i in range(n):
             ti = t + i * 1_000_000 + 50_000
-            rec.write("/zvshape/gyro", ti, ser(imu(i)))
-            rec.write("/zvshape/carriage/joint_states", ti, ser(joint(i)))
-            rec.write("/zvshape/setpoint", ti, ser(setpoint(i)))
-        rec.write("/zvshape/report", t + n * 1_000_000, ser(report()))
+            rec.write(GYRO, ti, ser(imu(i)))
+            rec.write(CARRIAGE, ti, ser(joint(i)))
+            rec.write(SETPOINTS, ti, ser(setpoint(i)))
+        rec.write(REPORT, t + n * 1_000_000, ser(report()))
     return rec.path
 
 
@@ -113,7 +123,7 @@ def test_metadata_is_rosbag2_jazzy(tmp_path):
     assert info["version"] == 9 and info["storage_identifier"] == "mcap"
     assert info["relative_file_paths"] == [path.name + ".mcap"] and info["message_count"] == 33
     topics = {t["topic_metadata"]["name"]: t for t in info["topics_with_message_count"]}
-    gyro = topics["/zvshape/gyro"]
+    gyro = topics[GYRO]
     assert gyro["message_count"] == 10
     assert gyro["topic_metadata"]["offered_qos_profiles"][0]["reliability"] == "reliable"
     assert gyro["topic_metadata"]["type_description_hash"].startswith("RIHS01_")
@@ -125,22 +135,22 @@ def test_round_trip_rosbags(tmp_path):
     for topic, t, msg in read_messages(path):
         got.setdefault(topic, []).append((t, msg))
     assert {k: len(v) for k, v in got.items()} == {**{k: 10 for k in TOPICS}, **dict.fromkeys(
-        ["/zvshape/request", "/zvshape/report", "/zvshape/planned_trajectory"], 1)}
-    g = got["/zvshape/gyro"][3][1]
+        [REQUEST, REPORT, PLANNED], 1)}
+    g = got[GYRO][3][1]
     assert (g.header.stamp.sec, g.header.stamp.nanosec, g.header.frame_id) == (T0, 3_000_000, "gyro")
     assert g.angular_velocity.z == np.sin(3 / 50) and g.orientation_covariance[0] == -1.0
-    s = got["/zvshape/setpoint"][9][1]
+    s = got[SETPOINTS][9][1]
     assert (s.seq, s.move_id, s.move_sample, s.acceleration, s.last) == (109, 7, 9, 7.5, True)
-    j = got["/zvshape/carriage/joint_states"][5][1]
+    j = got[CARRIAGE][5][1]
     assert j.name == ["carriage"] and j.position.tolist() == [5e-4] and j.effort.size == 0
-    r = got["/zvshape/request"][0][1]
+    r = got[REQUEST][0][1]
     assert (r.method, r.unshaped, r.distance) == ("zv", "versine", 0.22)
     assert r.mode_frequencies.tolist() == [1.42, 4.0]
-    rep = got["/zvshape/report"][0][1]
+    rep = got[REPORT][0][1]
     assert rep.setpoint_stats.planned == 900 and rep.setpoint_stats.p99_period_error == 1.5e-4
-    tr = got["/zvshape/planned_trajectory"][0][1]
+    tr = got[PLANNED][0][1]
     assert [p.positions.tolist() for p in tr.points] == [[0.0], [0.1], [0.2]]
-    assert got["/zvshape/gyro"][3][0] == T0 * 10**9 + 3_050_000  # log time as written
+    assert got[GYRO][3][0] == T0 * 10**9 + 3_050_000  # log time as written
 
 
 def test_round_trip_mcap_library(tmp_path):
@@ -154,15 +164,15 @@ def test_round_trip_mcap_library(tmp_path):
         for schema, channel, message, msg in reader.iter_decoded_messages():
             got.setdefault(channel.topic, []).append(msg)
             assert schema.encoding == "ros2msg" and channel.message_encoding == "cdr"
-    assert len(got["/zvshape/gyro"]) == 10
-    assert got["/zvshape/gyro"][4].angular_velocity.z == np.sin(4 / 50)
-    s = got["/zvshape/setpoint"][9]
+    assert len(got[GYRO]) == 10
+    assert got[GYRO][4].angular_velocity.z == np.sin(4 / 50)
+    s = got[SETPOINTS][9]
     assert (s.seq, s.move_id, s.move_sample, s.last) == (109, 7, 9, True)
-    r = got["/zvshape/request"][0]
+    r = got[REQUEST][0]
     assert r.method == "zv" and list(r.mode_frequencies) == [1.42, 4.0]
-    rep = got["/zvshape/report"][0]
+    rep = got[REPORT][0]
     assert rep.setpoint_stats.planned == 900 and rep.identified_fd == 1.42
-    assert list(got["/zvshape/planned_trajectory"][0].points[2].accelerations) == [0.3 * 2]
+    assert list(got[PLANNED][0].points[2].accelerations) == [0.3 * 2]
 
 
 def test_constants_without_comments():
@@ -183,12 +193,12 @@ def test_never_overwrites(tmp_path, monkeypatch):
 
 def test_closes_on_exception(tmp_path):
     with pytest.raises(RuntimeError, match="move failed"):
-        with BagRecorder(tmp_path, "fail", {"/zvshape/gyro": IMU}) as rec:
-            rec.write("/zvshape/gyro", 5, ser(imu(0)))
+        with BagRecorder(tmp_path, "fail", {GYRO: IMU}) as rec:
+            rec.write(GYRO, 5, ser(imu(0)))
             raise RuntimeError("move failed")
-    assert rec.closed and list_topics(rec.path) == {"/zvshape/gyro": (IMU, 1)}
+    assert rec.closed and list_topics(rec.path) == {GYRO: (IMU, 1)}
     rec.close()  # idempotent
-    assert rec.write("/zvshape/gyro", 6, ser(imu(1))) is False and rec.dropped == 1
+    assert rec.write(GYRO, 6, ser(imu(1))) is False and rec.dropped == 1
 
 
 def test_recorder_errors(tmp_path):
@@ -223,7 +233,7 @@ def test_qos_profile_from_rclpy():
 def test_single_mcap_and_folder_without_metadata(tmp_path):
     path = record(tmp_path, custom_data={"move_id": 2**40 + 7, "outcome": "finished"})
     mcap = path / (path.name + ".mcap")
-    assert list_topics(mcap)["/zvshape/gyro"] == (IMU, 10)
+    assert list_topics(mcap)[GYRO] == (IMU, 10)
     run = load_run(mcap)  # a single file: nothing is missing
     assert not run.warnings and run.has_metadata is None and run.custom_data["outcome"] == "finished"
     (path / "metadata.yaml").unlink()  # as when the recorder could not write it
@@ -316,7 +326,7 @@ def test_bad_paths(tmp_path):
 
 def test_missing_topic_lists_topics(tmp_path):
     path = record(tmp_path)
-    with pytest.raises(BagError, match=r"topic /imu not found; the bag has .*/zvshape/gyro \[sensor_msgs/msg/Imu, 10\]"):
+    with pytest.raises(BagError, match=r"topic /imu not found; the bag has .*" + re.escape(GYRO) + r" \[sensor_msgs/msg/Imu, 10\]"):
         load_run(path, gyro_topic="/imu")
     run = load_run(path, setpoint_topic="/absent")  # optional topics may be absent
     assert run.setpoints["seq"].size == 0 and run.setpoints["seq"].dtype == np.uint64
@@ -324,9 +334,9 @@ def test_missing_topic_lists_topics(tmp_path):
 
 def test_wrong_gyro_type(tmp_path):
     path = record(tmp_path)
-    with pytest.raises(BagError, match=str(path) + r".*topic /zvshape/setpoint has type "
+    with pytest.raises(BagError, match=str(path) + ".*topic " + re.escape(SETPOINTS) + " has type "
                        r"zvshape_interfaces/msg/Setpoint, expected sensor_msgs/msg/Imu"):
-        load_run(path, gyro_topic="/zvshape/setpoint")
+        load_run(path, gyro_topic=SETPOINTS)
 
 
 def test_find_gaps():
@@ -357,7 +367,7 @@ def test_typestore_has_the_new_interfaces():
 
 
 def new_layout_bag(root, n=20):
-    """MovePlan, phased setpoints with a uint64 id, the evaluator's /zvshape/theta."""
+    """MovePlan, phased setpoints with a uint64 id, the evaluator's theta."""
     store = typestore()
     T = store.types
     hdr = lambda i: T["std_msgs/msg/Header"](  # noqa: E731
@@ -375,16 +385,16 @@ def new_layout_bag(root, n=20):
                         mode_frequencies=np.array([1.42]), damping_ratios=np.array([0.15]),
                         predicted_peak=0.01, predicted_residual=1e-6)
     phases = [PHASE_HOLD] * 2 + [PHASE_PREROLL] * 5 + [PHASE_MOVE] * 8 + [PHASE_STOP] * 5
-    with BagRecorder(root, "new", {"/zvshape/move_plan": PLAN, "/zvshape/setpoint": SETPOINT,
-                                        "/zvshape/theta": ANGLE}) as rec:
-        rec.write_message("/zvshape/move_plan", T0 * 10**9, plan)
+    with BagRecorder(root, "new", {PLAN_T: PLAN, SETPOINTS: SETPOINT,
+                                        THETA: ANGLE}) as rec:
+        rec.write_message(PLAN_T, T0 * 10**9, plan)
         for i in range(n):
             ph = phases[i]
-            rec.write_message("/zvshape/setpoint", T0 * 10**9 + i, T[SETPOINT](
+            rec.write_message(SETPOINTS, T0 * 10**9 + i, T[SETPOINT](
                 header=hdr(i), seq=2**33 + i, move_id=MOVE_ID if ph else 0,
                 move_sample=max(i - 7, 0) if ph >= PHASE_MOVE else 0, phase=ph,
                 position=0.05 + 1e-3 * i, velocity=0.1, acceleration=0.0, last=i == n - 1))
-            rec.write_message("/zvshape/theta", T0 * 10**9 + i, T[ANGLE](
+            rec.write_message(THETA, T0 * 10**9 + i, T[ANGLE](
                 header=hdr(i), angle=1e-3 * i, rate=0.5, bias=0.01))
     return rec.path
 
@@ -495,7 +505,7 @@ def write_until_full(rec, limit=100_000):
     raw = ser(imu(0))
     for i in range(limit):
         try:
-            rec.write("/zvshape/gyro", T0 * 10**9 + i * 1_000_000, raw)
+            rec.write(GYRO, T0 * 10**9 + i * 1_000_000, raw)
         except BagWriteError as err:
             return err, i + 1
     pytest.fail(f"{limit} writes and no BagWriteError")
@@ -505,14 +515,14 @@ def test_full_disk_fails_once_then_drops_and_closes_what_it_can(small_disk):
     earlier = record(small_disk, n=200, name="earlier")
     before = list_topics(earlier)
     fill(small_disk, 300_000)
-    rec = BagRecorder(small_disk, "full", {"/zvshape/gyro": IMU}, custom_data={"move_id": MOVE_ID})
+    rec = BagRecorder(small_disk, "full", {GYRO: IMU}, custom_data={"move_id": MOVE_ID})
     err, n = write_until_full(rec)
     assert re.fullmatch(rf"disk full while recording to {re.escape(str(rec.path))}: "
                         rf"\[Errno 28\] No space left on device", str(err))
     assert isinstance(err, BagError) and err.os_error.errno == 28 and rec.failed
     assert rec.error == str(err) and rec.message_count == n
     # failed-closed: dropped and counted, never raised again
-    assert rec.write("/zvshape/gyro", 1, ser(imu(1))) is False
+    assert rec.write(GYRO, 1, ser(imu(1))) is False
     assert rec.flush(force=True) is False and rec.dropped == 1
     rec.close()  # the disk is still full: no summary; never raises
     rec.close()
@@ -522,7 +532,7 @@ def test_full_disk_fails_once_then_drops_and_closes_what_it_can(small_disk):
     with pytest.warns(RuntimeWarning):
         bag = open_bag(rec.path)
     assert bag.recovered and bag.warnings[-1].kind == "no_summary"
-    got = bag.topics["/zvshape/gyro"][1]
+    got = bag.topics[GYRO][1]
     assert 0 < got < n
     if rec.metadata_written:  # the space the failed chunk took back may hold metadata.yaml
         assert bag.custom_data["error"] == rec.error and bag.custom_data["move_id"] == str(MOVE_ID)
@@ -537,7 +547,7 @@ def test_full_disk_fails_once_then_drops_and_closes_what_it_can(small_disk):
             f.flush()
     names = sorted(p.name for p in small_disk.iterdir())
     with pytest.raises(BagWriteError, match="disk full while recording to"):
-        BagRecorder(small_disk, "nospace", {"/zvshape/gyro": IMU})
+        BagRecorder(small_disk, "nospace", {GYRO: IMU})
     assert sorted(p.name for p in small_disk.iterdir()) == names
     # space back: earlier bags are intact, the next recording is normal
     (small_disk / "filler").unlink()
@@ -549,15 +559,15 @@ def test_full_disk_fails_once_then_drops_and_closes_what_it_can(small_disk):
 
 def test_full_disk_then_space_back_before_close_finishes_the_bag(small_disk):
     filler = fill(small_disk, 300_000)
-    rec = BagRecorder(small_disk, "full", {"/zvshape/gyro": IMU})
+    rec = BagRecorder(small_disk, "full", {GYRO: IMU})
     err, n = write_until_full(rec)
-    assert rec.write("/zvshape/gyro", 1, ser(imu(1))) is False
+    assert rec.write(GYRO, 1, ser(imu(1))) is False
     filler.unlink()
     rec.close()
     assert rec.mcap_complete and rec.metadata_written and rec.failures == [str(err)]
     bag = open_bag(rec.path)  # read by rosbags, no recovery needed
     assert not bag.warnings and not bag.recovered
-    assert bag.topics["/zvshape/gyro"][1] == n  # everything up to the failing write
+    assert bag.topics[GYRO][1] == n  # everything up to the failing write
     assert bag.custom_data == {"error": str(err), "dropped_messages": "1"}
     from mcap.reader import make_reader  # another reader agrees
     with open(next(rec.path.glob("*.mcap")), "rb") as f:

@@ -16,6 +16,9 @@ import pytest
 from helpers import ALL_NODES, spin_until, tmpfs, wait_for, wait_future
 from zvshape_ros import names, rosenv
 
+# the suite's names as the nodes of the default namespace resolve them
+CARRIAGE = names.resolve(names.CARRIAGE_TOPIC)
+
 pytestmark = pytest.mark.ros
 
 
@@ -51,7 +54,7 @@ def test_a_player_without_a_rig_streams_nothing(start_node, ros_node):
     assert spin_until(ros_node, lambda: ros_node.count_publishers(names.SETPOINT_TOPIC) > 0, 30.0)
     spin_until(ros_node, lambda: samples, 2.0)
     assert samples == [], "a player that does not know the carriage's position streamed"
-    assert "waiting for /zvshape/carriage/joint_states" in player.output()
+    assert f"waiting for {CARRIAGE}" in player.output()
     rig = start_node("rig_simulator", "--ros-args", "-p", "config:=ideal",
                      "-p", "start_position:=0.02")
     assert spin_until(ros_node, lambda: samples, 30.0), rig.output()
@@ -267,6 +270,7 @@ _SLOW_DISK = """\
 # writes stall once for {stall} s, as an SD card or a network disk does now and then.
 import time
 from zvshape_ros.bag import writer
+
 
 _write, _count = writer.BagRecorder.write, [0]
 

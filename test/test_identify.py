@@ -12,8 +12,12 @@ import pytest
 import yaml
 
 from helpers import EXAMPLES, FD, ZETA, make_bag
+from zvshape_ros import names
 from zvshape_ros.cli import main
 from zvshape_ros.rig.config import load_rig_config
+
+# the suite's names as the nodes of the default namespace resolve them
+GYRO = names.resolve(names.GYRO_TOPIC)
 
 RIGS = {"measured_unshaped": "measured", "table4_zv": "table4"}
 
@@ -38,7 +42,7 @@ def test_identify_example_bag(name, tmp_path, capsys):
     assert main(["identify", str(bag), "--write", str(out), "--json", "-"]) == 0
     doc = json.loads(capsys.readouterr().out)
     check(doc, RIGS[name])
-    params = yaml.safe_load(out.read_text())["zvshape_shaper"]["ros__parameters"]
+    params = yaml.safe_load(out.read_text())[names.parameter_key(names.SHAPER_NODE)]["ros__parameters"]
     assert params["mode_frequencies"][0] == pytest.approx(doc["identification"]["fd"])
     assert params["damping_ratios"][0] == pytest.approx(doc["identification"]["zeta"])
 
@@ -96,7 +100,7 @@ def test_identify_bag_without_gyro(tmp_path, capsys):
     with BagRecorder(tmp_path, "chatter", [("/chatter", "std_msgs/msg/String")]) as rec:
         rec.write_message("/chatter", 1, rec.types["std_msgs/msg/String"](data="hi"))
     assert main(["identify", str(rec.path)]) == 1
-    assert "topic /zvshape/gyro not found" in capsys.readouterr().err
+    assert f"topic {GYRO} not found" in capsys.readouterr().err
 
 
 @pytest.mark.ros

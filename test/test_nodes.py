@@ -13,7 +13,16 @@ import numpy as np
 import pytest
 
 from helpers import spin_until, wait_for
-from zvshape_ros import rosenv
+from zvshape_ros import names, rosenv
+
+# the suite's names as the nodes of the default namespace resolve them
+CARRIAGE = names.resolve(names.CARRIAGE_TOPIC)
+EVENT = names.resolve(names.EVENT_TOPIC)
+GYRO = names.resolve(names.GYRO_TOPIC)
+PLAN_T = names.resolve(names.PLAN_TOPIC)
+REPORT = names.resolve(names.REPORT_TOPIC)
+RIG_STATS = names.resolve(names.RIG_STATS_TOPIC)
+SETPOINTS = names.resolve(names.SETPOINT_TOPIC)
 
 pytestmark = pytest.mark.ros
 
@@ -59,13 +68,13 @@ def test_bags_open_with_rosbags_and_the_mcap_reader(suite):
                                    if k.startswith("zvshape_interfaces/")})
         for conn, _, raw in reader.messages():
             counts[conn.topic] = counts.get(conn.topic, 0) + 1
-            if conn.topic == "/zvshape/report":
+            if conn.topic == REPORT:
                 report = reader.deserialize(raw, conn.msgtype)
     assert report.move_id == result.report.move_id
     assert report.residual_amplitude == result.residual_amplitude
     # the bag alone must hold the bias window (0.5 s), the move (0.8 s) and the residual
     # window (1.5 s): the gyro at 1 kHz
-    assert counts["/zvshape/gyro"] >= 500 + 800 + 1500
+    assert counts[GYRO] >= 500 + 800 + 1500
     # the recorder answered START once every topic was matched: the bag alone gives the
     # live report, from the same gyro samples (bias window included)
     from zvshape_ros.analysis.analyze import analyze_bag
@@ -73,19 +82,19 @@ def test_bags_open_with_rosbags_and_the_mcap_reader(suite):
     assert move.fields["gyro_samples"] == result.report.gyro_samples
     assert move.fields["residual_amplitude"] == pytest.approx(result.residual_amplitude, abs=1e-9)
     # the bag holds its own move: one plan, its two events, one report, one rig statistics
-    assert counts["/zvshape/move_plan"] == 1 and counts["/zvshape/move_event"] == 2
-    assert counts["/zvshape/report"] == 1 and counts["/zvshape/rig/move_stats"] == 1
+    assert counts[PLAN_T] == 1 and counts[EVENT] == 2
+    assert counts[REPORT] == 1 and counts[RIG_STATS] == 1
     mcap_file = next(bag.glob("*.mcap"))
     seen = {}
     with open(mcap_file, "rb") as fh:
         for _, channel, _, msg in make_reader(fh, decoder_factories=[DecoderFactory()]) \
-                .iter_decoded_messages(topics=["/zvshape/move_plan", "/zvshape/setpoint"]):
+                .iter_decoded_messages(topics=[PLAN_T, SETPOINTS]):
             seen.setdefault(channel.topic, msg)
-    assert seen["/zvshape/move_plan"].request.method == "zv"
-    assert seen["/zvshape/move_plan"].request.distance == pytest.approx(0.1)
-    assert seen["/zvshape/move_plan"].move_id == result.move_id
-    assert len(seen["/zvshape/move_plan"].trajectory.points) == 801
-    assert hasattr(seen["/zvshape/setpoint"], "phase")
+    assert seen[PLAN_T].request.method == "zv"
+    assert seen[PLAN_T].request.distance == pytest.approx(0.1)
+    assert seen[PLAN_T].move_id == result.move_id
+    assert len(seen[PLAN_T].trajectory.points) == 801
+    assert hasattr(seen[SETPOINTS], "phase")
 
 
 @pytest.mark.parametrize("fields, field_name", [
@@ -130,7 +139,7 @@ def test_player_without_a_simulator_says_so(suite):
     suite.start(nodes=("shaper", "evaluator", "recorder", "player"), player={"rig_wait": 1.0})
     status, result, _ = suite.execute(distance=0.1, duration=0.8)
     assert status == GoalStatus.STATUS_ABORTED
-    assert "no rig" in result.message and "/zvshape/carriage/joint_states" in result.message
+    assert "no rig" in result.message and CARRIAGE in result.message
     assert result.bag_path == ""
 
 
@@ -176,7 +185,7 @@ def test_simulator_killed_mid_move_aborts_and_the_bag_stays_readable(suite):
     assert "rig lost" in response.result.message
     bag = Path(response.result.bag_path)
     assert wait_for(lambda: (bag / "metadata.yaml").is_file(), 10.0)
-    assert list_topics(bag)["/zvshape/move_event"][1] == 2   # STARTED and ABORTED
+    assert list_topics(bag)[EVENT][1] == 2   # STARTED and ABORTED
 
 
 def _children_of(pattern):
@@ -202,7 +211,7 @@ def test_ctrl_c_of_the_demo_leaves_no_process_and_readable_bags(tmp_path, ros_do
     for bag in bags.iterdir():
         assert (bag / "metadata.yaml").is_file(), (
             f"{bag}\n{output}\n" + (out / "logs" / "recorder.log").read_text())
-        assert "/zvshape/gyro" in list_topics(bag)
+        assert GYRO in list_topics(bag)
 
 
 def test_demo_runs_end_to_end_with_table_plots_and_report(tmp_path, ros_domain):

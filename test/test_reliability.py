@@ -210,7 +210,7 @@ def _set(node, target, **values):
     from rcl_interfaces.srv import SetParameters
     from rclpy.parameter import Parameter
 
-    client = node.create_client(SetParameters, f"/{target}/set_parameters")
+    client = node.create_client(SetParameters, names.resolve(f"{target}/set_parameters"))
     assert spin_until(node, client.service_is_ready, 20.0)
     request = SetParameters.Request(parameters=[Parameter(k, value=v).to_parameter_msg()
                                                 for k, v in values.items()])

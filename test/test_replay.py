@@ -12,29 +12,34 @@ import sys
 import pytest
 
 from helpers import make_bag, spin_until
-from zvshape_ros import rosenv
+from zvshape_ros import names, rosenv
 from zvshape_ros.analysis import analyze as A
 from zvshape_ros.cli.replay import load_messages
+
+# the suite's names as the nodes of the default namespace resolve them
+EVENT = names.resolve(names.EVENT_TOPIC)
+GYRO = names.resolve(names.GYRO_TOPIC)
+PLAN_T = names.resolve(names.PLAN_TOPIC)
 
 pytest.importorskip("rclpy")
 
 
 def test_load_messages_selects_topics_and_reads_qos(tmp_path):
     bag = make_bag(tmp_path, seconds=2.0)
-    topics, messages, warns = load_messages(bag, ["/zvshape/gyro", "/zvshape/move_event"])
-    assert set(topics) == {"/zvshape/gyro", "/zvshape/move_event"} and not warns
+    topics, messages, warns = load_messages(bag, [GYRO, EVENT])
+    assert set(topics) == {GYRO, EVENT} and not warns
     assert len(messages) == 2000 + 2
     assert all(a[1] <= b[1] for a, b in zip(messages, messages[1:]))  # log-time order
-    typ, qos = topics["/zvshape/gyro"]
+    typ, qos = topics[GYRO]
     assert typ == "sensor_msgs/msg/Imu" and qos is not None
 
 
 def test_bag_of_a_killed_recorder_replays_with_its_qos(tmp_path):
     # no metadata.yaml, no MCAP summary: the messages, the warnings and the offered QoS
     bag = make_bag(tmp_path, seconds=1.0, plan=True, abandon=True)
-    topics, messages, warns = load_messages(bag, ["/zvshape/move_plan", "/zvshape/gyro"])
+    topics, messages, warns = load_messages(bag, [PLAN_T, GYRO])
     assert len(messages) == 1 + 1000 and "no metadata.yaml" in warns[0] and "without summary" in warns[1]
-    assert topics["/zvshape/move_plan"][1].durability.name == "TRANSIENT_LOCAL"  # latched, as offered
+    assert topics[PLAN_T][1].durability.name == "TRANSIENT_LOCAL"  # latched, as offered
 
 
 def test_unknown_topic_lists_the_bags_topics(tmp_path, capsys):
@@ -42,7 +47,7 @@ def test_unknown_topic_lists_the_bags_topics(tmp_path, capsys):
     bag = make_bag(tmp_path, seconds=1.0)
     assert main(["replay", str(bag), "--topics", "/nope"]) == 1
     err = capsys.readouterr().err
-    assert "no topic /nope" in err and "/zvshape/gyro [sensor_msgs/msg/Imu" in err
+    assert "no topic /nope" in err and f"{GYRO} [sensor_msgs/msg/Imu" in err
 
 
 @pytest.mark.ros

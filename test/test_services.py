@@ -32,7 +32,7 @@ def _call_at_once(ros_context, n, timeout):
         node = rclpy.create_node(f"many_{os.getpid()}_{k}", context=ros_context)
         executor.add_node(node)
         nodes.append(node)
-        clients.append(node.create_client(PlanMove, names.PLAN_SERVICE,
+        clients.append(node.create_client(PlanMove, names.resolve(names.PLAN_SERVICE),
                                           qos_profile=qos.SERVICE_QOS))
     ready = spin_executor(executor, lambda: all(c.service_is_ready() for c in clients), 60.0)
     assert ready, "not every client saw the service"

@@ -7,9 +7,14 @@ from pathlib import Path
 import pytest
 
 from helpers import executable, spin_until, wait_future
+from zvshape_ros import names
+from zvshape_ros.names import NODE_NAMES
 
 NODES = ("shaper", "player", "rig_simulator", "evaluator", "recorder")
-from zvshape_ros.names import NODE_NAMES
+
+# the suite's names as the nodes of the default namespace resolve them
+EXECUTE = names.resolve(names.EXECUTE_ACTION)
+PLAN_SRV = names.resolve(names.PLAN_SERVICE)
 
 
 def test_generated_interfaces_import():
@@ -77,7 +82,7 @@ def test_plan_move_request_response_between_processes(start_node, ros_node):
     from zvshape_interfaces.srv import PlanMove
 
     shaper = start_node("shaper")
-    client = ros_node.create_client(PlanMove, "/zvshape/plan_move")
+    client = ros_node.create_client(PlanMove, PLAN_SRV)
     assert spin_until(ros_node, client.service_is_ready, 30.0), shaper.output()
     request = PlanMove.Request()
     request.move.distance = 0.16
@@ -106,9 +111,9 @@ def test_execute_move_goal_feedback_result_between_processes(start_node, ros_nod
     evaluator = start_node("evaluator")
     start_node("recorder", "--ros-args", "-p", f"bag_root:={tmp_path / 'bags'}")
     player = start_node("player")
-    client = ActionClient(ros_node, ExecuteMove, "/zvshape/execute_move")
+    client = ActionClient(ros_node, ExecuteMove, EXECUTE)
     assert spin_until(ros_node, client.server_is_ready, 30.0), player.output()
-    plan = ros_node.create_client(PlanMove, "/zvshape/plan_move")
+    plan = ros_node.create_client(PlanMove, PLAN_SRV)
     assert spin_until(ros_node, plan.service_is_ready, 30.0)
     feedback = []
     goal = ExecuteMove.Goal()

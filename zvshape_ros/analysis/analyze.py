@@ -36,7 +36,7 @@ from zvshape_ros.analysis.report import (evaluate_run, moves_from_run, report_to
 from zvshape_ros.bag.errors import BagError
 from zvshape_ros.bag.run import find_gaps, load_run
 from zvshape_ros.bag.types import PHASE_MOVE, PHASE_STOP
-from zvshape_ros.names import CARRIAGE_TOPIC, EVENT_TOPIC, GYRO_TOPIC, SETPOINT_TOPIC
+from zvshape_ros.names import CARRIAGE_TOPIC, GYRO_TOPIC, SETPOINT_TOPIC
 
 #: ResidualReport fields that are angles [rad]; the live comparison is over these.
 ANGLE_FIELDS = ("residual_amplitude", "residual_peak", "peak_transient")
@@ -321,7 +321,7 @@ def free_oscillation(run, t_start=None, t_end=None, rest_window=0.5, max_modes=2
 
 def identify_bag(path, *, gyro_topic=GYRO_TOPIC, gyro_axis="z", carriage_topic=CARRIAGE_TOPIC,
                  rest_window=0.5,
-                 t_start=None, t_end=None, after=0.3, max_modes=2):
+                 t_start=None, t_end=None, after=0.3, max_modes=2, namespace=None):
     """Identify f_d and zeta from the free oscillation in a bag.
 
     With move events and no ``t_start``: theta is integrated as the evaluator does for
@@ -332,7 +332,7 @@ def identify_bag(path, *, gyro_topic=GYRO_TOPIC, gyro_axis="z", carriage_topic=C
     Parameters
     ----------
     path : str or os.PathLike
-    gyro_topic, gyro_axis, carriage_topic
+    gyro_topic, gyro_axis, carriage_topic, namespace
         As in :func:`analyze_bag`; the carriage topic is optional here.
     rest_window : float
         Gyro bias window [s].
@@ -362,7 +362,8 @@ def identify_bag(path, *, gyro_topic=GYRO_TOPIC, gyro_axis="z", carriage_topic=C
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         run = load_run(path, gyro_topic, carriage_topic, None, gyro_axis=gyro_axis,
-                             angle_topic=None, require=("gyro",))
+                       angle_topic=None, require=("gyro",), namespace=namespace)
+    gyro_topic = run.resolved["gyro"]
     if run.gyro_t.size == 0:
         raise BagError(f"{path}: topic {gyro_topic} has no message")
     notes = [str(w) for w in run.warnings] + stream_gap_warnings(run, gyro_topic)
@@ -393,7 +394,8 @@ def identify_bag(path, *, gyro_topic=GYRO_TOPIC, gyro_axis="z", carriage_topic=C
 
 def analyze_bag(path, *, gyro_topic=GYRO_TOPIC, carriage_topic=CARRIAGE_TOPIC,
                 setpoint_topic=SETPOINT_TOPIC, gyro_axis="z", move_start=None, duration=None,
-                window=3.0, rest_window=0.5, settling_threshold=math.radians(0.5)):
+                window=3.0, rest_window=0.5, settling_threshold=math.radians(0.5),
+                namespace=None):
     """Analyse one bag.
 
     Parameters
@@ -402,7 +404,11 @@ def analyze_bag(path, *, gyro_topic=GYRO_TOPIC, carriage_topic=CARRIAGE_TOPIC,
         rosbag2 folder or ``.mcap`` file.
     gyro_topic, carriage_topic, setpoint_topic : str
         ``sensor_msgs/msg/Imu``, ``sensor_msgs/msg/JointState`` and (optional)
-        ``zvshape_interfaces/msg/Setpoint`` topics.
+        ``zvshape_interfaces/msg/Setpoint`` topics; relative names (the defaults) are
+        resolved within the suite's namespace in the bag (see ``namespace``).
+    namespace : str, optional
+        Which suite to analyse when the bag holds several (``"crane_a"``); default: the
+        only one it holds.
     gyro_axis : {"x", "y", "z"}
         Component of ``angular_velocity`` that is the pendulum rate.
     move_start : float, optional
@@ -438,8 +444,11 @@ def analyze_bag(path, *, gyro_topic=GYRO_TOPIC, carriage_topic=CARRIAGE_TOPIC,
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # recoveries are in run.warnings
         run = load_run(path, gyro_topic, carriage_topic,
-                             setpoint_topic if setpoint_topic else None, gyro_axis=gyro_axis,
-                             angle_topic=None)  # theta is recomputed, the evaluator's is not read
+                       setpoint_topic if setpoint_topic else None, gyro_axis=gyro_axis,
+                       angle_topic=None,  # theta is recomputed, the evaluator's is not read
+                       namespace=namespace)
+    gyro_topic, carriage_topic = run.resolved["gyro"], run.resolved["carriage"]
+    setpoint_topic, event_topic = run.resolved["setpoint"], run.resolved["event"]
     if run.gyro_t.size == 0:
         raise BagError(f"{path}: topic {gyro_topic} has no message")
     notes = [str(w) for w in run.warnings] + stream_gap_warnings(run, gyro_topic)
@@ -473,7 +482,7 @@ def analyze_bag(path, *, gyro_topic=GYRO_TOPIC, carriage_topic=CARRIAGE_TOPIC,
         if not moves:
             notes.append(f"{path}: the move events in the bag hold no started or ended move")
     else:
-        notes.append(f"{path}: no move events (topic {EVENT_TOPIC}); analysing the free "
+        notes.append(f"{path}: no move events (topic {event_topic}); analysing the free "
                      f"oscillation of {gyro_topic} (give --move-start and --duration for a move)")
         try:
             t, theta, ident = free_oscillation(run, rest_window=rest_window)

@@ -32,6 +32,7 @@ from scipy.optimize import least_squares
 from scipy.signal import butter, sosfiltfilt
 
 from zvshape_ros.analysis.theta import check_series
+from zvshape_ros import names
 from zvshape_ros.errors import InputError
 
 TWO_PI = 2.0 * math.pi
@@ -438,7 +439,7 @@ def identify_free_oscillation(t, theta, t_start=None, t_end=None, max_modes=2, f
                           float(t[0]), float(t[-1]), int(t.size), fit.rms, clear, notes)
 
 
-def write_modes_yaml(path, identification, source="", node="zvshape_shaper", all_modes=True):
+def write_modes_yaml(path, identification, source="", node=names.SHAPER_NODE, all_modes=True):
     """Write a shaper parameter file with the identified modes.
 
     Parameters
@@ -469,7 +470,7 @@ def write_modes_yaml(path, identification, source="", node="zvshape_shaper", all
     if d is not None:
         lines.append(f"# log decrement ({identification.n_extrema} extrema): fd = {d.fd:.5f} +- {d.fd_std:.2g} Hz, "
                      f"zeta = {d.zeta:.5f} +- {d.zeta_std:.2g}")
-    body = {node: {"ros__parameters": {"mode_frequencies": [float(m.fd) for m in modes],
+    body = {names.parameter_key(node): {"ros__parameters": {"mode_frequencies": [float(m.fd) for m in modes],
                                        "damping_ratios": [float(m.zeta) for m in modes]}}}
     path = Path(path)
     path.write_text("\n".join(lines) + "\n" + yaml.safe_dump(body, default_flow_style=None, sort_keys=False))

@@ -16,9 +16,61 @@ from zvshape_ros.bag.errors import BagError
 from zvshape_ros.bag.reader import open_bag
 from zvshape_ros.bag.types import (ANGLE, IMU, JOINT_STATE, PHASE_HOLD, PHASE_MOVE, PLAN, SETPOINT,
                                    deserialize, to_dict, typestore)
+from zvshape_ros import names as _names
 from zvshape_ros.names import (CARRIAGE_TOPIC, EVENT_TOPIC, GYRO_TOPIC, JOINT, LEGACY_REQUEST_TOPIC,
                                LEGACY_TRAJECTORY_TOPIC, PLAN_TOPIC, REPORT_TOPIC, SETPOINT_TOPIC,
                                THETA_TOPIC)
+
+
+def suite_namespace(topics, namespace=None, path=""):
+    """The namespace of the node suite whose topics a bag holds.
+
+    Parameters
+    ----------
+    topics : iterable of str
+        The bag's topics.
+    namespace : str, optional
+        The one the user chose (``"crane_a"`` or ``"/crane_a"``).
+    path : str
+        For messages.
+
+    Returns
+    -------
+    str
+        ``namespace`` (absolute) if given; else the one namespace under which the bag holds
+        the suite's topics (found by suffix against :mod:`zvshape_ros.names`), or
+        :data:`~zvshape_ros.names.DEFAULT_NAMESPACE` if it holds none (a bag of another
+        recorder: its topics are then named by the user).
+
+    Raises
+    ------
+    BagError
+        ``namespace`` is not a valid namespace, or the bag holds the suite's topics under
+        another one only, or under several and none was chosen (the message lists them).
+
+    Examples
+    --------
+    >>> suite_namespace(["/crane_a/gyro", "/crane_a/setpoint", "/rosout"])
+    '/crane_a'
+    >>> suite_namespace(["/crane_a/gyro", "/crane_b/gyro"], "crane_b")
+    '/crane_b'
+    """
+    found = _names.namespaces_in(topics)
+    where = f"{path}: " if path else ""
+    if namespace is not None:
+        try:
+            ns = _names.namespace(namespace)
+        except ValueError as err:
+            raise BagError(f"{where}{err}") from None
+        if found and ns not in found:
+            raise BagError(f"{where}no topic of the suite under namespace {ns}; the bag holds "
+                           f"them under {', '.join(found)}")
+        return ns
+    if len(found) > 1:
+        raise BagError(f"{where}the bag holds the topics of {len(found)} suites, under the "
+                       f"namespaces {', '.join(found)}: choose one (--namespace "
+                       f"{found[0].lstrip('/')})")
+    return found[0] if found else _names.DEFAULT_NAMESPACE
 
 
 def _stamp_fields(msg):
@@ -54,7 +106,7 @@ class Run:
         acceleration, last``. Bags recorded before ``Setpoint.phase`` existed get
         ``phase`` = PHASE_MOVE where ``move_id`` is set, else PHASE_HOLD.
     angle : dict of ndarray
-        Evaluator's PendulumAngle stream (``/zvshape/theta``): ``stamp_ns, t, angle,
+        Evaluator's PendulumAngle stream (``theta``): ``stamp_ns, t, angle,
         rate, bias``.
     events, reports, plans : list of dict
         MoveEvent, ResidualReport and MovePlan messages as nested dicts, each with an
@@ -69,6 +121,11 @@ class Run:
         recorder stored them; from the MCAP if metadata.yaml is missing), {} if unknown.
     recovered : bool
         The MCAP was read by the damage-tolerant parser (see ``warnings``).
+    namespace : str
+        The suite's namespace the relative topic names were resolved in ("" if none was).
+    resolved : dict
+        role (``"gyro"``, ``"carriage"``, ``"setpoint"``, ``"angle"``, ``"event"``,
+        ``"report"``, ``"plan"``, ...) -> the absolute topic read (None: not read).
     has_metadata : bool or None
         The bag folder has a readable metadata.yaml; None for a single ``.mcap`` file.
     """
@@ -95,6 +152,8 @@ class Run:
     custom_data: dict = dataclasses.field(default_factory=dict)
     recovered: bool = False
     has_metadata: bool | None = None
+    namespace: str = ""
+    resolved: dict = dataclasses.field(default_factory=dict)
 
 
 def _stream(raws, msgtype, store, extract, fast):
@@ -137,10 +196,13 @@ def load_run(path, gyro_topic=GYRO_TOPIC, carriage_topic=CARRIAGE_TOPIC,
              angle_topic=THETA_TOPIC, event_topic=EVENT_TOPIC,
              report_topic=REPORT_TOPIC, plan_topic=PLAN_TOPIC,
              request_topic=LEGACY_REQUEST_TOPIC, trajectory_topic=LEGACY_TRAJECTORY_TOPIC,
-             require=("gyro", "carriage"), fast=True):
+             require=("gyro", "carriage"), fast=True, namespace=None):
     """Load the streams of one run into numpy arrays.
 
-    The topics default to those the node suite publishes (:mod:`zvshape_ros.names`).
+    The topics default to those the node suite publishes (:mod:`zvshape_ros.names`). A
+    relative topic name (as those defaults) is resolved within the suite's namespace in
+    the bag (:func:`suite_namespace`: the only one it holds, or ``namespace``); an
+    absolute one (``/imu/data``) is read as it is.
 
     Parameters
     ----------
@@ -168,6 +230,8 @@ def load_run(path, gyro_topic=GYRO_TOPIC, carriage_topic=CARRIAGE_TOPIC,
         replaced them; read only if the bag has no ``plan_topic``.
     require : tuple of {"gyro", "carriage", "setpoint"}
         Streams that must be present.
+    namespace : str, optional
+        The suite's namespace to read when the bag holds several (``"crane_a"``).
     fast : bool
         Decode the 1 kHz streams with :mod:`zvshape_ros.bag.columns`, from the CDR bytes
         at computed offsets (exact, with per-message fallback to ``deserialize_cdr``);
@@ -181,11 +245,20 @@ def load_run(path, gyro_topic=GYRO_TOPIC, carriage_topic=CARRIAGE_TOPIC,
     ------
     BagError
         Unreadable bag, a required topic missing (the message lists the bag's topics),
-        or a topic of the wrong type (the message names expected and actual types).
+        a topic of the wrong type (the message names expected and actual types), or the
+        bag holds several suites and ``namespace`` does not say which.
     """
     if gyro_axis not in ("x", "y", "z"):
         raise BagError(f"{path}: gyro_axis must be x, y or z, not {gyro_axis!r}")
     bag = open_bag(path)
+    given = (gyro_topic, carriage_topic, setpoint_topic, angle_topic, event_topic, report_topic,
+             plan_topic, request_topic, trajectory_topic)
+    ns = ""
+    if namespace is not None or any(t and not t.startswith("/") for t in given):
+        ns = suite_namespace(bag.topics, namespace, str(path))
+    (gyro_topic, carriage_topic, setpoint_topic, angle_topic, event_topic, report_topic,
+     plan_topic, request_topic, trajectory_topic) = (_names.resolve(t, ns) if t else t
+                                                     for t in given)
     spec = {"gyro": (gyro_topic, IMU), "carriage": (carriage_topic, JOINT_STATE),
             "setpoint": (setpoint_topic, SETPOINT), "angle": (angle_topic, ANGLE),
             "event": (event_topic, "zvshape_interfaces/msg/MoveEvent"),
@@ -253,7 +326,8 @@ def load_run(path, gyro_topic=GYRO_TOPIC, carriage_topic=CARRIAGE_TOPIC,
                col(car, "position", j), col(car, "velocity", j), joint, setpoints, angle,
                dicts("event"), dicts("report"), requests, trajectories, list(bag.warnings),
                plans, dict(bag.custom_data), bag.recovered,
-               (bag.metadata is not None) if Path(path).is_dir() else None)
+               (bag.metadata is not None) if Path(path).is_dir() else None,
+               ns, {role: topic for role, (topic, _) in spec.items()})
 
 
 def find_gaps(stamps, nominal_period, factor=3.0):

@@ -26,6 +26,9 @@ def build_parser():
     parser.add_argument("--network", choices=("loopback", "rig"), default=None,
                         help="DDS network: loopback (default) or rig (deliberately open "
                              "discovery to the rig network; same as ZVSHAPE_NETWORK=rig)")
+    parser.add_argument("--namespace", dest="global_namespace", metavar="NS", default=None,
+                        help="the suite's namespace, for every verb that takes --namespace "
+                             "(its own --namespace wins)")
     sub = parser.add_subparsers(dest="verb", metavar="VERB", required=True)
     for verb, (modname, summary, _) in VERBS.items():
         try:
@@ -46,6 +49,12 @@ def main(argv=None):
 
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.global_namespace is not None and getattr(args, "namespace", "") is None:
+        from zvshape_ros.cli.analyze import namespace_arg
+        try:
+            args.namespace = namespace_arg(args.global_namespace)
+        except argparse.ArgumentTypeError as err:
+            parser.error(f"--namespace: {err}")
     rosenv.apply(network=args.network)
     rosenv.use_service_profile()
     return args._module.run(args)

@@ -20,6 +20,10 @@ Examples:
   zvshape analyze bags/examples/* --out report/ --json report/analysis.json
   zvshape analyze other.mcap --gyro-topic /imu/data --gyro-axis y \\
       --carriage-topic /joint_states --move-start 2.0 --duration 0.76
+  zvshape analyze plant.mcap --namespace crane_b    # a bag holding several suites
+
+The suite's topics are found in a bag whatever its namespace (/zvshape/gyro,
+/crane_a/gyro, ...: by their names' ends); a bag holding several suites needs --namespace.
 
 Exit status: 0 if every bag was analysed, 1 if some bag gave nothing, 2 if none did.
 """
@@ -50,10 +54,27 @@ def positive_float(text):
     return v
 
 
+def add_namespace_argument(parser, what):
+    """``--namespace NS`` (shared by the verbs that read bags or talk to a suite)."""
+    parser.add_argument("--namespace", metavar="NS", default=None, type=namespace_arg, help=what)
+
+
+def namespace_arg(text):
+    """argparse type: a ROS namespace (``crane_a``, ``/plant/crane_a``)."""
+    try:
+        return names.namespace(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
 def add_topic_arguments(parser):
-    """The topic options shared by ``analyze`` and ``identify``."""
+    """The topic options shared by ``analyze`` and ``identify``. Relative names (the
+    defaults) are resolved within the suite's namespace in the bag."""
+    add_namespace_argument(parser, "the suite to read when a bag holds several (their "
+                                   "namespaces, e.g. crane_a; default: the only one in it)")
     parser.add_argument("--gyro-topic", default=names.GYRO_TOPIC,
-                        help="sensor_msgs/msg/Imu topic of the pendulum gyro (default %(default)s)")
+                        help="sensor_msgs/msg/Imu topic of the pendulum gyro (default %(default)s, "
+                             "within the suite's namespace; /absolute names as they are)")
     parser.add_argument("--gyro-axis", choices=("x", "y", "z"), default="z",
                         help="angular_velocity component that is the pendulum rate (default z)")
     parser.add_argument("--carriage-topic", default=names.CARRIAGE_TOPIC,
@@ -100,7 +121,8 @@ def run(args):
                               setpoint_topic=args.setpoint_topic, gyro_axis=args.gyro_axis,
                               move_start=args.move_start, duration=args.duration,
                               window=args.window, rest_window=args.rest_window,
-                              settling_threshold=math.radians(args.settling_threshold_deg))
+                              settling_threshold=math.radians(args.settling_threshold_deg),
+                              namespace=args.namespace)
         except (BagError, ValueError) as err:
             print(f"zvshape analyze: error: {err}", file=sys.stderr)
             failed.append(path)

@@ -22,6 +22,7 @@ from pathlib import Path
 
 
 from zvshape_ros import rosenv
+from zvshape_ros.cli.analyze import add_namespace_argument
 
 #: (experiment, label, method, unshaped, duration [s], distance [m], paper equation)
 EXPERIMENTS = (
@@ -49,6 +50,7 @@ def add_arguments(parser):
                         help="observation after each move [s] (default 3)")
     parser.add_argument("--only", type=int, choices=(1, 2), default=None,
                         help="run only experiment 1 or 2")
+    add_namespace_argument(parser, "the suite's namespace (default /zvshape)")
 
 
 def _move(method, unshaped, duration, distance):
@@ -77,12 +79,12 @@ def run(args):
     print(f"zvshape demo: rig '{args.rig}', clock {args.clock}, ROS_DOMAIN_ID={domain} "
           f"(loopback), output {out}", flush=True)
     suite = Suite(run_parameters(args.rig, args.clock, (out / "bags").resolve()),
-                  log_dir=out / "logs")
+                  log_dir=out / "logs", namespace=args.namespace)
     rows, results = [], []
     demo = None
     try:
         suite.start()
-        demo = MoveClient("zvshape_demo", handle_sigint=True)
+        demo = MoveClient("zvshape_demo", handle_sigint=True, namespace=args.namespace)
         missing = demo.wait_ready(60.0)
         if missing:
             print(f"zvshape demo: the node suite did not come up: {missing}; logs in "

@@ -8,7 +8,7 @@ running graph), recorded, and identified. --write FILE writes the modes as a ROS
 parameters file that the shaper node loads (not when the record shows no clear
 oscillation, unless --force; the exit code is then 1):
 
-  zvshape_shaper:
+  /**/zvshape_shaper:
     ros__parameters: {mode_frequencies: [...], damping_ratios: [...]}
 
 Examples:
@@ -63,7 +63,7 @@ def add_arguments(parser):
                     help="give up on the rig after this long [s] (default 90)")
 
 
-def execute_move(*, method, distance, duration, settle, timeout=90.0):
+def execute_move(*, method, distance, duration, settle, timeout=90.0, namespace=None):
     """Send one ``ExecuteMove`` goal to the running graph; return the action result.
 
     Waits for the player's action server and the shaper/recorder services first (a just
@@ -76,7 +76,8 @@ def execute_move(*, method, distance, duration, settle, timeout=90.0):
     """
     from zvshape_ros.nodes.client import MoveClient
 
-    with MoveClient(f"zvshape_identify_{int(time.time() * 1e3) % 10**8}") as client:
+    with MoveClient(f"zvshape_identify_{int(time.time() * 1e3) % 10**8}",
+                    namespace=namespace) as client:
         missing = client.wait_ready(timeout)
         if missing:
             raise RuntimeError(missing)
@@ -97,12 +98,13 @@ def excite(args):
         from zvshape_ros.nodes.launcher import Suite, run_parameters
         domain = rosenv.claim_domain()  # our own suite must not meet the user's graph
         tmp = root / "logs"
-        suite = Suite(run_parameters(args.rig, "lockstep", root.resolve()), log_dir=tmp).start()
+        suite = Suite(run_parameters(args.rig, "lockstep", root.resolve()), log_dir=tmp,
+                      namespace=args.namespace).start()
         print(f"zvshape identify: started a simulated suite (rig {args.rig}, ROS_DOMAIN_ID "
               f"{domain}, logs in {tmp})", file=sys.stderr)
     try:
         result = execute_move(method=args.method, distance=args.distance, duration=args.duration,
-                              settle=args.settle, timeout=args.timeout)
+                              settle=args.settle, timeout=args.timeout, namespace=args.namespace)
     finally:
         if suite is not None:
             suite.stop()
@@ -138,6 +140,7 @@ def run(args):
         res = A.identify_bag(path, gyro_topic=args.gyro_topic, gyro_axis=args.gyro_axis,
                              carriage_topic=args.carriage_topic, rest_window=args.rest_window,
                              t_start=args.start, t_end=args.end, after=args.after,
+                             namespace=args.namespace,
                              max_modes=args.modes)
     except (BagError, InputError, ValueError) as err:
         print(f"zvshape identify: error: {err}", file=sys.stderr)

@@ -11,7 +11,8 @@ import os
 import signal
 import time
 
-from zvshape_ros import rosenv
+from zvshape_ros import names, rosenv
+from zvshape_ros.cli.analyze import add_namespace_argument
 from zvshape_ros.nodes.launcher import NODES, Suite, run_parameters
 
 
@@ -24,6 +25,9 @@ def add_arguments(parser):
                         help="start only these nodes (e.g. leave out rig_simulator on a real rig)")
     parser.add_argument("--domain", type=int, default=None,
                         help="ROS_DOMAIN_ID (default: a free one claimed for this run)")
+    add_namespace_argument(parser, "put the suite in this namespace (e.g. crane_a; default "
+                                   f"{names.DEFAULT_NAMESPACE}): several suites, one per rig, "
+                                   "then share a graph")
     parser.add_argument("--no-respawn", dest="respawn", action="store_false",
                         help="stop the suite when a node exits (default: start it again)")
 
@@ -42,8 +46,8 @@ def run(args):
     signal.signal(signal.SIGINT, interrupt)
     signal.signal(signal.SIGTERM, interrupt)
     suite = Suite(run_parameters(args.rig, args.clock, args.bag_root), nodes=args.nodes,
-                  respawn=args.respawn).start()
-    print(f"zvshape: started {', '.join(args.nodes)} on ROS_DOMAIN_ID={domain}"
+                  respawn=args.respawn, namespace=args.namespace).start()
+    print(f"zvshape: started {', '.join(args.nodes)} in {suite.namespace} on ROS_DOMAIN_ID={domain}"
           f"{' (respawned when they exit)' if args.respawn else ''}; Ctrl-C stops them",
           flush=True)
     try:

@@ -3,18 +3,25 @@
 The recorded CDR bytes are published unchanged (header stamps stay the recorded ones), on
 the QoS the bag's offered_qos_profiles give, spaced by the bag's log times / --rate.
 The graph is the environment's: ROS_DOMAIN_ID as set, DDS on loopback unless
---network rig. A live evaluator (zvshape launch --nodes evaluator) consumes /zvshape/gyro
-and /zvshape/move_event from it and publishes its own report.
+--network rig. A live evaluator (zvshape launch --nodes evaluator) consumes the suite's
+gyro and move_event topics from it and publishes its own report.
+
+Topics are published under the names the bag holds (/zvshape/gyro, /crane_a/gyro). A
+relative name in --topics/--exclude (gyro, move_event) is the suite's topic in the bag,
+whatever its namespace; --namespace NS replays only that suite's topics (a bag holding
+several suites needs it for relative names).
 
 Examples:
   zvshape replay bags/examples/ideal_proposed
-  zvshape replay run.mcap --topics /zvshape/gyro /zvshape/move_event --rate 2 --loop
+  zvshape replay run.mcap --topics gyro move_event --rate 2 --loop
+  zvshape replay plant.mcap --namespace crane_b --exclude report
 """
 
 import sys
 import time
 
-from zvshape_ros.cli.analyze import positive_float
+from zvshape_ros import names
+from zvshape_ros.cli.analyze import add_namespace_argument, positive_float
 
 
 def add_arguments(parser):
@@ -24,26 +31,40 @@ def add_arguments(parser):
     parser.add_argument("--topics", nargs="+", metavar="TOPIC", default=None,
                         help="replay only these topics (default all)")
     parser.add_argument("--exclude", nargs="+", metavar="TOPIC", default=(),
-                        help="topics not to replay (e.g. /zvshape/report when a live evaluator runs)")
+                        help="topics not to replay (e.g. report when a live evaluator runs)")
+    add_namespace_argument(parser, "replay only the suite under this namespace (e.g. crane_a)")
     parser.add_argument("--loop", action="store_true", help="start again at the end (Ctrl-C stops)")
     parser.add_argument("--start-delay", type=float, default=1.0,
                         help="wait after creating the publishers so subscribers match [s] (default 1)")
 
 
-def load_messages(path, topics=None, exclude=()):
+def load_messages(path, topics=None, exclude=(), namespace=None):
     """``(topics, messages, warnings)`` for the replayer.
+
+    Relative names in ``topics`` and ``exclude`` are the suite's topics, resolved within
+    its namespace in the bag (``namespace``, or the only one the bag holds); with
+    ``namespace`` and no ``topics``, the suite's topics under it are replayed.
 
     Raises
     ------
     zvshape_ros.bag.errors.BagError
-        Unreadable bag, or an unknown topic in ``topics`` (the message lists the bag's).
+        Unreadable bag, an unknown topic in ``topics`` (the message lists the bag's), or
+        relative names in a bag holding several suites without ``namespace``.
     """
     import warnings
 
     from zvshape_ros.bag.reader import open_bag
+    from zvshape_ros.bag.run import suite_namespace
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         bag = open_bag(path)
+    given = list(topics or ()) + list(exclude)
+    if namespace is not None or any(not t.startswith("/") for t in given):
+        ns = suite_namespace(bag.topics, namespace, str(path))
+        topics = [names.resolve(t, ns) for t in topics] if topics else None
+        exclude = [names.resolve(t, ns) for t in exclude]
+        if topics is None and namespace is not None:
+            topics = [t for t in bag.topics if (names.split(t) or ("",))[0] == ns]
     sel = [t for t in (topics or bag.topics) if t not in set(exclude)]
     qos = {topic: profiles[0] for topic, profiles in bag.offered_qos.items() if profiles}
     messages = [(topic, t, raw) for topic, _, t, raw in bag.raw_messages(sel)]
@@ -55,7 +76,8 @@ def run(args):
     from zvshape_ros.bag.errors import BagError
 
     try:
-        topics, messages, warns = load_messages(args.bag, args.topics, args.exclude)
+        topics, messages, warns = load_messages(args.bag, args.topics, args.exclude,
+                                                args.namespace)
     except BagError as err:
         print(f"zvshape replay: error: {err}", file=sys.stderr)
         return 1

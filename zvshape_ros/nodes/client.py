@@ -51,9 +51,11 @@ class MoveClient:
     handle_sigint : bool
         Install a SIGINT handler that sets a flag; the next wait raises KeyboardInterrupt.
         (Python's own handler can raise inside a callback called from C.)
+    namespace : str, optional
+        The suite's namespace (``"crane_a"``); default :data:`names.DEFAULT_NAMESPACE`.
     """
 
-    def __init__(self, name, handle_sigint=False):
+    def __init__(self, name, handle_sigint=False, namespace=None):
         import rclpy
         import rclpy.signals
         from rclpy.action import ActionClient
@@ -70,7 +72,8 @@ class MoveClient:
                    signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
         if handle_sigint:
             signal.signal(signal.SIGINT, lambda *_: self.interrupted.set())
-        self.node = rclpy.create_node(name, context=self.context)
+        self.namespace = names.namespace(namespace)
+        self.node = rclpy.create_node(name, namespace=self.namespace, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.action = ActionClient(self.node, ExecuteMove, names.EXECUTE_ACTION,
@@ -80,6 +83,9 @@ class MoveClient:
         self.record_client = self.node.create_client(Record, names.RECORD_SERVICE,
                                                      qos_profile=qos.SERVICE_QOS)
         self.feedback = []
+
+    def _name(self, name):
+        return names.resolve(name, self.namespace)
 
     def __enter__(self):
         return self
@@ -110,12 +116,12 @@ class MoveClient:
         str
             ``""`` when ready, else what is missing.
         """
-        needs = [(f"the {names.EXECUTE_ACTION} action server (is the player running?)",
+        needs = [(f"the {self._name(names.EXECUTE_ACTION)} action server (is the player running?)",
                   self.action.server_is_ready),
-                 (f"the {names.PLAN_SERVICE} service (is the shaper running?)",
+                 (f"the {self._name(names.PLAN_SERVICE)} service (is the shaper running?)",
                   self.plan_client.service_is_ready)]
         if record:
-            needs.append((f"the {names.RECORD_SERVICE} service (is the recorder running?)",
+            needs.append((f"the {self._name(names.RECORD_SERVICE)} service (is the recorder running?)",
                           self.record_client.service_is_ready))
         deadline = time.monotonic() + timeout
         for what, ready in needs:
@@ -130,7 +136,7 @@ class MoveClient:
             if self.spin_until(future.done, timeout):
                 return future.result()
             self.plan_client.remove_pending_request(future)
-        raise NoAnswer(f"{names.PLAN_SERVICE}: no answer within {timeout:g} s (called twice)")
+        raise NoAnswer(f"{self._name(names.PLAN_SERVICE)}: no answer within {timeout:g} s (called twice)")
 
     def execute(self, goal=None, timeout=None, **move):
         """Execute one move; return the ``ExecuteMove`` result.
@@ -166,9 +172,9 @@ class MoveClient:
             seen[0] = time.monotonic()
 
         handle = self.wait(self.action.send_goal_async(goal, feedback_callback=on_feedback),
-                           30.0, f"{names.EXECUTE_ACTION} goal")
+                           30.0, f"{self._name(names.EXECUTE_ACTION)} goal")
         if not handle.accepted:
-            raise RuntimeError(f"{names.EXECUTE_ACTION} goal rejected: the player runs one goal "
+            raise RuntimeError(f"{self._name(names.EXECUTE_ACTION)} goal rejected: the player runs one goal "
                                "at a time, and none while it shuts down (its log says which)")
         if timeout is None:
             timeout = 60.0 + max(goal.move.duration, 0.0) + max(goal.settle_time, 0.0)
@@ -187,7 +193,7 @@ class MoveClient:
                     f"{PLAYER_LOST_AFTER - PLAYER_SILENT_AFTER:g} s more")
             return silent > PLAYER_LOST_AFTER
         if not self.spin_until(done_or_lost, timeout):
-            raise NoAnswer(f"{names.EXECUTE_ACTION} result: no answer within {timeout:g} s")
+            raise NoAnswer(f"{self._name(names.EXECUTE_ACTION)} result: no answer within {timeout:g} s")
         if not result.done():
             last = self.feedback[-1]
             raise PlayerLost(f"the player was lost mid-move: no feedback for "

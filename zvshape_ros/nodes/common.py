@@ -26,6 +26,7 @@ from rclpy.node import Node
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from zvshape_ros import rosenv
+from zvshape_ros import names
 from zvshape_ros.names import JOINT
 from zvshape_ros.nodes.parameters import ConfigError
 
@@ -118,7 +119,28 @@ def stop_requested():
 
 
 class SuiteNode(Node):
-    """A node of the suite: spun by :func:`spin`, drained on shutdown, closed by :func:`run_node`."""
+    """A node of the suite: spun by :func:`spin`, drained on shutdown, closed by :func:`run_node`.
+
+    Created in :data:`zvshape_ros.names.DEFAULT_NAMESPACE` (``/zvshape``); a ``__ns``
+    remap on the command line (``--ros-args -r __ns:=/crane_a``, a launch file's
+    ``namespace``) wins over it, as rcl applies remaps after the name given in code. Its
+    topics, services and action are relative names, so they follow the namespace.
+    """
+
+    def __init__(self, node_name, **kwargs):
+        kwargs.setdefault("namespace", names.DEFAULT_NAMESPACE)
+        super().__init__(node_name, **kwargs)
+
+    def resolved(self, name):
+        """The absolute name of the suite's relative ``name`` in this node's namespace (for
+        messages a user reads, and for the graph queries that need one)."""
+        return names.resolve(name, self.get_namespace())
+
+    def helper_node(self, suffix):
+        """A second node of this process (its own callbacks and executor) in this node's
+        namespace: ``<name><suffix>``."""
+        return rclpy.create_node(self.get_name() + suffix, namespace=self.get_namespace(),
+                                 context=self.context)
 
     def begin_shutdown(self):
         """SIGINT/SIGTERM arrived: finish what must be finished (see :meth:`drained`)."""

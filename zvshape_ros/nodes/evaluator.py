@@ -49,7 +49,7 @@ class EvaluatorNode(common.SuiteNode):
         self.create_subscription(RigMoveStats, names.RIG_STATS_TOPIC, self._on_rig_stats,
                                  qos.EVENT_QOS)
         self._angle = PendulumAngle()
-        self.get_logger().info(f"integrating {names.GYRO_TOPIC} into {names.THETA_TOPIC}")
+        self.get_logger().info(f"integrating {self.resolved(names.GYRO_TOPIC)} into {self.resolved(names.THETA_TOPIC)}")
 
     @property
     def rest_window(self):
@@ -140,7 +140,7 @@ class EvaluatorNode(common.SuiteNode):
             for key, value in report_to_msg_fields(report).items():
                 setattr(msg, key, value)
             if report.gaps:
-                msg.message = (f"{len(report.gaps)} gap(s) in {names.GYRO_TOPIC}, the "
+                msg.message = (f"{len(report.gaps)} gap(s) in {self.resolved(names.GYRO_TOPIC)}, the "
                                f"longest {max(g.duration for g in report.gaps) * 1e3:.1f} ms")
         msg.setpoint_stats = end.setpoint_stats  # the player's, plus what the rig got:
         with self._stats_lock:

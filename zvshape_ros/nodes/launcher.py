@@ -15,7 +15,7 @@ import sys
 import time
 from pathlib import Path
 
-from zvshape_ros import rosenv
+from zvshape_ros import names, rosenv
 from zvshape_ros.rig.config import config_dirs
 
 NODES = ("shaper", "player", "rig_simulator", "evaluator", "recorder")
@@ -103,11 +103,15 @@ class Suite:
     respawn : bool
         Restart a node that exited (as ``ros2 launch``'s ``respawn``), after
         ``respawn_delay`` seconds; see :meth:`watch`.
+    namespace : str, optional
+        Put every node in this namespace (``-r __ns:=/crane_a``); default: the nodes' own,
+        :data:`zvshape_ros.names.DEFAULT_NAMESPACE`.
     """
 
     def __init__(self, overrides=None, nodes=NODES, log_dir=None, params=None, respawn=False,
-                 respawn_delay=1.0):
+                 respawn_delay=1.0, namespace=None):
         self.overrides = overrides or {}
+        self.namespace = names.namespace(namespace)
         self.names = tuple(nodes)
         self.log_dir = Path(log_dir) if log_dir else None
         self.params = Path(params) if params else params_file()
@@ -118,7 +122,8 @@ class Suite:
         self.respawned = {}
 
     def command(self, name):
-        cmd = node_command(name) + ["--ros-args", "--params-file", str(self.params)]
+        cmd = node_command(name) + ["--ros-args", "--params-file", str(self.params),
+                                    "-r", f"__ns:={self.namespace}"]
         for key, value in self.overrides.get(name, {}).items():
             if isinstance(value, bool):
                 value = str(value).lower()

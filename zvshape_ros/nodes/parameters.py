@@ -302,7 +302,7 @@ def render_yaml():
              "# 'read-only' parameters are fixed at start-up; the others apply from the next",
              "# request, move or recording on when changed with `ros2 param set`."]
     for node_name, specs in TABLE.items():
-        lines += [f"{node_name}:", "  ros__parameters:"]
+        lines += [f"{names.parameter_key(node_name)}:", "  ros__parameters:"]
         for p in specs:
             value = p.default
             if isinstance(value, bool):

@@ -16,7 +16,6 @@ import math
 import threading
 import time
 
-import rclpy
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.executors import MultiThreadedExecutor
@@ -78,7 +77,7 @@ class PlayerNode(common.SuiteNode):
         # The 1 kHz carriage and angle streams are only polled (newest sample) on a node no
         # executor spins: a callback per message would take the GIL 2000 times a second
         # away from the setpoint loop.
-        self.monitor = rclpy.create_node(names.PLAYER_NODE + "_monitor", context=self.context)
+        self.monitor = self.helper_node("_monitor")
         self._carriage = _Polled(self.monitor, JointState, names.CARRIAGE_TOPIC)
         self._theta = _Polled(self.monitor, PendulumAngle, names.THETA_TOPIC)
         self._recorder = _Polled(self.monitor, RecorderStatus, names.RECORDER_STATUS_TOPIC)
@@ -98,9 +97,9 @@ class PlayerNode(common.SuiteNode):
             goal_callback=self._on_goal, cancel_callback=lambda handle: CancelResponse.ACCEPT,
             callback_group=self._cb, goal_service_qos_profile=qos.SERVICE_QOS,
             result_service_qos_profile=qos.SERVICE_QOS, cancel_service_qos_profile=qos.SERVICE_QOS)
-        self.get_logger().info(f"serving {names.EXECUTE_ACTION}; waiting for "
-                               f"{names.CARRIAGE_TOPIC} to take the hold position before "
-                               f"streaming {names.SETPOINT_TOPIC} at {p['rate']:g} Hz")
+        self.get_logger().info(f"serving {self.resolved(names.EXECUTE_ACTION)}; waiting for "
+                               f"{self.resolved(names.CARRIAGE_TOPIC)} to take the hold position before "
+                               f"streaming {self.resolved(names.SETPOINT_TOPIC)} at {p['rate']:g} Hz")
 
     def _on_change(self, changed):
         self.stream.late_threshold = self.params["late_threshold"]
@@ -234,7 +233,7 @@ class PlayerNode(common.SuiteNode):
             if on_wait is not None:
                 on_wait()
         if age > self.params["rig_timeout"]:
-            raise MoveFailed(f"no rig: no {names.CARRIAGE_TOPIC} received for "
+            raise MoveFailed(f"no rig: no {self.resolved(names.CARRIAGE_TOPIC)} received for "
                              f"{'ever' if math.isinf(age) else f'{age:.1f} s'}"
                              + ("" if self.stream.hold_position is not None else
                                 " (the player streams nothing before it knows where the "
@@ -291,16 +290,16 @@ class PlayerNode(common.SuiteNode):
             t, pos, vel, acc = common.trajectory_from_msg(msg)
             _, (pos, vel, acc) = common.resample(t, (pos, vel, acc), self.stream.rate)
         except ValueError as err:
-            self.get_logger().error(f"trajectory on {names.TRAJECTORY_IN_TOPIC} refused: {err}")
+            self.get_logger().error(f"trajectory on {self.resolved(names.TRAJECTORY_IN_TOPIC)} refused: {err}")
             return
         why = self._reserve()
         if why:
-            self.get_logger().error(f"trajectory on {names.TRAJECTORY_IN_TOPIC} refused: {why}")
+            self.get_logger().error(f"trajectory on {self.resolved(names.TRAJECTORY_IN_TOPIC)} refused: {why}")
             return
         try:
             MoveRun(self, None).stream_ready(pos, vel, acc)
         except MoveFailed as err:
-            self.get_logger().error(f"trajectory on {names.TRAJECTORY_IN_TOPIC} refused: {err}")
+            self.get_logger().error(f"trajectory on {self.resolved(names.TRAJECTORY_IN_TOPIC)} refused: {err}")
         finally:
             self._release()
 

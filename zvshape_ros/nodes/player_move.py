@@ -168,7 +168,7 @@ class MoveRun:
             self.feedback()
         age = node._theta.age()
         if age > limit:
-            raise MoveFailed(f"no evaluator: no {names.THETA_TOPIC} for "
+            raise MoveFailed(f"no evaluator: no {self.node.resolved(names.THETA_TOPIC)} for "
                              f"{'ever' if math.isinf(age) else f'{age:.1f} s'}; start the "
                              "evaluator first (it reports the residual)")
 
@@ -189,7 +189,7 @@ class MoveRun:
         # raw subscriptions included): a sample published before is not delivered.
         deadline = time.monotonic() + self.params["service_timeout"]
         pub = node.setpoint_pub
-        while (pub.get_subscription_count() < node.count_subscribers(names.SETPOINT_TOPIC)
+        while (pub.get_subscription_count() < node.count_subscribers(pub.topic_name)
                and time.monotonic() < deadline):
             time.sleep(0.01)
             self.feedback()
@@ -212,7 +212,7 @@ class MoveRun:
         age = polled.age() if self._rec_seen else time.monotonic() - self._rec_started - 1.0
         if age > timeout:
             self.lose("recorder", f"the recorder was lost at t = {self.t():.2f} s (no "
-                                  f"{names.RECORDER_STATUS_TOPIC} for {timeout:g} s): the bag "
+                                  f"{self.node.resolved(names.RECORDER_STATUS_TOPIC)} for {timeout:g} s): the bag "
                                   f"{self.bag_path} lacks what came after")
 
     def _watch_evaluator(self):
@@ -222,7 +222,7 @@ class MoveRun:
         age = node._theta.age()
         if age > self.params["evaluator_timeout"]:
             self.lose("evaluator", f"the evaluator was lost at t = {self.t():.2f} s (no "
-                                   f"{names.THETA_TOPIC} for {age:.1f} s): the move is not "
+                                   f"{self.node.resolved(names.THETA_TOPIC)} for {age:.1f} s): the move is not "
                                    "evaluated")
 
     def _stop_recording(self, kind, message):
@@ -302,7 +302,7 @@ class MoveRun:
         age = node.rig_age()
         if age > self.params["rig_timeout"]:
             return MoveEvent.ABORTED, (f"rig lost at t = {self.t():.2f} s: no "
-                                       f"{names.CARRIAGE_TOPIC} for {age:.2f} s (simulator "
+                                       f"{self.node.resolved(names.CARRIAGE_TOPIC)} for {age:.2f} s (simulator "
                                        "stopped or restarted)")
         return None, ""
 
@@ -373,7 +373,7 @@ class MoveRun:
                 problems.append(f"shutdown requested during the settle phase at "
                                 f"t = {self.t():.2f} s: the move had finished, not evaluated")
             elif "evaluator" not in self.lost:
-                problems.append(f"move streamed but no {names.REPORT_TOPIC} for move "
+                problems.append(f"move streamed but no {self.node.resolved(names.REPORT_TOPIC)} for move "
                                 f"{self.move_id} within settle_time + 5 s: is the evaluator "
                                 "running?")
         elif report is not None and not math.isfinite(report.residual_amplitude):

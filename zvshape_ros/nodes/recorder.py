@@ -23,7 +23,6 @@ import time
 import traceback
 from pathlib import Path
 
-import rclpy
 from rclpy.experimental import EventsExecutor
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu, JointState
@@ -37,7 +36,7 @@ from zvshape_ros.bag.writer import BagRecorder, qos_profile
 from zvshape_ros.nodes import common, qos
 from zvshape_ros.nodes.parameters import Parameters
 
-#: 1 kHz streams: topic -> (rclpy type, bag type name, the QoS their publishers offer)
+#: 1 kHz streams: relative topic -> (rclpy type, bag type name)
 STREAMS = {
     names.SETPOINT_TOPIC: (Setpoint, "zvshape_interfaces/msg/Setpoint"),
     names.CARRIAGE_TOPIC: (JointState, "sensor_msgs/msg/JointState"),
@@ -45,7 +44,7 @@ STREAMS = {
     names.THETA_TOPIC: (PendulumAngle, "zvshape_interfaces/msg/PendulumAngle"),
     names.TRUTH_TOPIC: (JointState, "sensor_msgs/msg/JointState"),
 }
-#: Per-move messages (each carries move_id): topic -> (type, bag type name, QoS)
+#: Per-move messages (each carries move_id): relative topic -> (type, bag type name, QoS)
 PER_MOVE = {
     names.PLAN_TOPIC: (MovePlan, "zvshape_interfaces/msg/MovePlan", qos.STATE_QOS),
     names.EVENT_TOPIC: (MoveEvent, "zvshape_interfaces/msg/MoveEvent", qos.EVENT_QOS),
@@ -89,13 +88,17 @@ class RecorderNode(common.SuiteNode):
         self.rec = None               # the current _Recording (open, or the last closed one)
         self._close_lock = threading.Lock()
         self._shutting_down = False
-        self.writer = rclpy.create_node(names.RECORDER_NODE + "_writer", context=self.context)
+        self.writer = self.helper_node("_writer")
+        # the suite's topics resolved in this recorder's namespace: a bag holds its own
+        # suite's messages only, under the names they had in the graph (/crane_a/gyro)
+        self.streams = {self.resolved(t): v for t, v in STREAMS.items()}
+        self.per_move = {self.resolved(t): v for t, v in PER_MOVE.items()}
         self._subs = [self.writer.create_subscription(msg_type, topic, self._stream_fn(topic),
                                                       qos.STREAM_IN_QOS, raw=True)
-                      for topic, (msg_type, _) in STREAMS.items()]
+                      for topic, (msg_type, _) in self.streams.items()]
         self._subs += [self.writer.create_subscription(msg_type, topic, self._move_fn(topic, msg_type),
                                                        profile, raw=True)
-                       for topic, (msg_type, _, profile) in PER_MOVE.items()]
+                       for topic, (msg_type, _, profile) in self.per_move.items()]
         self.status_pub = self.writer.create_publisher(RecorderStatus, names.RECORDER_STATUS_TOPIC,
                                                        qos.HEARTBEAT_QOS)
         self.writer.create_timer(0.2, self._guarded(self._writer_tick))
@@ -129,7 +132,7 @@ class RecorderNode(common.SuiteNode):
         return call
 
     def _stream_fn(self, topic):
-        is_setpoint = topic == names.SETPOINT_TOPIC
+        is_setpoint = topic == self.resolved(names.SETPOINT_TOPIC)
 
         def write(data):
             rec = self.rec
@@ -143,7 +146,7 @@ class RecorderNode(common.SuiteNode):
         return self._guarded(write)
 
     def _move_fn(self, topic, msg_type):
-        is_report = topic == names.REPORT_TOPIC
+        is_report = topic == self.resolved(names.REPORT_TOPIC)
 
         def write(data):
             rec = self.rec
@@ -174,7 +177,7 @@ class RecorderNode(common.SuiteNode):
             timeout = min(self.params["player_timeout"], 0.3) if self._shutting_down \
                 else self.params["player_timeout"]
             if silent > timeout:
-                self._close(rec, f"player lost: no {names.SETPOINT_TOPIC} for {silent:.1f} s")
+                self._close(rec, f"player lost: no {self.resolved(names.SETPOINT_TOPIC)} for {silent:.1f} s")
             elif now - rec.opened > self.params["max_recording"]:
                 self._close(rec, f"closed after max_recording = {self.params['max_recording']:g} s")
 
@@ -239,9 +242,9 @@ class RecorderNode(common.SuiteNode):
         try:
             bag = BagRecorder(root, request.label or "run", custom_data={
                 "move_id": request.move_id, "recorder": "zvshape_ros"})
-            for topic, (_, type_name) in STREAMS.items():
+            for topic, (_, type_name) in self.streams.items():
                 bag.add_topic(topic, type_name, qos_profile(qos.STREAM_QOS))
-            for topic, (_, type_name, profile) in PER_MOVE.items():
+            for topic, (_, type_name, profile) in self.per_move.items():
                 bag.add_topic(topic, type_name, qos_profile(profile))
         except (BagError, OSError) as err:
             response.success = False
@@ -283,7 +286,7 @@ class RecorderNode(common.SuiteNode):
                 # rig) is not waited for; one that paused for less than a node's loss
                 # timeout (1 s) on a loaded machine is
                 now = time.monotonic()
-                return [t for t in STREAMS if now - rec.last_arrival.get(t, -1e9) < 1.0]
+                return [t for t in self.streams if now - rec.last_arrival.get(t, -1e9) < 1.0]
 
             def written():
                 return rec.bag is None or all(rec.last_stamp[t] >= end_ns for t in flowing())
@@ -292,7 +295,7 @@ class RecorderNode(common.SuiteNode):
                 notes = [f"{t} ends {(end_ns - rec.last_stamp[t]) * 1e-9:.3f} s before the "
                          "move's end" for t in sorted(rec.last_stamp) if rec.last_stamp[t] < end_ns]
             if request.outcome.startswith("finished") and not rec.reported:
-                notes.append(f"no {names.REPORT_TOPIC} within report_wait")
+                notes.append(f"no {self.resolved(names.REPORT_TOPIC)} within report_wait")
             if notes:
                 rec.bag.set_custom_data("short", "; ".join(notes))
             self._close(rec, request.outcome or "stopped")

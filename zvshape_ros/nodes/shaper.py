@@ -79,7 +79,7 @@ class ShaperNode(common.SuiteNode):
         self.srv = self.create_service(PlanMove, names.PLAN_SERVICE, self.on_plan,
                                        qos_profile=qos.SERVICE_QOS, callback_group=self._cb)
         self.get_logger().info(
-            f"serving {names.PLAN_SERVICE}; modes f_d={self.params['mode_frequencies']} Hz, "
+            f"serving {self.resolved(names.PLAN_SERVICE)}; modes f_d={self.params['mode_frequencies']} Hz, "
             f"zeta={self.params['damping_ratios']}; {self.params['design_workers']} design "
             f"processes, design_timeout {self.params['design_timeout']:g} s")
 
