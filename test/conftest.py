@@ -12,7 +12,7 @@ import time
 
 import pytest
 
-from helpers import ALL_NODES, Busy, NodeProcess, goal_from, ros_args, spin_until, wait_future
+from helpers import Busy, NodeProcess, SuiteUnderTest
 from zvshape_ros import rosenv
 
 _MODE, DOMAIN_ID = rosenv.apply_for_run(network="loopback")
@@ -67,8 +67,8 @@ def start_node(request, tmp_path, ros_domain):
     """
     started = []
 
-    def start(name, *args):
-        node = NodeProcess(name, *args, log_dir=tmp_path)
+    def start(name, *args, env=None):
+        node = NodeProcess(name, *args, log_dir=tmp_path, env=env)
         started.append(node)
         return node
 
@@ -114,96 +114,6 @@ def ros_node(ros_context):
     executor.remove_node(node)
     executor.shutdown()
     destroy_node(node)  # its action clients too (a garbage collector's finaliser can hang)
-
-
-class SuiteUnderTest:
-    """The node suite in separate processes and the test node's clients of it.
-
-    ``namespace`` given: every node is started with ``-r __ns:=<namespace>`` and the
-    clients use the names resolved in it; None: the nodes' own default namespace.
-    """
-
-    def __init__(self, start_node, ros_node, tmp_path, namespace=None):
-        from rclpy.action import ActionClient
-
-        from zvshape_interfaces.action import ExecuteMove
-        from zvshape_interfaces.srv import PlanMove
-        from zvshape_ros import names
-        from zvshape_ros.nodes import qos
-
-        self._start_node, self.node, self.tmp = start_node, ros_node, tmp_path
-        self.remap = [] if namespace is None else ["-r", f"__ns:={names.namespace(namespace)}"]
-        self.namespace = names.namespace(namespace)
-        self.bag_root = tmp_path / "bags"
-        self.procs, self.args = {}, {}
-        self.action = ActionClient(ros_node, ExecuteMove, self.name(names.EXECUTE_ACTION),
-                                   **qos.action_client_profiles())
-        self.plan_client = ros_node.create_client(PlanMove, self.name(names.PLAN_SERVICE),
-                                                  qos_profile=qos.SERVICE_QOS)
-
-    def name(self, relative):
-        """A name of the suite, resolved in its namespace (``/zvshape/gyro``)."""
-        from zvshape_ros import names
-
-        return names.resolve(relative, self.namespace)
-
-    def start(self, rig="ideal", nodes=ALL_NODES, clock="lockstep", **overrides):
-        """Start ``nodes``; ``overrides`` maps a node name to its extra parameters."""
-        from zvshape_ros.nodes.launcher import params_file, run_parameters
-
-        base = run_parameters(rig, clock, self.bag_root)
-        base.setdefault("rig_simulator", {})["publish_truth"] = True
-        base.setdefault("player", {})["settle_time"] = 1.5
-        for name in nodes:
-            params = {**base.get(name, {}), **overrides.get(name, {})}
-            self.args[name] = ["--ros-args", "--params-file", str(params_file()),
-                               *ros_args(params)[1:], *self.remap]
-            self.launch(name)
-        for name in nodes:
-            self.wait_serving(name)
-        return self
-
-    def launch(self, name, *extra):
-        self.procs[name] = self._start_node(name, *self.args[name], *extra)
-        return self.procs[name]
-
-    def wait_serving(self, name, timeout=30.0):
-        """Wait until the (re)started ``name`` serves and the test node sees it (a dead
-        server's entry can linger in the graph for its lease: the log line is the proof)."""
-        ready = {"player": self.action.server_is_ready,
-                 "shaper": self.plan_client.service_is_ready}.get(name)
-        if ready is None:
-            return
-        proc = self.procs[name]
-        assert spin_until(self.node, lambda: "serving" in proc.output() and ready(), timeout), \
-            proc.output()
-
-    def send(self, feedback=None, **fields):
-        """Send a goal; return its handle (``feedback`` collects the feedback messages)."""
-        cb = None if feedback is None else (lambda fb: feedback.append(fb.feedback))
-        return wait_future(self.node, self.action.send_goal_async(goal_from(**fields),
-                                                                  feedback_callback=cb), 20.0)
-
-    def execute(self, timeout=60.0, cancel_after=None, **fields):
-        """One goal to its end: (status, result, feedback)."""
-        feedback = []
-        handle = self.send(feedback, **fields)
-        assert handle.accepted, "goal rejected"
-        result_future = handle.get_result_async()
-        if cancel_after is not None:
-            assert spin_until(self.node, lambda: feedback and feedback[-1].progress >= cancel_after,
-                              30.0), "the move never reached the cancel point"
-            wait_future(self.node, handle.cancel_goal_async(), 10.0)
-        response = wait_future(self.node, result_future, timeout)
-        return response.status, response.result, feedback
-
-    def plan(self, timeout=20.0, **fields):
-        from zvshape_interfaces.srv import PlanMove
-
-        request = PlanMove.Request()
-        for key, value in fields.items():
-            setattr(request.move, key, value)
-        return wait_future(self.node, self.plan_client.call_async(request), timeout)
 
 
 @pytest.fixture

@@ -44,14 +44,15 @@ def _die_with_parent():
     libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
-def spawn(cmd, log=None):
+def spawn(cmd, log=None, env=None):
     """Start ``cmd`` in a session of its own that dies with this process.
 
     ``log`` is an open file for its stdout and stderr (default: inherit the terminal).
-    The wheels' bootstrap marker is removed from the environment, so the child sets its
-    own library paths up.
+    ``env`` (default this process's environment) is the child's environment; the wheels'
+    bootstrap marker is removed from it, so the child sets its own library paths up.
     """
-    return subprocess.Popen(cmd, env=rosenv.child_env(), stdout=log, stderr=subprocess.STDOUT if log else None,
+    return subprocess.Popen(cmd, env=rosenv.child_env(env), stdout=log,
+                            stderr=subprocess.STDOUT if log else None,
                             start_new_session=True, preexec_fn=_die_with_parent)
 
 
