@@ -24,6 +24,21 @@ GOAL_FIELDS = ("settle_time", "skip_recording", "bag_name")
 #: its hold position from the rig).
 ALL_NODES = ("shaper", "rig_simulator", "evaluator", "recorder", "player")
 
+# The suite's names as the nodes of the default namespace resolve them (/zvshape/gyro, ...):
+# what the tests find in the graph and in the bags of a suite started without a namespace.
+CARRIAGE = names.resolve(names.CARRIAGE_TOPIC)
+EVENT = names.resolve(names.EVENT_TOPIC)
+EXECUTE = names.resolve(names.EXECUTE_ACTION)
+GYRO = names.resolve(names.GYRO_TOPIC)
+PLANNED = names.resolve(names.LEGACY_TRAJECTORY_TOPIC)
+PLAN_SRV = names.resolve(names.PLAN_SERVICE)
+PLAN_T = names.resolve(names.PLAN_TOPIC)
+REPORT = names.resolve(names.REPORT_TOPIC)
+REQUEST = names.resolve(names.LEGACY_REQUEST_TOPIC)
+RIG_STATS = names.resolve(names.RIG_STATS_TOPIC)
+SETPOINTS = names.resolve(names.SETPOINT_TOPIC)
+THETA = names.resolve(names.THETA_TOPIC)
+
 
 def wait_for(predicate, timeout, period=0.02):
     """Poll ``predicate`` on a steady clock until true or ``timeout`` seconds pass."""

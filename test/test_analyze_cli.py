@@ -13,9 +13,8 @@ import shutil
 import numpy as np
 import pytest
 
-from helpers import (AMP, EXAMPLES, FD, FINISHED, PREROLL, START, STOPPED, TF, ZETA, make_bag,
-                     rate_true, theta_true)
-from zvshape_ros import names
+from helpers import (AMP, CARRIAGE, EXAMPLES, FD, FINISHED, GYRO, PREROLL, SETPOINTS, START,
+                     STOPPED, TF, ZETA, make_bag, rate_true, theta_true)
 from zvshape_ros.analysis import analyze as A
 from zvshape_ros.analysis.report import moves_from_run
 from zvshape_ros.bag.run import load_run
@@ -23,10 +22,6 @@ from zvshape_ros.bag.types import JOINT_STATE
 from zvshape_ros.bag.writer import BagRecorder
 from zvshape_ros.cli import main
 
-# the suite's names as the nodes of the default namespace resolve them
-CARRIAGE = names.resolve(names.CARRIAGE_TOPIC)
-GYRO = names.resolve(names.GYRO_TOPIC)
-SETPOINTS = names.resolve(names.SETPOINT_TOPIC)
 
 
 @pytest.fixture(scope="module")

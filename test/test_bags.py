@@ -20,8 +20,7 @@ import numpy as np
 import pytest
 import yaml
 
-from helpers import tmpfs
-from zvshape_ros import names
+from helpers import CARRIAGE, GYRO, PLANNED, PLAN_T, REPORT, REQUEST, SETPOINTS, THETA, tmpfs
 from zvshape_ros.bag.errors import BagError, BagWriteError
 from zvshape_ros.bag.reader import list_topics, open_bag, read_messages
 from zvshape_ros.bag.run import find_gaps, load_run
@@ -37,15 +36,6 @@ from zvshape_interfaces.msg import MoveRequest, ResidualReport, Setpoint  # noqa
 ser = rclpy_ser.serialize_message
 T0 = 1_700_000_000  # [s] epoch of the synthetic run
 REPO = Path(__file__).resolve().parent.parent
-# the suite's topics as bags of the default namespace hold them (/zvshape/...)
-CARRIAGE = names.resolve(names.CARRIAGE_TOPIC)
-GYRO = names.resolve(names.GYRO_TOPIC)
-PLANNED = names.resolve(names.LEGACY_TRAJECTORY_TOPIC)
-PLAN_T = names.resolve(names.PLAN_TOPIC)
-REPORT = names.resolve(names.REPORT_TOPIC)
-REQUEST = names.resolve(names.LEGACY_REQUEST_TOPIC)
-SETPOINTS = names.resolve(names.SETPOINT_TOPIC)
-THETA = names.resolve(names.THETA_TOPIC)
 # the layout of bags recorded before MovePlan: request and planned trajectory on topics of their own
 TOPICS = {GYRO: IMU, CARRIAGE: JOINT_STATE,
           SETPOINTS: SETPOINT, REQUEST: "zvshape_interfaces/msg/MoveRequest",

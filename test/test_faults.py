@@ -13,11 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from helpers import ALL_NODES, spin_until, tmpfs, wait_for, wait_future
+from helpers import ALL_NODES, CARRIAGE, spin_until, tmpfs, wait_for, wait_future
 from zvshape_ros import names, rosenv
 
-# the suite's names as the nodes of the default namespace resolve them
-CARRIAGE = names.resolve(names.CARRIAGE_TOPIC)
 
 pytestmark = pytest.mark.ros
 

@@ -11,13 +11,11 @@ import math
 import pytest
 import yaml
 
-from helpers import EXAMPLES, FD, ZETA, make_bag
+from helpers import EXAMPLES, FD, GYRO, ZETA, make_bag
 from zvshape_ros import names
 from zvshape_ros.cli import main
 from zvshape_ros.rig.config import load_rig_config
 
-# the suite's names as the nodes of the default namespace resolve them
-GYRO = names.resolve(names.GYRO_TOPIC)
 
 RIGS = {"measured_unshaped": "measured", "table4_zv": "table4"}
 

@@ -12,17 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from helpers import spin_until, wait_for
-from zvshape_ros import names, rosenv
+from helpers import (CARRIAGE, EVENT, GYRO, PLAN_T, REPORT, RIG_STATS, SETPOINTS, spin_until,
+                     wait_for)
+from zvshape_ros import rosenv
 
-# the suite's names as the nodes of the default namespace resolve them
-CARRIAGE = names.resolve(names.CARRIAGE_TOPIC)
-EVENT = names.resolve(names.EVENT_TOPIC)
-GYRO = names.resolve(names.GYRO_TOPIC)
-PLAN_T = names.resolve(names.PLAN_TOPIC)
-REPORT = names.resolve(names.REPORT_TOPIC)
-RIG_STATS = names.resolve(names.RIG_STATS_TOPIC)
-SETPOINTS = names.resolve(names.SETPOINT_TOPIC)
 
 pytestmark = pytest.mark.ros
 

@@ -11,15 +11,11 @@ import sys
 
 import pytest
 
-from helpers import make_bag, spin_until
-from zvshape_ros import names, rosenv
+from helpers import EVENT, GYRO, PLAN_T, make_bag, spin_until
+from zvshape_ros import rosenv
 from zvshape_ros.analysis import analyze as A
 from zvshape_ros.cli.replay import load_messages
 
-# the suite's names as the nodes of the default namespace resolve them
-EVENT = names.resolve(names.EVENT_TOPIC)
-GYRO = names.resolve(names.GYRO_TOPIC)
-PLAN_T = names.resolve(names.PLAN_TOPIC)
 
 pytest.importorskip("rclpy")
 

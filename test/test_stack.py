@@ -6,15 +6,11 @@ from pathlib import Path
 
 import pytest
 
-from helpers import executable, spin_until, wait_future
-from zvshape_ros import names
+from helpers import EXECUTE, PLAN_SRV, executable, spin_until, wait_future
 from zvshape_ros.names import NODE_NAMES
 
 NODES = ("shaper", "player", "rig_simulator", "evaluator", "recorder")
 
-# the suite's names as the nodes of the default namespace resolve them
-EXECUTE = names.resolve(names.EXECUTE_ACTION)
-PLAN_SRV = names.resolve(names.PLAN_SERVICE)
 
 
 def test_generated_interfaces_import():
