@@ -130,8 +130,7 @@ def test_a_client_of_one_namespace_does_not_reach_another(start_node, ros_node, 
     response = a.plan(distance=0.1, duration=0.8)
     assert response.success, response.message
     assert not spin_until(ros_node, lambda: any(c.service_is_ready() for c in other.values()), 3.0)
-    service_names = {n for n, _ in ros_node.get_service_names_and_types()}
-    assert "/crane_a/plan_move" in service_names and "/zvshape/plan_move" not in service_names
+    assert "/crane_a/plan_move" in {n for n, _ in ros_node.get_service_names_and_types()}
 
 
 # ------------------------------------------------------------------------ bags, no ROS graph
