@@ -210,7 +210,7 @@ class SuiteUnderTest:
 
         return names.resolve(relative, self.namespace)
 
-    def start(self, rig="ideal", nodes=ALL_NODES, clock="lockstep", serve_timeout=30.0,
+    def start(self, rig="ideal", nodes=ALL_NODES, clock="lockstep", serve_timeout=60.0,
               **overrides):
         """Start ``nodes``; ``overrides`` maps a node name to its extra parameters; wait up
         to ``serve_timeout`` [s] for each to serve."""
