@@ -4,8 +4,8 @@ Arguments: ``rig:=measured|table4|ideal|<yaml>``, ``clock:=lockstep|realtime``,
 ``bag_root:=<folder>``, ``respawn:=true|false`` (default true: a node that exits is
 started again after 1 s), ``namespace:=<ns>`` (default zvshape: every topic, service and
 the action under /zvshape/...; ``namespace:=crane_a`` moves the whole suite to
-/crane_a/..., so several suites, one per rig, share a graph). The per-node parameters come from the same function as
-``zvshape launch`` uses (:func:`zvshape_ros.nodes.launcher.run_parameters`), on top of
+/crane_a/..., so several suites, one per rig, share a graph). The per-node parameters
+come from the same function as ``zvshape launch`` uses (:func:`zvshape_ros.nodes.launcher.run_parameters`), on top of
 the installed ``config/zvshape.yaml``. Ctrl-C: each node stops in a controlled way
 within 3 s (a move in progress is brought to rest and its goal answered), below the
 5 s after which ``ros2 launch`` escalates to SIGTERM. The nodes obey the ROS environment

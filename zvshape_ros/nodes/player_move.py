@@ -211,8 +211,9 @@ class MoveRun:
         timeout = self.params["recorder_timeout"]
         age = polled.age() if self._rec_seen else time.monotonic() - self._rec_started - 1.0
         if age > timeout:
+            status = self.node.resolved(names.RECORDER_STATUS_TOPIC)
             self.lose("recorder", f"the recorder was lost at t = {self.t():.2f} s (no "
-                                  f"{self.node.resolved(names.RECORDER_STATUS_TOPIC)} for {timeout:g} s): the bag "
+                                  f"{status} for {timeout:g} s): the bag "
                                   f"{self.bag_path} lacks what came after")
 
     def _watch_evaluator(self):
@@ -221,9 +222,9 @@ class MoveRun:
             return  # no gyro without the rig: not the evaluator's fault
         age = node._theta.age()
         if age > self.params["evaluator_timeout"]:
+            theta = self.node.resolved(names.THETA_TOPIC)
             self.lose("evaluator", f"the evaluator was lost at t = {self.t():.2f} s (no "
-                                   f"{self.node.resolved(names.THETA_TOPIC)} for {age:.1f} s): the move is not "
-                                   "evaluated")
+                                   f"{theta} for {age:.1f} s): the move is not evaluated")
 
     def _stop_recording(self, kind, message):
         if not self.recording:
@@ -301,9 +302,9 @@ class MoveRun:
             return MoveEvent.STOPPED, f"shutdown requested at t = {self.t():.2f} s"
         age = node.rig_age()
         if age > self.params["rig_timeout"]:
-            return MoveEvent.ABORTED, (f"rig lost at t = {self.t():.2f} s: no "
-                                       f"{self.node.resolved(names.CARRIAGE_TOPIC)} for {age:.2f} s (simulator "
-                                       "stopped or restarted)")
+            carriage = self.node.resolved(names.CARRIAGE_TOPIC)
+            return MoveEvent.ABORTED, (f"rig lost at t = {self.t():.2f} s: no {carriage} for "
+                                       f"{age:.2f} s (simulator stopped or restarted)")
         return None, ""
 
     def _splice_stop(self):
@@ -373,7 +374,8 @@ class MoveRun:
                 problems.append(f"shutdown requested during the settle phase at "
                                 f"t = {self.t():.2f} s: the move had finished, not evaluated")
             elif "evaluator" not in self.lost:
-                problems.append(f"move streamed but no {self.node.resolved(names.REPORT_TOPIC)} for move "
+                report_topic = self.node.resolved(names.REPORT_TOPIC)
+                problems.append(f"move streamed but no {report_topic} for move "
                                 f"{self.move_id} within settle_time + 5 s: is the evaluator "
                                 "running?")
         elif report is not None and not math.isfinite(report.residual_amplitude):
