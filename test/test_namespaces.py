@@ -26,7 +26,10 @@ from zvshape_ros.nodes.recorder import PER_MOVE, STREAMS
 FD_B = 1.00  # [Hz] crane_b's pendulum (crane_a: the ideal rig's 1.42 Hz)
 
 
-RATE = 1000.0  # [Hz] setpoints and rig ticks (the evaluator integrates 1 kHz streams)
+#: [Hz] setpoints and rig ticks: half the shipped 1 kHz, so that two suites (ten node
+#: processes) fit a shared 2-core machine; the evaluator's gap limit is 3 ms, so 2 ms
+#: samples are a gap-free stream to it
+RATE = 500.0
 
 
 def ideal_rig(tmp_path, fd):
@@ -34,7 +37,7 @@ def ideal_rig(tmp_path, fd):
     shipped; lower: a longer pendulum)."""
     text = (REPO / "config" / "rig_ideal.yaml").read_text()
     text, n = re.subn(r"(?m)^(\s+fd:\s*)1\.42\b", rf"\g<1>{fd}", text)
-    text, m = re.subn(r"(?m)^(\s+rate_hz:\s*)1000\.0\b", rf"\g<1>{RATE}", text)
+    text, m = re.subn(r"(?m)^(\s+rate_hz:\s*)1000\.0(?=\s|$)", rf"\g<1>{RATE}", text)
     assert n == m == 1, "config/rig_ideal.yaml has no 'fd: 1.42' / 'rate_hz: 1000.0' line any more"
     path = tmp_path / f"rig_fd{fd}.yaml"
     path.write_text(text)
@@ -51,7 +54,7 @@ def test_two_suites_in_one_domain_each_move_runs_on_its_own_rig(start_node, ros_
 
     a = SuiteUnderTest(start_node, ros_node, tmp_path / "crane_a", namespace="crane_a")
     b = SuiteUnderTest(start_node, ros_node, tmp_path / "crane_b", namespace="crane_b")
-    # ten node processes on a shared machine: generous start-up bounds, no truth stream
+    # ten node processes on a shared machine: generous start-up bounds, 500 Hz, no truth
     light = {"rig_simulator": {"publish_truth": False}, "player": {"rate": RATE}}
     a.start(rig=ideal_rig(tmp_path, 1.42), serve_timeout=120.0, **light)
     b.start(rig=ideal_rig(tmp_path, FD_B), serve_timeout=120.0, **light)
