@@ -55,7 +55,9 @@ def test_two_suites_in_one_domain_each_move_runs_on_its_own_rig(start_node, ros_
     a = SuiteUnderTest(start_node, ros_node, tmp_path / "crane_a", namespace="crane_a")
     b = SuiteUnderTest(start_node, ros_node, tmp_path / "crane_b", namespace="crane_b")
     # ten node processes on a shared machine: generous start-up bounds, 500 Hz, no truth
-    light = {"rig_simulator": {"publish_truth": False}, "player": {"rate": RATE}}
+    # (and a recorder that waits 5 s, not 1 s, before it takes a starved player for lost)
+    light = {"rig_simulator": {"publish_truth": False}, "player": {"rate": RATE},
+             "recorder": {"player_timeout": 5.0}}
     a.start(rig=ideal_rig(tmp_path, 1.42), serve_timeout=120.0, **light)
     b.start(rig=ideal_rig(tmp_path, FD_B), serve_timeout=120.0, **light)
     # each rig's carriage, watched from outside both suites: the newest sample whenever the
