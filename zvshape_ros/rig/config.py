@@ -41,7 +41,8 @@ import yaml
 
 from zvshape_ros.errors import InputError
 
-RIG_NAMES = ("measured", "table4", "ideal")
+RIG_NAMES = ("measured", "table4", "ideal", "measured_ff", "ideal_nonlinear", "double_pendulum",
+             "double_pendulum_ideal")
 INCH = 25.4e-3  # m
 DEG = math.pi / 180.0
 FEEDFORWARD = ("none", "velocity", "full")
@@ -450,4 +451,8 @@ def load_rig_config(path_or_name="measured"):
     if not isinstance(doc, dict) or "rig" not in doc:
         raise InputError("config", str(path), "a YAML mapping with a top-level 'rig' key")
     name = path.stem[4:] if path.stem.startswith("rig_") else path.stem
+    if isinstance(doc["rig"], dict) and "double_pendulum" in doc["rig"]:  # issue 13: two modes
+        from zvshape_ros.rig.double_pendulum import double_pendulum_config_from_dict
+
+        return double_pendulum_config_from_dict(doc["rig"], name)
     return rig_config_from_dict(doc["rig"], name)
