@@ -14,7 +14,7 @@
 # Units: SI (dps = degrees per second).
 rig:
   rate_hz: 1000.0
-  substeps: 10
+  substeps: 4               # RK4 sub-steps per tick (h = 0.25 ms: h w2 = 0.005)
   double_pendulum:
     hook_mass: 0.100          # [kg] hook block
     cable_length: 0.300       # [m] carriage pivot to hook

@@ -18,6 +18,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ResidualReport.msg"
   "msg/MovePlan.msg"
   "msg/RecorderStatus.msg"
+  "msg/ModalReport.msg"
   "srv/PlanMove.srv"
   "srv/Record.srv"
   "action/ExecuteMove.action"

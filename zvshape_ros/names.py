@@ -41,3 +41,7 @@ LEGACY_REQUEST_TOPIC = "/zvshape/request"
 LEGACY_TRAJECTORY_TOPIC = "/zvshape/planned_trajectory"
 
 JOINT = "carriage"
+
+# --- issue 13 (two-mode crane): relative names, resolved in the nodes' namespace ---
+PAYLOAD_GYRO_TOPIC = "payload/gyro"      # sensor_msgs/Imu of the payload's gyro (1 kHz)
+MODAL_REPORT_TOPIC = "modal_report"      # ModalReport per move, latched (depth 1)

@@ -25,6 +25,7 @@ from zvshape_ros.analysis.report import (evaluate_run, report_to_msg_fields, sel
 from zvshape_ros.analysis.theta import GyroIntegrator
 from zvshape_ros.nodes import common, qos
 from zvshape_ros.nodes.parameters import Parameters
+from zvshape_ros.nodes.two_mode import ModalEvaluator
 from zvshape_ros.errors import InputError
 
 
@@ -49,6 +50,8 @@ class EvaluatorNode(common.SuiteNode):
         self.create_subscription(RigMoveStats, names.RIG_STATS_TOPIC, self._on_rig_stats,
                                  qos.EVENT_QOS)
         self._angle = PendulumAngle()
+        # issue 13: per-angle and per-mode report on a two-mode rig (None otherwise)
+        self.modal = ModalEvaluator.create(self, self.params["rig_config"], self.params["history"])
         self.get_logger().info(f"integrating {names.GYRO_TOPIC} into {names.THETA_TOPIC}")
 
     @property
@@ -115,6 +118,11 @@ class EvaluatorNode(common.SuiteNode):
             sel = select_samples(stamps, start_ns, end.duration, window, self.rest_window)
             future = self._reporter.submit(self._report, move_id, end, stamps[sel], rates[sel],
                                            start_ns, window)
+            if self.modal is not None:
+                payload = self.modal.snapshot(start_ns, end.duration, window, self.rest_window)
+                self._reports.append(self._reporter.submit(
+                    self.modal.report, move_id, end, (stamps[sel], rates[sel]), payload,
+                    start_ns, window, self.rest_window))
             self._reports = [f for f in self._reports if not f.done()] + [future]
 
     def _report(self, move_id, end, stamps, rates, start_ns, window):

@@ -86,6 +86,7 @@ def run_parameters(rig="measured", clock="lockstep", bag_root="bags/runs"):
     lockstep runs are deterministic by every launch path.
     """
     return {"rig_simulator": {"config": str(rig), "clock": clock},
+            "evaluator": {"rig_config": str(rig)},  # issue 13: modal report on a two-mode rig
             "recorder": {"bag_root": str(bag_root)}}
 
 

@@ -186,6 +186,9 @@ EVALUATOR = (
           "settle time)", 0.1, 60.0, unit="s"),
     Param("settling_threshold_deg", 0.5, "settled below this |theta|", 0.0, 90.0, unit="deg"),
     Param("history", 60.0, "gyro samples kept", 1.0, 3600.0, dynamic=False, unit="s"),
+    Param("rig_config", "none", "rig config whose modes decompose a two-mode crane's hook and "
+          "payload gyros into a per-mode report (issue 13); none or a one-mode rig: no report",
+          dynamic=False),
 )
 
 RECORDER = (

@@ -28,7 +28,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu, JointState
 
-from zvshape_interfaces.msg import (MoveEvent, MovePlan, PendulumAngle, RecorderStatus,
+from zvshape_interfaces.msg import (ModalReport, MoveEvent, MovePlan, PendulumAngle, RecorderStatus,
                                     ResidualReport, RigMoveStats, Setpoint)
 from zvshape_interfaces.srv import Record
 from zvshape_ros import names
@@ -44,6 +44,7 @@ STREAMS = {
     names.GYRO_TOPIC: (Imu, "sensor_msgs/msg/Imu"),
     names.THETA_TOPIC: (PendulumAngle, "zvshape_interfaces/msg/PendulumAngle"),
     names.TRUTH_TOPIC: (JointState, "sensor_msgs/msg/JointState"),
+    names.PAYLOAD_GYRO_TOPIC: (Imu, "sensor_msgs/msg/Imu"),  # issue 13: two-mode rig only
 }
 #: Per-move messages (each carries move_id): topic -> (type, bag type name, QoS)
 PER_MOVE = {
@@ -51,6 +52,7 @@ PER_MOVE = {
     names.EVENT_TOPIC: (MoveEvent, "zvshape_interfaces/msg/MoveEvent", qos.EVENT_QOS),
     names.REPORT_TOPIC: (ResidualReport, "zvshape_interfaces/msg/ResidualReport", qos.STATE_QOS),
     names.RIG_STATS_TOPIC: (RigMoveStats, "zvshape_interfaces/msg/RigMoveStats", qos.EVENT_QOS),
+    names.MODAL_REPORT_TOPIC: (ModalReport, "zvshape_interfaces/msg/ModalReport", qos.STATE_QOS),
 }
 _STAMP = struct.Struct("<iI")
 

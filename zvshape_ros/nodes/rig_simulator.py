@@ -31,7 +31,8 @@ from zvshape_interfaces.msg import RigMoveStats, Setpoint
 from zvshape_ros import names
 from zvshape_ros.nodes import common, qos
 from zvshape_ros.nodes.parameters import ConfigError, Parameters
-from zvshape_ros.rig import (MoveTally, RigSimulator, SetpointGuard, StampHold, load_rig_config,
+from zvshape_ros.nodes.two_mode import PayloadGyro, is_two_mode
+from zvshape_ros.rig import (MoveTally, SetpointGuard, StampHold, load_rig_config, make_simulator,
                             move_seed)
 from zvshape_ros.errors import InputError
 
@@ -51,12 +52,14 @@ class RigSimulatorNode(common.SuiteNode):
         except (InputError, OSError, ValueError) as err:
             raise ConfigError(f"config = {p['config']!r}: {err}".splitlines()[0], "config",
                               p["config"]) from None
-        self.sim = RigSimulator(self.config, seed=p["seed"])
+        self.sim = make_simulator(self.config, seed=p["seed"])
         self.sim.reset(position=p["start_position"])
         self.period_ns = int(round(1e9 / self.config.rate_hz))
         self.gyro_pub = self.create_publisher(Imu, names.GYRO_TOPIC, qos.STREAM_QOS)
         self.carriage_pub = self.create_publisher(JointState, names.CARRIAGE_TOPIC, qos.STREAM_QOS)
         self.truth_pub = self.create_publisher(JointState, names.TRUTH_TOPIC, qos.STREAM_QOS)
+        # issue 13: a hook and a payload gyro on the two-mode crane
+        self.payload_gyro = PayloadGyro(self, self.config) if is_two_mode(self.config) else None
         self.stats_pub = self.create_publisher(RigMoveStats, names.RIG_STATS_TOPIC, qos.EVENT_QOS)
         self._tally = MoveTally()
         self._refused = {}
@@ -103,6 +106,8 @@ class RigSimulatorNode(common.SuiteNode):
             imu.header.stamp.sec, imu.header.stamp.nanosec = sec, nsec
             imu.angular_velocity.z = sample.gyro_rate
             self.gyro_pub.publish(imu)
+            if self.payload_gyro is not None:
+                self.payload_gyro.publish(sample, sec, nsec)
         js = self._js
         js.header.stamp.sec, js.header.stamp.nanosec = sec, nsec
         js.position = [sample.carriage_position]

@@ -342,22 +342,31 @@ class DoublePendulumSimulator:
             self._u = u
         u, pi, inv_tau, h = self._u, self._pi, 1.0 / self._tau, self._h
         acc_of = self.angular_acceleration
-
-        def f(s):
-            y, v, th1, th2, w1, w2 = s
-            a = (u - v) * inv_tau if pi else a_sp
-            b1, b2 = acc_of(th1, th2, w1, w2, a)
-            return (v, a, w1, w2, b1, b2)
-
-        s = (self._y, self._v, *self._x)
-        for _ in range(self._n):
-            k1 = f(s)
-            k2 = f([x + 0.5 * h * k for x, k in zip(s, k1)])
-            k3 = f([x + 0.5 * h * k for x, k in zip(s, k2)])
-            k4 = f([x + h * k for x, k in zip(s, k3)])
-            s = tuple(x + h / 6.0 * (a + 2.0 * b + 2.0 * c + d) for x, a, b, c, d in zip(s, k1, k2, k3, k4))
-        self._y, self._v = s[0], s[1]
-        self._x = list(s[2:])
+        y, v = self._y, self._v
+        t1, t2, w1, w2 = self._x
+        for _ in range(self._n):  # RK4 on (y, v, th1, th2, w1, w2), scalars for speed
+            a1 = (u - v) * inv_tau if pi else a_sp
+            p1, q1 = acc_of(t1, t2, w1, w2, a1)
+            v2, t1b, t2b, w1b, w2b = v + 0.5 * h * a1, t1 + 0.5 * h * w1, t2 + 0.5 * h * w2, \
+                w1 + 0.5 * h * p1, w2 + 0.5 * h * q1
+            a2 = (u - v2) * inv_tau if pi else a_sp
+            p2, q2 = acc_of(t1b, t2b, w1b, w2b, a2)
+            v3, t1c, t2c, w1c, w2c = v + 0.5 * h * a2, t1 + 0.5 * h * w1b, t2 + 0.5 * h * w2b, \
+                w1 + 0.5 * h * p2, w2 + 0.5 * h * q2
+            a3 = (u - v3) * inv_tau if pi else a_sp
+            p3, q3 = acc_of(t1c, t2c, w1c, w2c, a3)
+            v4, t1d, t2d, w1d, w2d = v + h * a3, t1 + h * w1c, t2 + h * w2c, w1 + h * p3, w2 + h * q3
+            a4 = (u - v4) * inv_tau if pi else a_sp
+            p4, q4 = acc_of(t1d, t2d, w1d, w2d, a4)
+            k = h / 6.0
+            y += k * (v + 2.0 * v2 + 2.0 * v3 + v4)
+            v += k * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+            t1 += k * (w1 + 2.0 * w1b + 2.0 * w1c + w1d)
+            t2 += k * (w2 + 2.0 * w2b + 2.0 * w2c + w2d)
+            w1 += k * (p1 + 2.0 * p2 + 2.0 * p3 + p4)
+            w2 += k * (q1 + 2.0 * q2 + 2.0 * q3 + q4)
+        self._y, self._v = y, v
+        self._x = [t1, t2, w1, w2]
         self._tick += 1
         acc = (self._u - self._v) * inv_tau if pi else a_sp
         rng = self._rng
