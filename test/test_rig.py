@@ -141,8 +141,8 @@ def test_energy_conserved_without_damping():
     assert_allclose(np.diff(tc).mean(), period, rtol=1e-6)
 
 
-@pytest.mark.parametrize("name", RIG_NAMES)
-def test_small_angle_frequency_is_configured_fd(name):
+@pytest.mark.parametrize("name", [n for n in RIG_NAMES if not n.startswith("double_pendulum")])
+def test_small_angle_frequency_is_configured_fd(name):  # two modes: test_two_mode.py
     cfg = custom(name, gyro={"noise_density_dps_rthz": 0.0, "bias_random_dps": 0.0})
     sim = RigSimulator(cfg)
     sim.reset(theta=0.5 * DEG)

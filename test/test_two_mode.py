@@ -245,3 +245,29 @@ def test_feed_forward_carriage_meets_the_targets_and_the_nonlinear_order():
     nl = {m: math.degrees(_exp2("ideal_nonlinear", m, mode)[0].residual_amplitude) for m in methods}
     assert ff["proposed"] <= 0.3
     assert sorted(methods, key=ff.get) == sorted(methods, key=nl.get)
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+@pytest.mark.timeout(280)
+def test_identify_excite_finds_both_modes_and_writes_the_shaper_file(tmp_path, ros_domain, capsys):
+    """`zvshape identify --excite` on the two-mode crane (own simulated suite, the hook's
+    gyro): both modes within 1 % f_d and 5 % zeta, written as the shaper's modes."""
+    import json
+
+    import yaml
+
+    from zvshape_ros.cli import main
+
+    rc = main(["identify", "--excite", "--rig", "double_pendulum", "--settle", "12",
+               "--bag-root", str(tmp_path), "--json", "-", "--write", str(tmp_path / "m.yaml")])
+    captured = capsys.readouterr()
+    assert rc == 0, captured.err
+    found = sorted(json.loads(captured.out)["identification"]["modes"], key=lambda m: m["fd"])
+    truth = load_rig_config("double_pendulum").modes
+    assert len(found) == 2, found
+    for got, true in zip(found, truth):
+        assert got["fd"] == pytest.approx(true.fd, rel=0.01)
+        assert got["zeta"] == pytest.approx(true.zeta, rel=0.05)
+    params = yaml.safe_load((tmp_path / "m.yaml").read_text())["zvshape_shaper"]["ros__parameters"]
+    assert sorted(params["mode_frequencies"]) == pytest.approx([m.fd for m in truth], rel=0.01)

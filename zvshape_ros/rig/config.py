@@ -47,6 +47,9 @@ INCH = 25.4e-3  # m
 DEG = math.pi / 180.0
 FEEDFORWARD = ("none", "velocity", "full")
 CARRIAGE_MODELS = ("pi", "ideal")
+#: Other rig kinds: a top-level section name -> its loader ``(raw, name) -> config``,
+#: registered by their modules (``rig/double_pendulum.py``), which import this one.
+SECTION_LOADERS = {}
 
 
 # ----------------------------------------------------------------------------- records
@@ -451,8 +454,7 @@ def load_rig_config(path_or_name="measured"):
     if not isinstance(doc, dict) or "rig" not in doc:
         raise InputError("config", str(path), "a YAML mapping with a top-level 'rig' key")
     name = path.stem[4:] if path.stem.startswith("rig_") else path.stem
-    if isinstance(doc["rig"], dict) and "double_pendulum" in doc["rig"]:  # issue 13: two modes
-        from zvshape_ros.rig.double_pendulum import double_pendulum_config_from_dict
-
-        return double_pendulum_config_from_dict(doc["rig"], name)
+    for section, loader in SECTION_LOADERS.items():  # issue 13: e.g. the two-mode crane
+        if isinstance(doc["rig"], dict) and section in doc["rig"]:
+            return loader(doc["rig"], name)
     return rig_config_from_dict(doc["rig"], name)

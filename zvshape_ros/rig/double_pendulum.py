@@ -35,7 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from zvshape_ros.errors import InputError
-from zvshape_ros.rig.config import (DEG, CarriageConfig, EncoderConfig, GyroConfig, _bool,
+from zvshape_ros.rig.config import (DEG, SECTION_LOADERS, CarriageConfig, EncoderConfig, GyroConfig, _bool,
                                     _carriage, _encoder, _gyro, _keys, _nonneg, _positive,
                                     _section)
 from zvshape_ros.rig.simulator import RigSample
@@ -190,6 +190,9 @@ def double_pendulum_config_from_dict(raw, name="custom"):
     return DoublePendulumRigConfig(name, p, carriage, encoder, gyro, rate, sub)
 
 
+SECTION_LOADERS["double_pendulum"] = double_pendulum_config_from_dict
+
+
 @dataclass(frozen=True)
 class DoubleRigSample(RigSample):
     """A :class:`RigSample` (``theta``, ``gyro_rate``: the hook) plus the payload's angle
@@ -238,7 +241,7 @@ class DoublePendulumSimulator:
     Examples
     --------
     >>> from zvshape_ros.rig import load_rig_config
-    >>> sim = DoublePendulumSimulator(load_rig_config("double_pendulum"), seed=0)
+    >>> sim = DoublePendulumSimulator(load_rig_config("double_pendulum_ideal"), seed=0)
     >>> s = sim.step((0.0, 0.0, 1.0))
     >>> s.t, s.theta < 0, s.theta2 < 0
     (0.001, True, True)
