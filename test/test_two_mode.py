@@ -271,3 +271,50 @@ def test_identify_excite_finds_both_modes_and_writes_the_shaper_file(tmp_path, r
         assert got["zeta"] == pytest.approx(true.zeta, rel=0.05)
     params = yaml.safe_load((tmp_path / "m.yaml").read_text())["zvshape_shaper"]["ros__parameters"]
     assert sorted(params["mode_frequencies"]) == pytest.approx([m.fd for m in truth], rel=0.01)
+
+
+def _demo(tmp_path, *args):
+    import json
+    import subprocess
+    import sys
+
+    from zvshape_ros import rosenv
+
+    out = tmp_path / "demo"
+    proc = subprocess.run([sys.executable, "-m", "zvshape_ros.cli", "demo", "--out", str(out),
+                           *args], env=rosenv.child_env(), capture_output=True, text=True,
+                          timeout=400)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    return {r["method"]: r for r in json.loads((out / "results.json").read_text())}, out
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+@pytest.mark.timeout(420)
+def test_demo_experiment_3_on_the_ideal_two_mode_crane(tmp_path, ros_domain):
+    rows, out = _demo(tmp_path, "--rig", "ideal", "--only", "3")
+    res = {k: (float(r["mode 1 residual [deg]"]), float(r["mode 2 residual [deg]"]))
+           for k, r in rows.items()}
+    unshaped = res["unshaped versine"]
+    for design in ("proposed, both modes (eq. 23)", "positive ZV x ZV, both modes"):
+        assert res[design][0] < 0.01 * unshaped[0] and res[design][1] < 0.01 * unshaped[1], res
+    one = res["proposed, mode 1 only"]
+    assert one[0] < 0.01 * unshaped[0] and one[1] > unshaped[1] > 0, res  # mode 2 is left
+    assert "| 3 | proposed, both modes (eq. 23) |" in (out / "report.md").read_text()
+    for part in ("hook", "payload"):
+        assert (out / f"exp3_{part}.png").stat().st_size > 10_000
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+@pytest.mark.timeout(420)
+def test_demo_feed_forward_and_large_swing_rows_meet_the_targets(tmp_path, ros_domain):
+    rows, _ = _demo(tmp_path / "nl", "--rig", "ideal", "--only", "2-NL")
+    nl = {k: float(v["residual [deg]"]) for k, v in rows.items()}
+    assert nl["proposed (eq. 40)"] > 0.1 and nl["proposed, large-swing design"] <= 0.02
+    assert nl["positive ZV"] > 0.5 and nl["positive ZV, large-swing design"] <= 0.02
+    rows, _ = _demo(tmp_path / "ff", "--rig", "measured", "--only", "2-FF")
+    ff = {k: float(v["residual [deg]"]) for k, v in rows.items()}
+    assert ff["proposed (eq. 40)"] <= 0.3
+    shaped = ("proposed (eq. 40)", "positive ZV", "negative ZV (P = 1)", "OAT filter")
+    assert sorted(shaped, key=ff.get) == sorted(shaped, key=nl.get), (ff, nl)  # eq. (36)'s order

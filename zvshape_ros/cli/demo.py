@@ -10,8 +10,8 @@ recorder) on a DDS domain of its own, on loopback, and executes through the
    negative ZV (P = 1) and OAT shapers, plus the unshaped versine as baseline;
 2-FF. Experiment 2 again on the rig's feed-forward carriage (``<rig>_ff``, if there is
    one), plus the proposed and positive ZV designs corrected for large swings;
-2-NL. Experiment 2's proposed and positive ZV on the ideal carriage with the nonlinear
-   pendulum of eq. (36) (``ideal_nonlinear``), linear and large-swing designs;
+2-NL. Experiment 2's four shaped designs on the ideal carriage with the nonlinear pendulum
+   of eq. (36) (``ideal_nonlinear``), plus the large-swing proposed and positive ZV;
 3. the two-mode crane (``double_pendulum``; ``double_pendulum_ideal`` with ``--rig
    ideal``), t_f = 1.8 s, 300 mm, versine: the proposed method for mode 1 only and for
    both modes (eq. 23), positive ZV x ZV, the unshaped versine; residual per mode.
@@ -51,7 +51,7 @@ EXPERIMENTS = (
     ("1", "damped design (eq. 39)", "proposed_i", "pulse", 0.9, 0.22, None),
     *(("2",) + row for row in EXP2),
     *(("2-FF",) + row for row in EXP2 + LARGE),
-    *(("2-NL",) + row for row in EXP2[:2] + LARGE),
+    *(("2-NL",) + row for row in EXP2[:4] + LARGE),
     ("3", "unshaped versine", "unshaped", "versine", 1.8, 0.30, "mode1"),
     ("3", "proposed, mode 1 only", "proposed", "versine", 1.8, 0.30, "mode1"),
     ("3", "proposed, both modes (eq. 23)", "proposed", "versine", 1.8, 0.30, "modes"),
