@@ -369,6 +369,13 @@ def rig_config_from_dict(raw, name="custom"):
     _section({"rig": raw}, "rig", ["rate_hz", "substeps", "pendulum", "carriage", "encoder", "gyro"])
     pend = _pendulum(_section(raw, "pendulum", ["mass", "inertia", "length", "damping", "fd", "zeta",
                                                 "gravity", "nonlinear"]))
+    carriage, encoder, gyro, rate, sub = rig_sections(raw)
+    check_substeps(rate, sub, pend.w0, carriage)
+    return RigConfig(name, pend, carriage, encoder, gyro, rate, sub)
+
+
+def rig_sections(raw):
+    """The sections every rig kind shares: (carriage, encoder, gyro, rate_hz, substeps)."""
     carriage = _carriage(_section(raw, "carriage", _keys(CarriageConfig)[:-2]))
     encoder = _encoder(_section(raw, "encoder", _keys(EncoderConfig)))
     gyro = _gyro(_section(raw, "gyro", _keys(GyroConfig)))
@@ -376,14 +383,17 @@ def rig_config_from_dict(raw, name="custom"):
     sub = raw.get("substeps", 10)
     if isinstance(sub, bool) or not isinstance(sub, int) or sub < 1:
         raise InputError("rig.substeps", sub, "an integer >= 1")
-    cfg = RigConfig(name, pend, carriage, encoder, gyro, rate, sub)
+    return carriage, encoder, gyro, rate, sub
+
+
+def check_substeps(rate, sub, w_max, carriage):
+    """Refuse an RK4 step too coarse for the fastest pole (pendulum ``w_max`` [rad/s] or motor)."""
     # RK4 is stable for h * |lambda| < 2.78; keep a wide margin on the fastest pole.
     h = 1.0 / (rate * sub)
-    fastest = max(pend.w0, 1.0 / carriage.motor_time_constant if carriage.model == "pi" else 0.0)
+    fastest = max(w_max, 1.0 / carriage.motor_time_constant if carriage.model == "pi" else 0.0)
     if h * fastest > 0.5:
         raise InputError("rig.substeps", sub, f">= {math.ceil(fastest / (0.5 * rate))}",
                          "integration step too coarse for the fastest pole")
-    return cfg
 
 
 # ----------------------------------------------------------------------------- files

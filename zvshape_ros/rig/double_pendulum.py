@@ -35,10 +35,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from zvshape_ros.errors import InputError
-from zvshape_ros.rig.config import (DEG, SECTION_LOADERS, CarriageConfig, EncoderConfig, GyroConfig, _bool,
-                                    _carriage, _encoder, _gyro, _keys, _nonneg, _positive,
-                                    _section)
-from zvshape_ros.rig.simulator import RigSample
+from zvshape_ros.rig.config import (DEG, SECTION_LOADERS, CarriageConfig, EncoderConfig, GyroConfig,
+                                    _bool, _keys, _nonneg, _positive, _section, check_substeps,
+                                    rig_sections)
+from zvshape_ros.rig.simulator import RigSample, checked_setpoint
 
 DP_SAMPLE_FIELDS = ("t", "carriage_position", "carriage_position_true", "carriage_velocity",
                     "carriage_acceleration", "theta", "theta_dot", "gyro_rate", "theta2",
@@ -174,19 +174,8 @@ def double_pendulum_config_from_dict(raw, name="custom"):
     modes = p.modes()
     if not all(m.zeta < 1.0 for m in modes):
         raise InputError(f + "cable_damping", p.cable_damping, "light enough for two oscillating modes")
-    carriage = _carriage(_section(raw, "carriage", _keys(CarriageConfig)[:-2]))
-    encoder = _encoder(_section(raw, "encoder", _keys(EncoderConfig)))
-    gyro = _gyro(_section(raw, "gyro", _keys(GyroConfig)))
-    rate = _positive("rig.rate_hz", raw.get("rate_hz", 1000.0))
-    sub = raw.get("substeps", 10)
-    if isinstance(sub, bool) or not isinstance(sub, int) or sub < 1:
-        raise InputError("rig.substeps", sub, "an integer >= 1")
-    h = 1.0 / (rate * sub)
-    fastest = max(2 * math.pi * modes[1].f0,
-                  1.0 / carriage.motor_time_constant if carriage.model == "pi" else 0.0)
-    if h * fastest > 0.5:
-        raise InputError("rig.substeps", sub, f">= {math.ceil(fastest / (0.5 * rate))}",
-                         "integration step too coarse for the fastest pole")
+    carriage, encoder, gyro, rate, sub = rig_sections(raw)
+    check_substeps(rate, sub, 2 * math.pi * modes[1].f0, carriage)
     return DoublePendulumRigConfig(name, p, carriage, encoder, gyro, rate, sub)
 
 
@@ -327,10 +316,7 @@ class DoublePendulumSimulator:
         """Advance one tick with ``setpoint`` ``(position, velocity, acceleration)`` held
         (None: hold the previous one); returns a :class:`DoubleRigSample`."""
         if setpoint is not None:
-            p_sp, v_sp, a_sp = float(setpoint[0]), float(setpoint[1]), float(setpoint[2])
-            if not (math.isfinite(p_sp) and math.isfinite(v_sp) and math.isfinite(a_sp)):
-                raise InputError("setpoint", tuple(setpoint), "finite (position, velocity, acceleration)")
-            self._sp = (p_sp, v_sp, a_sp)
+            self._sp = p_sp, v_sp, a_sp = checked_setpoint(setpoint)
             if not self._pi:
                 self._y, self._v = p_sp, v_sp
         p_sp, v_sp, a_sp = self._sp

@@ -88,6 +88,14 @@ class RigState:
     rng_state: dict
 
 
+def checked_setpoint(setpoint):
+    """``(position, velocity, acceleration)`` as floats, or an InputError if one is not finite."""
+    p_sp, v_sp, a_sp = float(setpoint[0]), float(setpoint[1]), float(setpoint[2])
+    if not (math.isfinite(p_sp) and math.isfinite(v_sp) and math.isfinite(a_sp)):
+        raise InputError("setpoint", tuple(setpoint), "finite (position, velocity, acceleration)")
+    return p_sp, v_sp, a_sp
+
+
 def _as_config(config):
     if isinstance(config, RigConfig):
         return config
@@ -222,10 +230,7 @@ class RigSimulator:
             If a setpoint value is not finite.
         """
         if setpoint is not None:
-            p_sp, v_sp, a_sp = float(setpoint[0]), float(setpoint[1]), float(setpoint[2])
-            if not (math.isfinite(p_sp) and math.isfinite(v_sp) and math.isfinite(a_sp)):
-                raise InputError("setpoint", tuple(setpoint), "finite (position, velocity, acceleration)")
-            self._sp = (p_sp, v_sp, a_sp)
+            self._sp = p_sp, v_sp, a_sp = checked_setpoint(setpoint)
             if not self._pi:
                 # exact tracking: the carriage is where the setpoint says, moving as it
                 # says (else a carriage left moving by a killed player would coast on)
