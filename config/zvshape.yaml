@@ -73,7 +73,7 @@ zvshape_player:
 
 zvshape_rig_simulator:
   ros__parameters:
-    # rig config: measured | table4 | ideal, or a YAML path (read-only)
+    # rig config: measured | table4 | ideal | measured_ff | ideal_nonlinear | double_pendulum | double_pendulum_ideal, or a YAML path (read-only)
     config: measured
     # lockstep (one step per setpoint, deterministic) | realtime (own 1 kHz clock) (one of 'lockstep', 'realtime'; read-only)
     clock: lockstep

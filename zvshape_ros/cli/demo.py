@@ -92,7 +92,8 @@ def rig_of(group, rig):
 
 def add_arguments(parser):
     parser.add_argument("--rig", default="measured",
-                        help="rig config: measured (default), table4, ideal or a YAML path")
+                        help="rig config of experiments 1-2: measured (default), table4, ideal or a YAML path "
+                             "(2-FF runs on <rig>_ff, 2-NL on ideal_nonlinear, 3 on double_pendulum)")
     parser.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep",
                         help="rig clock (default lockstep: physics independent of jitter)")
     parser.add_argument("--out", default=None, help="output folder (default bags/demo/<stamp>)")

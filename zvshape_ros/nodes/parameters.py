@@ -162,7 +162,8 @@ PLAYER = (
 )
 
 RIG = (
-    Param("config", "measured", "rig config: measured | table4 | ideal, or a YAML path",
+    Param("config", "measured", "rig config: measured | table4 | ideal | measured_ff | "
+          "ideal_nonlinear | double_pendulum | double_pendulum_ideal, or a YAML path",
           dynamic=False),
     Param("clock", "lockstep", "lockstep (one step per setpoint, deterministic) | realtime (own "
           "1 kHz clock)", choices=("lockstep", "realtime"), dynamic=False),
