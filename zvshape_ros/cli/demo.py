@@ -168,9 +168,13 @@ def _run_suite(rig, rows, args, out, results):
                 return 1
             print(f"  exp {exp} ({rig}): {label} ({method}, {unshaped}, t_f {duration} s, "
                   f"{sign * distance * 1e3:+.0f} mm) ...", flush=True)
-            move = _move(method, unshaped, duration, sign * distance, modes)
-            result = demo.execute(demo.ExecuteMove.Goal(move=move, bag_name=method,
-                                                         settle_time=args.settle))
+            for _ in range(2):
+                move = _move(method, unshaped, duration, sign * distance, modes)
+                result = demo.execute(demo.ExecuteMove.Goal(move=move, bag_name=method,
+                                                             settle_time=args.settle))
+                if result.success or "outside the stroke" not in result.message:
+                    break
+                sign = -sign  # a move before failed where the carriage was: go the other way
             if not result.success:
                 print(f"    failed: {result.message}", file=sys.stderr)
             results.append((row, plan, result, config))

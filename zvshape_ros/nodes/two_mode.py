@@ -13,6 +13,7 @@ import collections
 import math
 
 import numpy as np
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu
 
 from zvshape_interfaces.msg import ModalReport
@@ -20,7 +21,8 @@ from zvshape_ros import names
 from zvshape_ros.analysis.modal import ANGLES, modal_residual_from_gyros
 from zvshape_ros.analysis.report import select_samples
 from zvshape_ros.errors import InputError
-from zvshape_ros.nodes import common, qos
+from zvshape_ros.nodes import qos
+from zvshape_ros.nodes.recorder import header_stamp_ns
 from zvshape_ros.rig import DoublePendulumRigConfig, load_rig_config
 
 DEG = 0.017453292519943295
@@ -72,26 +74,26 @@ class ModalEvaluator:
         self.modes = config.modes
         self.payload = collections.deque(maxlen=int(history_s * 1000) + 1)
         self.pub = node.create_publisher(ModalReport, names.MODAL_REPORT_TOPIC, qos.STATE_QOS)
-        node.create_subscription(Imu, names.PAYLOAD_GYRO_TOPIC, self._on_gyro, qos.STREAM_IN_QOS)
+        # raw: the 1 kHz callback only keeps the bytes; they are decoded once per report
+        node.create_subscription(Imu, names.PAYLOAD_GYRO_TOPIC, self._on_gyro, qos.STREAM_IN_QOS,
+                                 raw=True)
         node.get_logger().info(
             f"two-mode rig '{config.name}': modes " + ", ".join(
                 f"{m.fd:.3f} Hz / zeta {m.zeta:.3f}" for m in self.modes)
             + f"; modal reports on {names.MODAL_REPORT_TOPIC}")
 
-    def _on_gyro(self, msg):
-        stamp = common.stamp_ns(msg.header.stamp)
+    def _on_gyro(self, data):
+        stamp = header_stamp_ns(data)
         if self.payload and stamp <= self.payload[-1][0]:
             self.payload.clear()
-        self.payload.append((stamp, msg.angular_velocity.z))
+        self.payload.append((stamp, data))
 
     def snapshot(self, start_ns, duration, window, rest_window):
         """The payload samples of one move (taken with the hook's, on the node's thread)."""
-        if not self.payload:
-            return np.zeros(0, np.int64), np.zeros(0)
-        stamps = np.fromiter((s for s, _ in self.payload), dtype=np.int64, count=len(self.payload))
-        rates = np.fromiter((r for _, r in self.payload), dtype=float, count=len(self.payload))
+        items = list(self.payload)
+        stamps = np.fromiter((s for s, _ in items), dtype=np.int64, count=len(items))
         sel = select_samples(stamps, start_ns, duration, window, rest_window)
-        return stamps[sel], rates[sel]
+        return stamps[sel], [items[k][1] for k in np.flatnonzero(sel)]
 
     def report(self, move_id, end, hook, payload, start_ns, window, rest_window):
         """Evaluate and publish (on the evaluator's report thread)."""
@@ -100,6 +102,8 @@ class ModalEvaluator:
         msg.header.stamp = self.node.get_clock().now().to_msg()
         msg.mode_frequencies = [float(m.fd) for m in self.modes]
         msg.damping_ratios = [float(m.zeta) for m in self.modes]
+        payload = (payload[0], np.array([deserialize_message(d, Imu).angular_velocity.z
+                                         for d in payload[1]], dtype=float))
         try:
             res = modal_residual_from_gyros([hook[0], payload[0]], [hook[1], payload[1]],
                                             start_ns, end.duration, self.modes, window, rest_window)
