@@ -73,7 +73,7 @@
 
 /**/zvshape_rig_simulator:
   ros__parameters:
-    # rig config: measured | table4 | ideal, or a YAML path (read-only)
+    # rig config: measured | table4 | ideal | measured_ff | ideal_nonlinear | double_pendulum | double_pendulum_ideal, or a YAML path (read-only)
     config: measured
     # lockstep (one step per setpoint, deterministic) | realtime (own 1 kHz clock) (one of 'lockstep', 'realtime'; read-only)
     clock: lockstep
@@ -100,6 +100,8 @@
     settling_threshold_deg: 0.5
     # gyro samples kept (in [1, 3600] s; read-only)
     history: 60.0
+    # rig config whose modes decompose a two-mode crane's hook and payload gyros into a per-mode report (issue 13); none or a one-mode rig: no report (read-only)
+    rig_config: none
 
 /**/zvshape_recorder:
   ros__parameters:

@@ -60,6 +60,10 @@ LEGACY_TRAJECTORY_TOPIC = "planned_trajectory"
 
 JOINT = "carriage"
 
+# --- issue 13 (two-mode crane): relative names, resolved in the nodes' namespace ---
+PAYLOAD_GYRO_TOPIC = "payload/gyro"      # sensor_msgs/Imu of the payload's gyro (1 kHz)
+MODAL_REPORT_TOPIC = "modal_report"      # ModalReport per move, latched (depth 1)
+
 # --- namespaces (issue 10 §2) ---
 #: Where the suite's nodes are unless a ``__ns`` remap moves them (bags recorded before
 #: names were relative hold ``/zvshape/...`` too).
@@ -67,7 +71,8 @@ DEFAULT_NAMESPACE = "/zvshape"
 #: Every topic a recorder of the suite writes or a bag of it may hold, legacy ones included.
 BAG_TOPICS = (SETPOINT_TOPIC, CARRIAGE_TOPIC, GYRO_TOPIC, THETA_TOPIC, TRUTH_TOPIC, PLAN_TOPIC,
               EVENT_TOPIC, REPORT_TOPIC, RIG_STATS_TOPIC, RECORDER_STATUS_TOPIC,
-              TRAJECTORY_IN_TOPIC, LEGACY_REQUEST_TOPIC, LEGACY_TRAJECTORY_TOPIC)
+              TRAJECTORY_IN_TOPIC, LEGACY_REQUEST_TOPIC, LEGACY_TRAJECTORY_TOPIC,
+              PAYLOAD_GYRO_TOPIC, MODAL_REPORT_TOPIC)
 
 
 def namespace(ns=None):

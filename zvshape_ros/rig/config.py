@@ -41,11 +41,15 @@ import yaml
 
 from zvshape_ros.errors import InputError
 
-RIG_NAMES = ("measured", "table4", "ideal")
+RIG_NAMES = ("measured", "table4", "ideal", "measured_ff", "ideal_nonlinear", "double_pendulum",
+             "double_pendulum_ideal")
 INCH = 25.4e-3  # m
 DEG = math.pi / 180.0
 FEEDFORWARD = ("none", "velocity", "full")
 CARRIAGE_MODELS = ("pi", "ideal")
+#: Other rig kinds: a top-level section name -> its loader ``(raw, name) -> config``,
+#: registered by their modules (``rig/double_pendulum.py``), which import this one.
+SECTION_LOADERS = {}
 
 
 # ----------------------------------------------------------------------------- records
@@ -365,6 +369,13 @@ def rig_config_from_dict(raw, name="custom"):
     _section({"rig": raw}, "rig", ["rate_hz", "substeps", "pendulum", "carriage", "encoder", "gyro"])
     pend = _pendulum(_section(raw, "pendulum", ["mass", "inertia", "length", "damping", "fd", "zeta",
                                                 "gravity", "nonlinear"]))
+    carriage, encoder, gyro, rate, sub = rig_sections(raw)
+    check_substeps(rate, sub, pend.w0, carriage)
+    return RigConfig(name, pend, carriage, encoder, gyro, rate, sub)
+
+
+def rig_sections(raw):
+    """The sections every rig kind shares: (carriage, encoder, gyro, rate_hz, substeps)."""
     carriage = _carriage(_section(raw, "carriage", _keys(CarriageConfig)[:-2]))
     encoder = _encoder(_section(raw, "encoder", _keys(EncoderConfig)))
     gyro = _gyro(_section(raw, "gyro", _keys(GyroConfig)))
@@ -372,14 +383,17 @@ def rig_config_from_dict(raw, name="custom"):
     sub = raw.get("substeps", 10)
     if isinstance(sub, bool) or not isinstance(sub, int) or sub < 1:
         raise InputError("rig.substeps", sub, "an integer >= 1")
-    cfg = RigConfig(name, pend, carriage, encoder, gyro, rate, sub)
+    return carriage, encoder, gyro, rate, sub
+
+
+def check_substeps(rate, sub, w_max, carriage):
+    """Refuse an RK4 step too coarse for the fastest pole (pendulum ``w_max`` [rad/s] or motor)."""
     # RK4 is stable for h * |lambda| < 2.78; keep a wide margin on the fastest pole.
     h = 1.0 / (rate * sub)
-    fastest = max(pend.w0, 1.0 / carriage.motor_time_constant if carriage.model == "pi" else 0.0)
+    fastest = max(w_max, 1.0 / carriage.motor_time_constant if carriage.model == "pi" else 0.0)
     if h * fastest > 0.5:
         raise InputError("rig.substeps", sub, f">= {math.ceil(fastest / (0.5 * rate))}",
                          "integration step too coarse for the fastest pole")
-    return cfg
 
 
 # ----------------------------------------------------------------------------- files
@@ -450,4 +464,7 @@ def load_rig_config(path_or_name="measured"):
     if not isinstance(doc, dict) or "rig" not in doc:
         raise InputError("config", str(path), "a YAML mapping with a top-level 'rig' key")
     name = path.stem[4:] if path.stem.startswith("rig_") else path.stem
+    for section, loader in SECTION_LOADERS.items():  # issue 13: e.g. the two-mode crane
+        if isinstance(doc["rig"], dict) and section in doc["rig"]:
+            return loader(doc["rig"], name)
     return rig_config_from_dict(doc["rig"], name)
