@@ -70,6 +70,16 @@ zvshape_player:
     sync_tolerance: 0.001
     # SCHED_FIFO priority of the setpoint loop thread; 0 = normal scheduling (needs root or CAP_SYS_NICE) (in [0, 99]; read-only)
     realtime_priority: 0
+    # stream: setpoints at `rate` on the setpoint topic | joint_trajectory: each move as one trajectory_msgs/JointTrajectory on trajectory_topic, for a ros2_control JointTrajectoryController, observed through JointState on joint_state_topic (one of 'stream', 'joint_trajectory'; read-only)
+    output: stream
+    # output joint_trajectory: the controller's command topic (<controller>/joint_trajectory) (read-only)
+    trajectory_topic: carriage_controller/joint_trajectory
+    # output joint_trajectory: the sensor_msgs/JointState the joint_state_broadcaster publishes (read-only)
+    joint_state_topic: joint_states
+    # output joint_trajectory: the joints the shaped carriage path is sent to (all of them get it: e.g. the two drives of a gantry); the first is the one observed in joint_state_topic (read-only)
+    joint_names: ['carriage']
+    # output joint_trajectory: points per second in the message (the controller interpolates between them with its quintic spline) (in [1, 10000] Hz; read-only)
+    trajectory_rate: 1000.0
 
 zvshape_rig_simulator:
   ros__parameters:
@@ -89,6 +99,14 @@ zvshape_rig_simulator:
     max_setpoint_step: 0.005
     # publish the true pendulum angle on /zvshape/rig/pendulum_truth
     publish_truth: false
+    # setpoint: the player's setpoint stream | joint_trajectory: act as an axis under a JointTrajectoryController (trajectories on trajectory_topic, interpolated at each tick, JointState on joint_state_topic; needs clock realtime) (one of 'setpoint', 'joint_trajectory'; read-only)
+    input: setpoint
+    # input joint_trajectory: the command topic (read-only)
+    trajectory_topic: carriage_controller/joint_trajectory
+    # input joint_trajectory: where the carriage state is published as a joint_state_broadcaster would (read-only)
+    joint_state_topic: joint_states
+    # input joint_trajectory: the joint names; the first is the carriage, all get its state in joint_state_topic (read-only)
+    joint_names: ['carriage']
 
 zvshape_evaluator:
   ros__parameters:

@@ -41,3 +41,10 @@ LEGACY_REQUEST_TOPIC = "/zvshape/request"
 LEGACY_TRAJECTORY_TOPIC = "/zvshape/planned_trajectory"
 
 JOINT = "carriage"
+
+# --- issue 11 §2/§3: trajectory controllers and the live view (relative names) ---
+#: where a ros2_control JointTrajectoryController named carriage_controller listens
+CONTROLLER_TRAJECTORY_TOPIC = "carriage_controller/joint_trajectory"
+#: where a joint_state_broadcaster publishes (every joint of the controller manager)
+JOINT_STATES_TOPIC = "joint_states"
+VIEWER_NODE = "zvshape_viewer"

@@ -159,6 +159,21 @@ PLAYER = (
           "as its hold", 1e-6, 1.0, unit="m"),
     Param("realtime_priority", 0, "SCHED_FIFO priority of the setpoint loop thread; 0 = normal "
           "scheduling (needs root or CAP_SYS_NICE)", 0, 99, dynamic=False),
+    Param("output", "stream", "stream: setpoints at `rate` on the setpoint topic | "
+          "joint_trajectory: each move as one trajectory_msgs/JointTrajectory on "
+          "trajectory_topic, for a ros2_control JointTrajectoryController, observed through "
+          "JointState on joint_state_topic", choices=("stream", "joint_trajectory"),
+          dynamic=False),
+    Param("trajectory_topic", names.CONTROLLER_TRAJECTORY_TOPIC, "output joint_trajectory: the "
+          "controller's command topic (<controller>/joint_trajectory)", dynamic=False),
+    Param("joint_state_topic", names.JOINT_STATES_TOPIC, "output joint_trajectory: the "
+          "sensor_msgs/JointState the joint_state_broadcaster publishes", dynamic=False),
+    Param("joint_names", [names.JOINT], "output joint_trajectory: the joints the shaped carriage "
+          "path is sent to (all of them get it: e.g. the two drives of a gantry); the first is "
+          "the one observed in joint_state_topic", dynamic=False),
+    Param("trajectory_rate", 1000.0, "output joint_trajectory: points per second in the message "
+          "(the controller interpolates between them with its quintic spline)", 1.0, 10000.0,
+          dynamic=False, unit="Hz"),
 )
 
 RIG = (
@@ -177,6 +192,16 @@ RIG = (
           "is refused and the rig holds (a restarted player or rig never jumps the carriage)",
           1e-6, 10.0, unit="m"),
     Param("publish_truth", False, f"publish the true pendulum angle on {names.TRUTH_TOPIC}"),
+    Param("input", "setpoint", "setpoint: the player's setpoint stream | joint_trajectory: act "
+          "as an axis under a JointTrajectoryController (trajectories on trajectory_topic, "
+          "interpolated at each tick, JointState on joint_state_topic; needs clock realtime)",
+          choices=("setpoint", "joint_trajectory"), dynamic=False),
+    Param("trajectory_topic", names.CONTROLLER_TRAJECTORY_TOPIC, "input joint_trajectory: the "
+          "command topic", dynamic=False),
+    Param("joint_state_topic", names.JOINT_STATES_TOPIC, "input joint_trajectory: where the "
+          "carriage state is published as a joint_state_broadcaster would", dynamic=False),
+    Param("joint_names", [names.JOINT], "input joint_trajectory: the joint names; the first is "
+          "the carriage, all get its state in joint_state_topic", dynamic=False),
 )
 
 EVALUATOR = (

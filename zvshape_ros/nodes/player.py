@@ -31,6 +31,7 @@ from zvshape_ros import names, shaping
 from zvshape_ros.nodes import common, qos
 from zvshape_ros.nodes.parameters import Parameters
 from zvshape_ros.nodes.player_move import MoveFailed, MoveRun
+from zvshape_ros.nodes.player_trajectory import TrajectoryOutput, joint_index
 from zvshape_ros.nodes.stream import SetpointStream
 
 #: A carriage slower than this is at rest (for taking its position as the hold) [m/s].
@@ -79,7 +80,11 @@ class PlayerNode(common.SuiteNode):
         # executor spins: a callback per message would take the GIL 2000 times a second
         # away from the setpoint loop.
         self.monitor = rclpy.create_node(names.PLAYER_NODE + "_monitor", context=self.context)
-        self._carriage = _Polled(self.monitor, JointState, names.CARRIAGE_TOPIC)
+        # output joint_trajectory: the axis is seen as its joint_state_broadcaster shows it
+        self.to_controller = p["output"] == "joint_trajectory"
+        self.carriage_topic = p["joint_state_topic"] if self.to_controller else names.CARRIAGE_TOPIC
+        self._joint = p["joint_names"][0] if self.to_controller else None
+        self._carriage = _Polled(self.monitor, JointState, self.carriage_topic)
         self._theta = _Polled(self.monitor, PendulumAngle, names.THETA_TOPIC)
         self._recorder = _Polled(self.monitor, RecorderStatus, names.RECORDER_STATUS_TOPIC)
         self._poll_lock = threading.Lock()
@@ -88,9 +93,13 @@ class PlayerNode(common.SuiteNode):
         self.create_subscription(JointTrajectory, names.TRAJECTORY_IN_TOPIC, self._on_trajectory,
                                  qos.COMMAND_QOS, callback_group=self._cb)
         self._modes = [shaping.Mode.from_damped(1.42, 0.15)]
-        self.stream = SetpointStream(self.setpoint_pub, p["rate"], p["late_threshold"],
-                                     p["max_catch_up"], priority=p["realtime_priority"],
-                                     logger=self.get_logger())
+        if self.to_controller:
+            self.stream = TrajectoryOutput(self, p["rate"], p["trajectory_topic"], p["joint_names"],
+                                           p["trajectory_rate"], logger=self.get_logger())
+        else:
+            self.stream = SetpointStream(self.setpoint_pub, p["rate"], p["late_threshold"],
+                                         p["max_catch_up"], priority=p["realtime_priority"],
+                                         logger=self.get_logger())
         self.stream.start()
         self.create_timer(0.05, self._tick, callback_group=self._io)
         self.action = ActionServer(
@@ -98,9 +107,10 @@ class PlayerNode(common.SuiteNode):
             goal_callback=self._on_goal, cancel_callback=lambda handle: CancelResponse.ACCEPT,
             callback_group=self._cb, goal_service_qos_profile=qos.SERVICE_QOS,
             result_service_qos_profile=qos.SERVICE_QOS, cancel_service_qos_profile=qos.SERVICE_QOS)
+        out = (f"sending each move to {p['trajectory_topic']} (joints {p['joint_names']})"
+               if self.to_controller else f"streaming {names.SETPOINT_TOPIC} at {p['rate']:g} Hz")
         self.get_logger().info(f"serving {names.EXECUTE_ACTION}; waiting for "
-                               f"{names.CARRIAGE_TOPIC} to take the hold position before "
-                               f"streaming {names.SETPOINT_TOPIC} at {p['rate']:g} Hz")
+                               f"{self.carriage_topic} to take the hold position before {out}")
 
     def _on_change(self, changed):
         self.stream.late_threshold = self.params["late_threshold"]
@@ -116,10 +126,11 @@ class PlayerNode(common.SuiteNode):
         """(age [s], position [m], velocity [m/s]) of the newest carriage state."""
         self._poll()
         msg = self._carriage.msg
-        if msg is None or not msg.position:
+        j = 0 if msg is None or self._joint is None else joint_index(msg, self._joint)
+        if msg is None or j is None or len(msg.position) <= j:
             return math.inf, math.nan, math.nan
-        vel = msg.velocity[0] if msg.velocity else 0.0
-        return self._carriage.age(), msg.position[0], vel
+        vel = msg.velocity[j] if len(msg.velocity) > j else 0.0
+        return self._carriage.age(), msg.position[j], vel
 
     def rig_age(self):
         return self._carriage_state()[0]
@@ -234,7 +245,7 @@ class PlayerNode(common.SuiteNode):
             if on_wait is not None:
                 on_wait()
         if age > self.params["rig_timeout"]:
-            raise MoveFailed(f"no rig: no {names.CARRIAGE_TOPIC} received for "
+            raise MoveFailed(f"no rig: no {self.carriage_topic} received for "
                              f"{'ever' if math.isinf(age) else f'{age:.1f} s'}"
                              + ("" if self.stream.hold_position is not None else
                                 " (the player streams nothing before it knows where the "

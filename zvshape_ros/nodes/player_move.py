@@ -80,9 +80,7 @@ class MoveRun:
             fb.setpoints_sent = prog.sent
         theta = self.node._theta.msg
         fb.angle = float(theta.angle) if theta is not None else math.nan
-        carriage = self.node._carriage.msg
-        fb.carriage_position = float(carriage.position[0]) if carriage is not None and \
-            carriage.position else math.nan
+        fb.carriage_position = float(self.node._carriage_state()[1])
         fb.status = self.status
         self.goal.publish_feedback(fb)
 
@@ -127,7 +125,9 @@ class MoveRun:
             self.prog = MoveProgram.with_preroll(
                 self.move_id, node.stream.hold_position,
                 int(round(self.params["pre_roll"] * node.stream.rate)), pos, vel, acc)
-            if not goal.skip_recording:
+            if not goal.skip_recording and not node.to_controller:
+                # the recorder follows a move by its setpoint stream, which this output
+                # does not have (a bag of a controller-run move is not made)
                 self._start_recording(goal.bag_name or plan.method)
             plan_msg = MovePlan(
                 move_id=self.move_id, request=move, trajectory=plan.trajectory,
@@ -302,7 +302,7 @@ class MoveRun:
         age = node.rig_age()
         if age > self.params["rig_timeout"]:
             return MoveEvent.ABORTED, (f"rig lost at t = {self.t():.2f} s: no "
-                                       f"{names.CARRIAGE_TOPIC} for {age:.2f} s (simulator "
+                                       f"{node.carriage_topic} for {age:.2f} s (simulator "
                                        "stopped or restarted)")
         return None, ""
 

@@ -31,6 +31,7 @@ from zvshape_interfaces.msg import RigMoveStats, Setpoint
 from zvshape_ros import names
 from zvshape_ros.nodes import common, qos
 from zvshape_ros.nodes.parameters import ConfigError, Parameters
+from zvshape_ros.nodes.rig_trajectory import TrajectoryInput
 from zvshape_ros.rig import (MoveTally, RigSimulator, SetpointGuard, StampHold, load_rig_config,
                             move_seed)
 from zvshape_ros.errors import InputError
@@ -78,8 +79,15 @@ class RigSimulatorNode(common.SuiteNode):
         self._last_moving = 0.0       # ... of the last setpoint of a move
         self._lock = threading.Lock()
         self._hold = StampHold(int(round(p["realtime_delay"] * 1e9)))
-        self.create_subscription(Setpoint, names.SETPOINT_TOPIC, self._on_setpoint,
-                                 qos.STREAM_IN_QOS)
+        self._source, self._traj = self._hold, None    # what the realtime loop takes from
+        if p["input"] == "joint_trajectory":
+            if self.clock_mode != "realtime":
+                raise ConfigError("input = 'joint_trajectory' needs clock = 'realtime' (an axis "
+                                  "under a trajectory controller ticks on its own clock)", "clock")
+            self._source = self._traj = TrajectoryInput(self, p["start_position"])
+        else:
+            self.create_subscription(Setpoint, names.SETPOINT_TOPIC, self._on_setpoint,
+                                     qos.STREAM_IN_QOS)
         self._stop = threading.Event()
         self._thread = None
         if self.clock_mode == "realtime":
@@ -90,7 +98,8 @@ class RigSimulatorNode(common.SuiteNode):
         self.get_logger().info(
             f"rig '{self.config.name}' (f_d={self.config.fd:.3f} Hz, zeta={self.config.zeta:.3f}), "
             f"clock {self.clock_mode}, {self.config.rate_hz:g} Hz, carriage at "
-            f"{p['start_position']:g} m")
+            f"{p['start_position']:g} m"
+            + (f"; following trajectories on {p['trajectory_topic']}" if self._traj else ""))
 
     def _on_change(self, changed):
         self._guard.max_step = self.params["max_setpoint_step"]
@@ -108,6 +117,8 @@ class RigSimulatorNode(common.SuiteNode):
         js.position = [sample.carriage_position]
         js.velocity = [sample.carriage_velocity]
         self.carriage_pub.publish(js)
+        if self._traj is not None:
+            self._traj.publish(sample, stamp_ns)
         if gyro and self.params["publish_truth"]:
             tr = self._truth
             tr.header.stamp.sec, tr.header.stamp.nanosec = sec, nsec
@@ -199,12 +210,12 @@ class RigSimulatorNode(common.SuiteNode):
             tick_wall = wall0 + k * period
             applied = None
             with self._lock:
-                item = self._hold.take(tick_wall)
+                item = self._source.take(tick_wall)
                 if item is not None:
                     applied = self._apply(*item)
                 else:
                     self._guard.tick()
-            self._publish(self.sim.step(applied), tick_wall - self._hold.delay_ns + period)
+            self._publish(self.sim.step(applied), tick_wall - self._source.delay_ns + period)
             k += 1
 
     # --- life cycle ---
