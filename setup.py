@@ -11,7 +11,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
-        ("share/" + package_name + "/config", glob("config/*.yaml") + glob("config/*.xml")),
+        ("share/" + package_name + "/config", glob("config/*.yaml") + glob("config/*.xml") + glob("config/*.json")),
         ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
     ],
     install_requires=["setuptools"],
@@ -29,6 +29,7 @@ setup(
             "rig_simulator = zvshape_ros.nodes.rig_simulator:main",
             "evaluator = zvshape_ros.nodes.evaluator:main",
             "recorder = zvshape_ros.nodes.recorder:main",
+            "viewer = zvshape_ros.nodes.viewer:main",
         ],
     },
 )

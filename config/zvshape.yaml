@@ -135,3 +135,12 @@ zvshape_recorder:
     max_recording: 600.0
     # written data reaches the file at least this often (what a killed recorder can lose) (in [0.01, 10] s)
     flush_interval: 0.25
+
+zvshape_viewer:
+  ros__parameters:
+    # TCP port of the live view's WebSocket server on 127.0.0.1 (0: a free one, printed at start) (in [0, 65535]; read-only)
+    port: 8765
+    # the 1 kHz streams are shown at this rate (the newest sample at each tick) (in [1, 200] Hz; read-only)
+    view_rate: 50.0
+    # most points of a planned trajectory sent to the view (in [10, 100000])
+    plan_points: 500

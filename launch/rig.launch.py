@@ -2,8 +2,9 @@
 
 Arguments: ``rig:=measured|table4|ideal|<yaml>``, ``clock:=lockstep|realtime``,
 ``bag_root:=<folder>``, ``respawn:=true|false`` (default true: a node that exits is
-started again after 1 s). The per-node parameters come from the same function as
-``zvshape launch`` uses (:func:`zvshape_ros.nodes.launcher.run_parameters`), on top of
+started again after 1 s), ``view:=true|false`` (default false: the live view, a Foxglove
+WebSocket server on 127.0.0.1:``view_port``, default 8765). The per-node parameters come
+from the same function as ``zvshape launch`` uses (:func:`zvshape_ros.nodes.launcher.run_parameters`), on top of
 the installed ``config/zvshape.yaml``. Ctrl-C: each node stops in a controlled way
 within 3 s (a move in progress is brought to rest and its goal answered), below the
 5 s after which ``ros2 launch`` escalates to SIGTERM. DDS confinement: each node applies
@@ -21,6 +22,10 @@ from launch_ros.actions import Node
 from zvshape_ros.nodes.launcher import NODES, run_parameters
 
 
+def _true(context, name):
+    return LaunchConfiguration(name).perform(context).lower() in ("true", "1", "yes")
+
+
 def _nodes(context):
     share = get_package_share_directory("zvshape_ros")
     params = os.path.join(share, "config", "zvshape.yaml")
@@ -28,13 +33,17 @@ def _nodes(context):
     overrides = run_parameters(LaunchConfiguration("rig").perform(context),
                                LaunchConfiguration("clock").perform(context),
                                LaunchConfiguration("bag_root").perform(context))
-    respawn = LaunchConfiguration("respawn").perform(context).lower() in ("true", "1", "yes")
+    respawn = _true(context, "respawn")
+    nodes = list(NODES)
+    if _true(context, "view"):
+        nodes.append("viewer")
+        overrides["viewer"] = {"port": int(LaunchConfiguration("view_port").perform(context))}
     env = {} if os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE") else \
         {"FASTRTPS_DEFAULT_PROFILES_FILE": profile}
     return [Node(package="zvshape_ros", executable=name, output="screen", respawn=respawn,
                  respawn_delay=1.0, additional_env=env,
                  parameters=[params] + ([overrides[name]] if name in overrides else []))
-            for name in NODES]
+            for name in nodes]
 
 
 def generate_launch_description():
@@ -43,5 +52,7 @@ def generate_launch_description():
         DeclareLaunchArgument("clock", default_value="lockstep"),
         DeclareLaunchArgument("bag_root", default_value="bags/runs"),
         DeclareLaunchArgument("respawn", default_value="true"),
+        DeclareLaunchArgument("view", default_value="false"),
+        DeclareLaunchArgument("view_port", default_value="8765"),
         OpaqueFunction(function=_nodes),
     ])

@@ -38,7 +38,8 @@ PACKAGES = {
                     "launch"),
 }
 IMPORT_CHECK = ("import rclpy, rclpy.action, numpy, scipy, matplotlib, yaml, rosbags, mcap, "
-                "mcap_ros2, catkin_pkg, colcon_core, pytest, sensor_msgs.msg, trajectory_msgs.msg")
+                "mcap_ros2, catkin_pkg, colcon_core, pytest, sensor_msgs.msg, trajectory_msgs.msg, "
+                "foxglove, websockets")
 NETWORK_HINTS = ("Failed to establish a new connection", "Temporary failure in name resolution",
                  "Network is unreachable", "Could not fetch URL", "ConnectionError",
                  "No matching distribution found", "Read timed out")

@@ -26,6 +26,11 @@ def add_arguments(parser):
                         help="ROS_DOMAIN_ID (default: a free one claimed for this run)")
     parser.add_argument("--no-respawn", dest="respawn", action="store_false",
                         help="stop the suite when a node exits (default: start it again)")
+    parser.add_argument("--view", action="store_true",
+                        help="also start the live view (Foxglove WebSocket on 127.0.0.1; the "
+                             "viewer prints its address)")
+    parser.add_argument("--view-port", type=int, default=8765,
+                        help="port of the live view (default 8765; 0 = a free one)")
 
 
 def run(args):
@@ -41,9 +46,13 @@ def run(args):
     # SIGINT ignored, and Python then leaves it ignored (the suite would not stop)
     signal.signal(signal.SIGINT, interrupt)
     signal.signal(signal.SIGTERM, interrupt)
-    suite = Suite(run_parameters(args.rig, args.clock, args.bag_root), nodes=args.nodes,
-                  respawn=args.respawn).start()
-    print(f"zvshape: started {', '.join(args.nodes)} on ROS_DOMAIN_ID={domain}"
+    overrides = run_parameters(args.rig, args.clock, args.bag_root)
+    nodes = list(args.nodes)
+    if args.view:
+        nodes.append("viewer")
+        overrides["viewer"] = {"port": args.view_port}
+    suite = Suite(overrides, nodes=nodes, respawn=args.respawn).start()
+    print(f"zvshape: started {', '.join(nodes)} on ROS_DOMAIN_ID={domain}"
           f"{' (respawned when they exit)' if args.respawn else ''}; Ctrl-C stops them",
           flush=True)
     try:

@@ -19,7 +19,9 @@ from zvshape_ros import rosenv
 from zvshape_ros.rig.config import config_dirs
 
 NODES = ("shaper", "player", "rig_simulator", "evaluator", "recorder")
-MODULES = {name: f"zvshape_ros.nodes.{name}" for name in NODES}
+#: started only on request (``zvshape launch --view``)
+OPTIONAL = ("viewer",)
+MODULES = {name: f"zvshape_ros.nodes.{name}" for name in NODES + OPTIONAL}
 _PR_SET_PDEATHSIG = 1
 
 

@@ -230,8 +230,17 @@ RECORDER = (
           "killed recorder can lose)", 0.01, 10.0, unit="s"),
 )
 
+VIEWER = (
+    Param("port", 8765, "TCP port of the live view's WebSocket server on 127.0.0.1 (0: a free "
+          "one, printed at start)", 0, 65535, dynamic=False),
+    Param("view_rate", 50.0, "the 1 kHz streams are shown at this rate (the newest sample at "
+          "each tick)", 1.0, 200.0, dynamic=False, unit="Hz"),
+    Param("plan_points", 500, "most points of a planned trajectory sent to the view", 10, 100000),
+)
+
 TABLE = {names.SHAPER_NODE: SHAPER, names.PLAYER_NODE: PLAYER, names.RIG_NODE: RIG,
-         names.EVALUATOR_NODE: EVALUATOR, names.RECORDER_NODE: RECORDER}
+         names.EVALUATOR_NODE: EVALUATOR, names.RECORDER_NODE: RECORDER,
+         names.VIEWER_NODE: VIEWER}
 
 
 def spec(node_name, name):
