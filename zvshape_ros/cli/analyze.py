@@ -87,6 +87,7 @@ def run(args):
     import json
 
     from zvshape_ros.analysis import analyze as A
+    from zvshape_ros.cli.progress import counter
     from zvshape_ros.analysis import render
     from zvshape_ros.bag.errors import BagError
 
@@ -94,7 +95,9 @@ def run(args):
         print("zvshape analyze: error: --move-start and --duration go together", file=sys.stderr)
         return 2
     analyses, failed = [], []
-    for path in args.bags:
+    for k, path in enumerate(args.bags, 1):
+        if len(args.bags) > 1:
+            counter(k, len(args.bags), f"analysing {path}")
         try:
             a = A.analyze_bag(path, gyro_topic=args.gyro_topic, carriage_topic=args.carriage_topic,
                               setpoint_topic=args.setpoint_topic, gyro_axis=args.gyro_axis,

@@ -66,6 +66,7 @@ def run(args):
     from zvshape_ros.analysis import plots, render
     from zvshape_ros.analysis.report import moves_from_run
     from zvshape_ros.bag.run import load_run
+    from zvshape_ros.cli.progress import MoveProgress
     from zvshape_ros.nodes.client import MoveClient
     from zvshape_ros.nodes.common import trajectory_from_msg
     from zvshape_ros.nodes.launcher import Suite, run_parameters
@@ -97,8 +98,12 @@ def run(args):
                 return 1
             print(f"  exp {exp}: {label} ({method}, {unshaped}, t_f {duration} s, "
                   f"{sign * distance * 1e3:+.0f} mm) ...", flush=True)
-            result = demo.execute(demo.ExecuteMove.Goal(move=move, bag_name=method,
-                                                         settle_time=args.settle))
+            bar = MoveProgress(f"exp {exp} {method}")
+            try:
+                result = demo.execute(demo.ExecuteMove.Goal(move=move, bag_name=method,
+                                                             settle_time=args.settle), progress=bar)
+            finally:
+                bar.close()
             if not result.success:
                 print(f"    failed: {result.message}", file=sys.stderr)
             results.append((exp, label, method, plan, result))

@@ -74,14 +74,20 @@ def execute_move(*, method, distance, duration, settle, timeout=90.0):
     RuntimeError
         No action server, no answer, or the move failed (the message says why).
     """
+    from zvshape_ros.cli.progress import MoveProgress
     from zvshape_ros.nodes.client import MoveClient
 
     with MoveClient(f"zvshape_identify_{int(time.time() * 1e3) % 10**8}") as client:
         missing = client.wait_ready(timeout)
         if missing:
             raise RuntimeError(missing)
-        result = client.execute(method=method, duration=duration, settle_time=settle,
-                                distance=distance, timeout=timeout + settle + duration)
+        bar = MoveProgress(f"excitation ({method})")
+        try:
+            result = client.execute(method=method, duration=duration, settle_time=settle,
+                                    distance=distance, timeout=timeout + settle + duration,
+                                    progress=bar)
+        finally:
+            bar.close()
         if not result.success:
             raise RuntimeError(f"the move failed: {result.message}")
         return result

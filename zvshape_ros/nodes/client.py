@@ -132,7 +132,7 @@ class MoveClient:
             self.plan_client.remove_pending_request(future)
         raise NoAnswer(f"{names.PLAN_SERVICE}: no answer within {timeout:g} s (called twice)")
 
-    def execute(self, goal=None, timeout=None, **move):
+    def execute(self, goal=None, timeout=None, progress=None, **move):
         """Execute one move; return the ``ExecuteMove`` result.
 
         Parameters
@@ -143,6 +143,8 @@ class MoveClient:
             ``skip_recording``, ``bag_name``).
         timeout : float, optional
             For the result [s]; default 60 s + the move's duration and settle time.
+        progress : callable, optional
+            Called with each feedback message (e.g. :class:`zvshape_ros.cli.progress.MoveProgress`).
 
         Raises
         ------
@@ -164,6 +166,8 @@ class MoveClient:
         def on_feedback(msg):
             self.feedback.append(msg.feedback)
             seen[0] = time.monotonic()
+            if progress is not None:
+                progress(msg.feedback)
 
         handle = self.wait(self.action.send_goal_async(goal, feedback_callback=on_feedback),
                            30.0, f"{names.EXECUTE_ACTION} goal")
