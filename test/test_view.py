@@ -52,3 +52,39 @@ def test_live_view_streams_theta_at_its_rate_and_the_move_report(suite):
     assert max(abs(a) for a in angles if a is not None) > 0.1         # the 13 deg swing
     moving = [d["position"] for _, d in client.data["/setpoint"]]
     assert min(moving) < 0.01 and max(moving) > 0.15          # the setpoint went 0 -> 0.16
+
+
+@pytest.mark.ros
+def test_zvshape_launch_view_starts_the_viewer_and_it_prints_its_port(ros_domain):
+    # `zvshape launch --view` adds the viewer to the suite (here beside the evaluator
+    # only); it says where it listens, on 127.0.0.1 only, and a client gets its channels
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    from zvshape_ros import rosenv
+
+    launch = subprocess.Popen([sys.executable, "-m", "zvshape_ros.cli", "launch", "--nodes",
+                               "evaluator", "--view", "--view-port", "0", "--no-respawn",
+                               "--domain", str(ros_domain)], env=rosenv.child_env(),
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                              start_new_session=True)
+    lines = []
+    try:
+        for text in launch.stdout:
+            lines.append(text)
+            found = re.search(r"live view on ws://(127\.0\.0\.1):(\d+)", text)
+            if found:
+                break
+        assert found, "".join(lines)
+        client = ViewClient(int(found.group(2)))
+        try:
+            assert wait_for(lambda: "/theta" in client.channels, 20), client.channels
+        finally:
+            client.close()
+    finally:
+        os.killpg(launch.pid, signal.SIGINT)
+        out, _ = launch.communicate(timeout=30)
+    assert "started evaluator, viewer" in "".join(lines), "".join(lines)
+    assert launch.returncode == 0, "".join(lines) + out
