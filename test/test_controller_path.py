@@ -148,3 +148,21 @@ def test_rig_as_controller_axis_gives_the_streamed_residual(suite):
     assert controlled["unshaped"] == pytest.approx(streamed["unshaped"], abs=1e-5), \
         (streamed, controlled)
     assert controlled["unshaped"] > 0.3, (streamed, controlled)  # the rig did move
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("node, params, words", [
+    ("rig_simulator", {"input": "joint_trajectory"},
+     "input = 'joint_trajectory' needs clock = 'realtime'"),
+    ("player", {"output": "trajectory"}, "output = 'trajectory': must be one of 'stream', "
+                                         "'joint_trajectory'"),
+])
+def test_a_contradictory_controller_setting_stops_the_node_in_one_line(start_node, node, params,
+                                                                        words):
+    from helpers import ros_args, wait_for
+
+    proc = start_node(node, *ros_args(params))
+    assert wait_for(lambda: not proc.alive(), 30.0), proc.output()
+    out = proc.output()
+    assert proc.proc.returncode == 2, out
+    assert words in out and "Traceback" not in out, out
