@@ -64,6 +64,13 @@ JOINT = "carriage"
 PAYLOAD_GYRO_TOPIC = "payload/gyro"      # sensor_msgs/Imu of the payload's gyro (1 kHz)
 MODAL_REPORT_TOPIC = "modal_report"      # ModalReport per move, latched (depth 1)
 
+# --- issue 11 §2/§3: trajectory controllers and the live view (relative names) ---
+#: where a ros2_control JointTrajectoryController named carriage_controller listens
+CONTROLLER_TRAJECTORY_TOPIC = "carriage_controller/joint_trajectory"
+#: where a joint_state_broadcaster publishes (every joint of the controller manager)
+JOINT_STATES_TOPIC = "joint_states"
+VIEWER_NODE = "zvshape_viewer"
+
 # --- namespaces (issue 10 §2) ---
 #: Where the suite's nodes are unless a ``__ns`` remap moves them (bags recorded before
 #: names were relative hold ``/zvshape/...`` too).

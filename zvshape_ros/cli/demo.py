@@ -144,6 +144,7 @@ def _design_modes(spec, method, config, cache):
 
 def _run_suite(rig, rows, args, out, results):
     """Start a suite on ``rig``, execute ``rows``; append (row, plan, result, config)."""
+    from zvshape_ros.cli.progress import MoveProgress
     from zvshape_ros.nodes.client import MoveClient
     from zvshape_ros.nodes.launcher import Suite, run_parameters
     from zvshape_ros.rig import load_rig_config
@@ -172,8 +173,13 @@ def _run_suite(rig, rows, args, out, results):
                   f"{sign * distance * 1e3:+.0f} mm) ...", flush=True)
             for _ in range(2):
                 move = _move(method, unshaped, duration, sign * distance, modes)
-                result = demo.execute(demo.ExecuteMove.Goal(move=move, bag_name=method,
-                                                             settle_time=args.settle))
+                bar = MoveProgress(f"exp {exp} {method}")
+                try:
+                    result = demo.execute(demo.ExecuteMove.Goal(move=move, bag_name=method,
+                                                                 settle_time=args.settle),
+                                          progress=bar)
+                finally:
+                    bar.close()
                 if result.success or "outside the stroke" not in result.message:
                     break
                 sign = -sign  # a move before failed where the carriage was: go the other way

@@ -159,6 +159,21 @@ PLAYER = (
           "as its hold", 1e-6, 1.0, unit="m"),
     Param("realtime_priority", 0, "SCHED_FIFO priority of the setpoint loop thread; 0 = normal "
           "scheduling (needs root or CAP_SYS_NICE)", 0, 99, dynamic=False),
+    Param("output", "stream", "stream: setpoints at `rate` on the setpoint topic | "
+          "joint_trajectory: each move as one trajectory_msgs/JointTrajectory on "
+          "trajectory_topic, for a ros2_control JointTrajectoryController, observed through "
+          "JointState on joint_state_topic", choices=("stream", "joint_trajectory"),
+          dynamic=False),
+    Param("trajectory_topic", names.CONTROLLER_TRAJECTORY_TOPIC, "output joint_trajectory: the "
+          "controller's command topic (<controller>/joint_trajectory)", dynamic=False),
+    Param("joint_state_topic", names.JOINT_STATES_TOPIC, "output joint_trajectory: the "
+          "sensor_msgs/JointState the joint_state_broadcaster publishes", dynamic=False),
+    Param("joint_names", [names.JOINT], "output joint_trajectory: the joints the shaped carriage "
+          "path is sent to (all of them get it: e.g. the two drives of a gantry); the first is "
+          "the one observed in joint_state_topic", dynamic=False),
+    Param("trajectory_rate", 1000.0, "output joint_trajectory: points per second in the message "
+          "(the controller interpolates between them with its quintic spline)", 1.0, 10000.0,
+          dynamic=False, unit="Hz"),
 )
 
 RIG = (
@@ -178,6 +193,16 @@ RIG = (
           "is refused and the rig holds (a restarted player or rig never jumps the carriage)",
           1e-6, 10.0, unit="m"),
     Param("publish_truth", False, f"publish the true pendulum angle on {names.TRUTH_TOPIC}"),
+    Param("input", "setpoint", "setpoint: the player's setpoint stream | joint_trajectory: act "
+          "as an axis under a JointTrajectoryController (trajectories on trajectory_topic, "
+          "interpolated at each tick, JointState on joint_state_topic; needs clock realtime)",
+          choices=("setpoint", "joint_trajectory"), dynamic=False),
+    Param("trajectory_topic", names.CONTROLLER_TRAJECTORY_TOPIC, "input joint_trajectory: the "
+          "command topic", dynamic=False),
+    Param("joint_state_topic", names.JOINT_STATES_TOPIC, "input joint_trajectory: where the "
+          "carriage state is published as a joint_state_broadcaster would", dynamic=False),
+    Param("joint_names", [names.JOINT], "input joint_trajectory: the joint names; the first is "
+          "the carriage, all get its state in joint_state_topic", dynamic=False),
 )
 
 EVALUATOR = (
@@ -209,8 +234,17 @@ RECORDER = (
           "killed recorder can lose)", 0.01, 10.0, unit="s"),
 )
 
+VIEWER = (
+    Param("port", 8765, "TCP port of the live view's WebSocket server on 127.0.0.1 (0: a free "
+          "one, printed at start)", 0, 65535, dynamic=False),
+    Param("view_rate", 50.0, "the 1 kHz streams are shown at this rate (the newest sample at "
+          "each tick)", 1.0, 200.0, dynamic=False, unit="Hz"),
+    Param("plan_points", 500, "most points of a planned trajectory sent to the view", 10, 100000),
+)
+
 TABLE = {names.SHAPER_NODE: SHAPER, names.PLAYER_NODE: PLAYER, names.RIG_NODE: RIG,
-         names.EVALUATOR_NODE: EVALUATOR, names.RECORDER_NODE: RECORDER}
+         names.EVALUATOR_NODE: EVALUATOR, names.RECORDER_NODE: RECORDER,
+         names.VIEWER_NODE: VIEWER}
 
 
 def spec(node_name, name):
