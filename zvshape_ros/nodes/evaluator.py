@@ -51,6 +51,7 @@ class EvaluatorNode(common.SuiteNode):
                                  qos.EVENT_QOS)
         self._angle = PendulumAngle()
         # issue 13: per-angle and per-mode report on a two-mode rig (None otherwise)
+        self.modal = ModalEvaluator.create(self, self.params["rig_config"], self.params["history"])
         self.get_logger().info(f"integrating {self.resolved(names.GYRO_TOPIC)} into {self.resolved(names.THETA_TOPIC)}")
 
     @property
