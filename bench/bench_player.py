@@ -8,7 +8,9 @@ shaper service round trip. Prints figures; asserts nothing.
    is the fair comparison for the player.
 2. The player streaming a 10 s move (``ExecuteMove``, not recorded) to the lockstep rig,
    with its own statistics (periods measured at publication).
-3. ``PlanMove`` round trip for a 2 s, 1 kHz trajectory (proposed and ZV), p50/p99.
+3. ``PlanMove`` round trip for a 2 s, 1 kHz trajectory (proposed and ZV), p50/p99, with
+   ``arrays_only`` (the samples as float64[] arrays) and with the 2,001 points, beside the
+   design time alone (the design share of the round trip).
 
 DDS stays on loopback with a domain id of this run (zvshape_ros.rosenv).
 """
@@ -106,20 +108,30 @@ def player_and_shaper(priority=0):
             trips = {}
             for method in ("zv", "proposed"):
                 move = MoveRequest(method=method, distance=0.3, duration=2.0)
-                client.plan(move)  # warm-up
-                times = []
-                for _ in range(30):
-                    t0 = time.perf_counter()
-                    response = client.plan(move)
-                    times.append(time.perf_counter() - t0)
-                    assert response.success, response.message
-                trips[method] = (np.percentile(times, 50), np.percentile(times, 99),
-                                 len(response.trajectory.points))
+                for arrays_only in (True, False):
+                    client.plan(move, arrays_only=arrays_only)  # warm-up
+                    times = []
+                    for _ in range(30):
+                        t0 = time.perf_counter()
+                        response = client.plan(move, arrays_only=arrays_only)
+                        times.append(time.perf_counter() - t0)
+                        assert response.success, response.message
+                    trips[method, arrays_only] = (np.percentile(times, 50), np.percentile(times, 99),
+                                                  len(response.positions), design_time(method))
             result = client.execute(skip_recording=True, settle_time=0.5, distance=0.3,
                                     duration=SECONDS, method="zv")
             return result.setpoint_stats, trips
     finally:
         suite.stop()
+
+
+def design_time(method, repeat=9):
+    """Median time of the design alone (what a design worker does) for the bench's move [s]."""
+    from zvshape_ros.nodes.design_job import WARM_UP, run_job
+
+    job = {**WARM_UP, "fields": {**WARM_UP["fields"], "method": method, "distance": 0.3,
+                                 "duration": 2.0}}
+    return float(np.median([run_job(job)[1]["design_time"] for _ in range(repeat)]))
 
 
 def main():
@@ -148,10 +160,15 @@ def main():
               f"{stats.p99_period_error / base['p99']:.2f}x (alone: "
               f"{stats.p99_period_error / alone['p99']:.2f}x)")
     trips = runs[0][2]
-    print("\nshaper PlanMove round trip, 2 s trajectory at 1 kHz (30 calls):")
-    for method, (p50, p99, n) in trips.items():
-        print(f"  {method:9s} p50 {p50 * 1e3:.1f} ms, p99 {p99 * 1e3:.1f} ms ({n} points)")
-    print(f"  proposed / zv p50: {trips['proposed'][0] / trips['zv'][0]:.2f}x")
+    print("\nshaper PlanMove round trip, 2 s trajectory at 1 kHz, client in another process "
+          "(30 calls each; target arrays: p50 <= 10 ms, p99 <= 25 ms):")
+    for (method, arrays_only), (p50, p99, n, design) in trips.items():
+        how = "arrays only   " if arrays_only else "with 2,001 points"
+        print(f"  {method:9s} {how:17s} p50 {p50 * 1e3:6.1f} ms, p99 {p99 * 1e3:6.1f} ms "
+              f"({n} samples); design {design * 1e3:.1f} ms = {design / p50 * 100:.0f} % of p50")
+    print(f"  proposed / zv p50 (arrays only): "
+          f"{trips['proposed', True][0] / trips['zv', True][0]:.2f}x; points / arrays p50 "
+          f"(proposed): {trips['proposed', False][0] / trips['proposed', True][0]:.1f}x")
 
 
 if __name__ == "__main__":

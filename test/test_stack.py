@@ -4,6 +4,7 @@ import os
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from helpers import executable, spin_until, wait_future
@@ -92,6 +93,17 @@ def test_plan_move_request_response_between_processes(start_node, ros_node):
     assert points[-1].velocities[0] == pytest.approx(0.0, abs=1e-9)
     assert points[-1].time_from_start.nanosec == 760_000_000
     assert response.predicted_residual < 1e-6 * response.predicted_peak
+    # the samples also come as arrays (issue 12), the same values as the points
+    np.testing.assert_array_equal(response.positions, [p.positions[0] for p in points])
+    np.testing.assert_array_equal(response.accelerations, [p.accelerations[0] for p in points])
+    assert response.time_from_start[-1] == pytest.approx(0.76, abs=1e-12)
+    # arrays_only: no message per sample, the same arrays
+    request.arrays_only = True
+    compact = wait_future(ros_node, client.call_async(request), 20.0)
+    assert compact.success and compact.trajectory.points == []
+    assert compact.trajectory.joint_names == ["carriage"]
+    for name in ("time_from_start", "positions", "velocities", "accelerations"):
+        np.testing.assert_array_equal(getattr(compact, name), getattr(response, name))
 
 
 @pytest.mark.ros

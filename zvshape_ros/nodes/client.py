@@ -123,10 +123,14 @@ class MoveClient:
                 return f"no {what} within {timeout:g} s"
         return ""
 
-    def plan(self, move, timeout=10.0):
-        """``PlanMove`` response for a ``MoveRequest``; called once more if unanswered."""
+    def plan(self, move, timeout=10.0, arrays_only=False):
+        """``PlanMove`` response for a ``MoveRequest``; called once more if unanswered.
+
+        ``arrays_only``: the samples only as arrays (``positions`` ...), no
+        ``trajectory.points`` (much faster for long moves)."""
         for attempt in (1, 2):
-            future = self.plan_client.call_async(self.PlanMove.Request(move=move))
+            future = self.plan_client.call_async(self.PlanMove.Request(move=move,
+                                                                       arrays_only=arrays_only))
             if self.spin_until(future.done, timeout):
                 return future.result()
             self.plan_client.remove_pending_request(future)

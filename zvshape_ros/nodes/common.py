@@ -19,15 +19,14 @@ import time
 import numpy as np
 import rclpy
 import rclpy.signals
-from builtin_interfaces.msg import Duration as DurationMsg
 from builtin_interfaces.msg import Time as TimeMsg
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from zvshape_ros import rosenv
 from zvshape_ros.names import JOINT
 from zvshape_ros.nodes.parameters import ConfigError
+from zvshape_ros.nodes.trajmsg import trajectory_to_msg  # noqa: F401 (re-exported)
 
 #: Longest a node keeps working after SIGINT/SIGTERM [s] (then it exits regardless).
 DRAIN_TIMEOUT = 2.5
@@ -48,22 +47,6 @@ def from_time_msg(stamp):
 
 def stamp_ns(stamp):
     return stamp.sec * 1_000_000_000 + stamp.nanosec
-
-
-def trajectory_to_msg(t, position, velocity, acceleration, frame_id=""):
-    """Sampled arrays -> ``trajectory_msgs/JointTrajectory`` for the carriage joint."""
-    msg = JointTrajectory()
-    msg.header.frame_id = frame_id
-    msg.joint_names = [JOINT]
-    points = []
-    for ti, p, v, a in zip(np.asarray(t).tolist(), np.asarray(position).tolist(),
-                           np.asarray(velocity).tolist(), np.asarray(acceleration).tolist()):
-        ns = int(round(ti * 1e9))
-        points.append(JointTrajectoryPoint(
-            positions=[p], velocities=[v], accelerations=[a],
-            time_from_start=DurationMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)))
-    msg.points = points
-    return msg
 
 
 def trajectory_from_msg(msg):

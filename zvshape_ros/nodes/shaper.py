@@ -20,7 +20,7 @@ from rclpy.task import Future
 
 from zvshape_interfaces.srv import PlanMove
 from zvshape_ros import names
-from zvshape_ros.nodes import common, qos
+from zvshape_ros.nodes import common, qos, trajmsg
 from zvshape_ros.nodes.design_pool import DesignPool
 from zvshape_ros.nodes.parameters import ConfigError, Parameters
 
@@ -110,7 +110,7 @@ class ShaperNode(common.SuiteNode):
         self.pool.submit(self.job(request.move), future.set_result)
         outcome = await future
         if outcome[0] == "ok":
-            return self._answer(request.move, response, outcome[1])
+            return self._answer(request, response, outcome[1])
         return self._refuse(response, outcome[-1])
 
     def _refuse(self, response, message):
@@ -119,11 +119,15 @@ class ShaperNode(common.SuiteNode):
         self.get_logger().warning(f"refused: {message}")
         return response
 
-    def _answer(self, move, response, d):
+    def _answer(self, request, response, d):
         response.success = True
         response.message = ""
-        response.trajectory = common.trajectory_to_msg(
-            d["t"], move.start_position + d["position"], d["velocity"], d["acceleration"])
+        position = request.move.start_position + d["position"]
+        trajmsg.fill_plan_arrays(response, d["t"], position, d["velocity"], d["acceleration"])
+        if not request.arrays_only:
+            response.trajectory = trajmsg.trajectory_to_msg(d["t"], position, d["velocity"],
+                                                            d["acceleration"])
+        response.trajectory.joint_names = [names.JOINT]
         response.trajectory.header.stamp = self.get_clock().now().to_msg()
         for key in ("duration", "unshaped_duration", "sample_rate", "distance", "peak_velocity",
                     "peak_acceleration", "predicted_peak", "predicted_residual"):
