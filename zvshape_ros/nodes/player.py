@@ -28,7 +28,7 @@ from zvshape_interfaces.msg import (MoveEvent, MovePlan, PendulumAngle, Recorder
                                     ResidualReport, Setpoint)
 from zvshape_interfaces.srv import PlanMove, Record
 from zvshape_ros import names, shaping
-from zvshape_ros.nodes import common, qos
+from zvshape_ros.nodes import common, qos, trajmsg
 from zvshape_ros.nodes.parameters import Parameters
 from zvshape_ros.nodes.player_move import MoveFailed, MoveRun
 from zvshape_ros.nodes.stream import SetpointStream
@@ -251,6 +251,7 @@ class PlayerNode(common.SuiteNode):
         request.move = move
         request.move.start_position = self.stream.hold_position
         request.move.sample_rate = self.stream.rate
+        request.arrays_only = True     # no message per sample: answered in milliseconds
         plan = self._call(self.plan_client, request, "the shaper service", attempts=2,
                           on_wait=on_wait)
         if not plan.success:
@@ -258,7 +259,14 @@ class PlayerNode(common.SuiteNode):
         if plan.mode_frequencies:
             self._modes = [shaping.Mode.from_damped(f, z) for f, z in
                            zip(plan.mode_frequencies, plan.damping_ratios)]
-        t, pos, vel, acc = common.trajectory_from_msg(plan.trajectory)
+        try:
+            t, pos, vel, acc = trajmsg.arrays_from_plan(plan)
+        except ValueError as err:
+            raise MoveFailed(f"the shaper's plan is unusable: {err}") from None
+        # the MovePlan topic (and its bag) carries the points, as before
+        stamp = plan.trajectory.header.stamp
+        plan.trajectory = trajmsg.trajectory_to_msg(t, pos, vel, acc)
+        plan.trajectory.header.stamp = stamp
         return request.move, plan, (pos, vel, acc)
 
     def _check_playable(self, pos, vel):
