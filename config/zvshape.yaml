@@ -70,6 +70,8 @@ zvshape_player:
     sync_tolerance: 0.001
     # SCHED_FIFO priority of the setpoint loop thread; 0 = normal scheduling (needs root or CAP_SYS_NICE) (in [0, 99]; read-only)
     realtime_priority: 0
+    # true: the setpoint loop runs in a process of its own (node player_stream) that holds only the publisher, so no other thread of the player delays it (the GIL); false: a thread of the player (read-only)
+    stream_process: true
 
 zvshape_rig_simulator:
   ros__parameters:

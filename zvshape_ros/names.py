@@ -41,3 +41,6 @@ LEGACY_REQUEST_TOPIC = "/zvshape/request"
 LEGACY_TRAJECTORY_TOPIC = "/zvshape/planned_trajectory"
 
 JOINT = "carriage"
+
+# --- issue 12: the player's setpoint loop in a process of its own (nodes/stream_proc.py) ---
+PLAYER_STREAM_NODE = "player_stream"

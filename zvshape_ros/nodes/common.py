@@ -26,7 +26,7 @@ from rclpy.node import Node
 from zvshape_ros import rosenv
 from zvshape_ros.names import JOINT
 from zvshape_ros.nodes.parameters import ConfigError
-from zvshape_ros.nodes.trajmsg import trajectory_to_msg  # noqa: F401 (re-exported)
+from zvshape_ros.nodes import trajmsg
 
 #: Longest a node keeps working after SIGINT/SIGTERM [s] (then it exits regardless).
 DRAIN_TIMEOUT = 2.5
@@ -47,6 +47,10 @@ def from_time_msg(stamp):
 
 def stamp_ns(stamp):
     return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+#: Sampled arrays -> ``JointTrajectory`` (built fast: :mod:`zvshape_ros.nodes.trajmsg`).
+trajectory_to_msg = trajmsg.trajectory_to_msg
 
 
 def trajectory_from_msg(msg):

@@ -159,6 +159,9 @@ PLAYER = (
           "as its hold", 1e-6, 1.0, unit="m"),
     Param("realtime_priority", 0, "SCHED_FIFO priority of the setpoint loop thread; 0 = normal "
           "scheduling (needs root or CAP_SYS_NICE)", 0, 99, dynamic=False),
+    Param("stream_process", True, "true: the setpoint loop runs in a process of its own (node "
+          "player_stream) that holds only the publisher, so no other thread of the player "
+          "delays it (the GIL); false: a thread of the player", dynamic=False),
 )
 
 RIG = (

@@ -28,10 +28,11 @@ from zvshape_interfaces.msg import (MoveEvent, MovePlan, PendulumAngle, Recorder
                                     ResidualReport, Setpoint)
 from zvshape_interfaces.srv import PlanMove, Record
 from zvshape_ros import names, shaping
-from zvshape_ros.nodes import common, qos, trajmsg
+from zvshape_ros.nodes import common, qos, realtime, trajmsg
 from zvshape_ros.nodes.parameters import Parameters
 from zvshape_ros.nodes.player_move import MoveFailed, MoveRun
 from zvshape_ros.nodes.stream import SetpointStream
+from zvshape_ros.nodes.stream_proc import StreamProcess
 
 #: A carriage slower than this is at rest (for taking its position as the hold) [m/s].
 REST_SPEED = 1e-4
@@ -59,9 +60,11 @@ class PlayerNode(common.SuiteNode):
     def __init__(self):
         super().__init__(names.PLAYER_NODE)
         self.params = p = Parameters(self, on_change=self._on_change)
+        if not p["stream_process"]:
+            # the loop shares the GIL: before any thread is created, they inherit it
+            realtime.realtime_process(p["realtime_priority"], self.get_logger())
         self._cb = ReentrantCallbackGroup()
         self._io = MutuallyExclusiveCallbackGroup()
-        self.setpoint_pub = self.create_publisher(Setpoint, names.SETPOINT_TOPIC, qos.STREAM_QOS)
         self.event_pub = self.create_publisher(MoveEvent, names.EVENT_TOPIC, qos.EVENT_QOS)
         self.plan_pub = self.create_publisher(MovePlan, names.PLAN_TOPIC, qos.STATE_QOS)
         self.plan_client = self.create_client(PlanMove, names.PLAN_SERVICE, callback_group=self._cb,
@@ -88,10 +91,19 @@ class PlayerNode(common.SuiteNode):
         self.create_subscription(JointTrajectory, names.TRAJECTORY_IN_TOPIC, self._on_trajectory,
                                  qos.COMMAND_QOS, callback_group=self._cb)
         self._modes = [shaping.Mode.from_damped(1.42, 0.15)]
-        self.stream = SetpointStream(self.setpoint_pub, p["rate"], p["late_threshold"],
-                                     p["max_catch_up"], priority=p["realtime_priority"],
-                                     logger=self.get_logger())
+        if p["stream_process"]:
+            self.stream = StreamProcess(self.resolve_topic_name(names.SETPOINT_TOPIC),
+                                        names.PLAYER_STREAM_NODE, self.get_namespace(),
+                                        p["rate"], p["late_threshold"], p["max_catch_up"],
+                                        priority=p["realtime_priority"], logger=self.get_logger())
+        else:
+            self.stream = SetpointStream(
+                self.create_publisher(Setpoint, names.SETPOINT_TOPIC, qos.STREAM_QOS), p["rate"],
+                p["late_threshold"], p["max_catch_up"], priority=p["realtime_priority"],
+                logger=self.get_logger())
         self.stream.start()
+        if not p["stream_process"]:
+            realtime.tune_interpreter()
         self.create_timer(0.05, self._tick, callback_group=self._io)
         self.action = ActionServer(
             self, ExecuteMove, names.EXECUTE_ACTION, execute_callback=self._execute,

@@ -188,8 +188,7 @@ class MoveRun:
         # Our side of the match with every subscriber the graph knows (the recorder's
         # raw subscriptions included): a sample published before is not delivered.
         deadline = time.monotonic() + self.params["service_timeout"]
-        pub = node.setpoint_pub
-        while (pub.get_subscription_count() < node.count_subscribers(names.SETPOINT_TOPIC)
+        while (node.stream.subscription_count() < node.count_subscribers(names.SETPOINT_TOPIC)
                and time.monotonic() < deadline):
             time.sleep(0.01)
             self.feedback()
@@ -255,8 +254,9 @@ class MoveRun:
     # --- streaming ---
     def _stream_and_watch(self):
         """Stream the program; returns (terminal event kind or NOT_STARTED, message)."""
-        node, prog = self.node, self.prog
-        node.stream.play(prog)
+        node = self.node
+        # the stream's view of the program (another process's, with stream_process)
+        prog = self.prog = node.stream.play(self.prog)
         self.status = "pre-roll" if prog.preroll else "moving"
         kind, message, published_start = None, "", False
         stop_time = math.nan

@@ -120,6 +120,10 @@ class SetpointStream:
         if self._thread.is_alive():
             self._thread.join(2.0)
 
+    def subscription_count(self):
+        """Subscriptions matched by the setpoint publisher."""
+        return self._pub.get_subscription_count()
+
     @property
     def hold_position(self):
         """The held position [m], or None before one is known."""
