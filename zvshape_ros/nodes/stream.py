@@ -163,10 +163,7 @@ class SetpointStream:
         with self._lock:
             if self._program is not program or program.index > at:
                 return False
-            program.position = np.concatenate([program.position[:at], stop[0]])
-            program.velocity = np.concatenate([program.velocity[:at], stop[1]])
-            program.acceleration = np.concatenate([program.acceleration[:at], stop[2]])
-            program.stop_index = at
+            splice(program, at, stop)
             return True
 
     # --- the loop ---
@@ -253,6 +250,14 @@ class SetpointStream:
                         self._hold = (p, 0.0, 0.0)
                         self._program = None
                         prog.done.set()
+
+
+def splice(program, at, stop):
+    """Samples ``at`` and after of ``program``'s arrays replaced by the ``stop`` arrays."""
+    program.position = np.concatenate([program.position[:at], stop[0]])
+    program.velocity = np.concatenate([program.velocity[:at], stop[1]])
+    program.acceleration = np.concatenate([program.acceleration[:at], stop[2]])
+    program.stop_index = at
 
 
 def program_stats(prog, period_ns):

@@ -30,6 +30,7 @@ from multiprocessing.connection import Connection
 import numpy as np
 
 from zvshape_ros.nodes.stream import PREROLL as _PREROLL
+from zvshape_ros.nodes.stream import splice
 
 # status block: int64 slots
 SEQ, INDEX, START_SEQ, START_STAMP, SENT, PROG_ID, SUBS, EPOCH = range(8)
@@ -280,10 +281,7 @@ class StreamProcess:
         if not self._request(("replace", program.move_id, int(at),
                               [np.asarray(s, dtype=float) for s in stop]))[1]:
             return False
-        program.position = np.concatenate([program.position[:at], stop[0]])
-        program.velocity = np.concatenate([program.velocity[:at], stop[1]])
-        program.acceleration = np.concatenate([program.acceleration[:at], stop[2]])
-        program.stop_index = at
+        splice(program, at, stop)       # the same splice in this process's copy
         return True
 
 
