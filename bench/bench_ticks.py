@@ -60,8 +60,12 @@ def traced_run(priority, loaded, root, in_process=True):
         with MoveClient("bench_ticks") as client:
             assert not client.wait_ready(60.0, record=False)
             loops = busy() if loaded else []
-            result = client.execute(skip_recording=True, settle_time=0.5, distance=0.3,
-                                    duration=SECONDS, method="zv")
+            try:
+                result = client.execute(skip_recording=True, settle_time=0.5, distance=0.3,
+                                        duration=SECONDS, method="zv")
+            except Exception as err:  # noqa: BLE001 - a benchmark reports, it goes on
+                print(f"  (no result: {err})")
+                return None, None
             if not result.success:
                 print(f"  (the move did not succeed: {result.message})")
     finally:
@@ -69,6 +73,9 @@ def traced_run(priority, loaded, root, in_process=True):
             p.kill()
             p.wait()
         suite.stop()
+    if not trace.exists():
+        print("  (no trace written)")
+        return None, None
     data = np.load(trace)
     cols = {name: data["rows"][:, k] for k, name in enumerate(data["columns"])}
     move = (cols["phase"] == Setpoint.PHASE_MOVE) | (cols["phase"] == Setpoint.PHASE_STOP)
@@ -102,6 +109,8 @@ def main():
         runs = [tuple(int(x) for x in a.split(":")) for a in sys.argv[1:]]
     for priority, loaded, in_process in runs:
         c, stats = traced_run(priority, loaded, root, bool(in_process))
+        if c is None or c["late"].size < 2:
+            continue
         late = c["late"] * 1e-6
         p50, p99, p999 = np.percentile(late, [50, 99, 99.9])
         n, share, totals, faults = attribute(c)
