@@ -75,9 +75,13 @@ def main():
             t0 = time.monotonic()
             failed = 0
             for k in range(1, a.moves + 1):
-                result = client.execute(skip_recording=True, settle_time=0.1, method="zv",
-                                        distance=0.02 if k % 2 else -0.02, duration=0.4)
-                failed += not result.success
+                try:
+                    result = client.execute(skip_recording=True, settle_time=0.1, method="zv",
+                                            distance=0.02 if k % 2 else -0.02, duration=0.4)
+                    failed += not result.success
+                except Exception as err:  # noqa: BLE001 - a benchmark reports, it goes on
+                    failed += 1
+                    print(f"  move {k}: {err}")
                 if k == 10 or k % 100 == 0 or k == a.moves:
                     curve.append((k, rss_mb(player)))
             took = time.monotonic() - t0
