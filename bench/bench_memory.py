@@ -7,7 +7,7 @@ RSS after 10.
    RSS (and its design processes') after 10 and after all of them.
 2. Player: ``--moves`` short moves (0.4 s, 0.02 m, ZV, pre-roll 0.05 s, settle 0.1 s,
    unrecorded) through ``ExecuteMove`` with the ideal lockstep rig; the player's RSS after
-   10 and after all of them, and every 100 moves.
+   10 and after all of them, and every 100 moves (and its stream process's).
 
 RSS is ``VmRSS`` of ``/proc/<pid>/status``. DDS stays on loopback with a domain id of
 this run (zvshape_ros.rosenv).
@@ -83,14 +83,14 @@ def main():
                     failed += 1
                     print(f"  move {k}: {err}")
                 if k == 10 or k % 100 == 0 or k == a.moves:
-                    curve.append((k, rss_mb(player)))
+                    curve.append((k, rss_mb(player), sum(rss_mb(c) for c in children(player))))
             took = time.monotonic() - t0
-            first = dict(curve)[10]
-            last = curve[-1][1]
+            (_, first, child0), (_, last, child1) = curve[0], curve[-1]
             print(f"player, {a.moves} moves in {took:.0f} s ({failed} failed): RSS after 10 "
                   f"{first:.1f} MB, after {a.moves} {last:.1f} MB: {last - first:+.1f} MB "
-                  "(target within 10 MB)")
-            print("  RSS by moves: " + ", ".join(f"{k}: {m:.1f}" for k, m in curve))
+                  f"(target within 10 MB); its stream process {child0:.1f} -> {child1:.1f} MB")
+            print("  RSS by moves (player, stream process): "
+                  + ", ".join(f"{k}: {m:.1f}/{c:.1f}" for k, m, c in curve))
     finally:
         suite.stop()
     return 0
