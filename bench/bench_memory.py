@@ -5,8 +5,8 @@ RSS after 10.
 1. Shaper: ``--plans`` PlanMove calls for a 2 s move at 1 kHz from a client in another
    process, alternately with and without ``arrays_only`` (2,001 points); the shaper node's
    RSS (and its design processes') after 10 and after all of them.
-2. Player: ``--moves`` short moves (0.4 s, 0.02 m, ZV, pre-roll 0.05 s, settle 0.1 s,
-   unrecorded) through ``ExecuteMove`` with the ideal lockstep rig; the player's RSS after
+2. Player: ``--moves`` short moves (0.8 s, 0.02 m, proposed, pre-roll 0.05 s, settle 0.25 s,
+   unrecorded; about 20 min for 1,000) through ``ExecuteMove`` with the ideal lockstep rig; the player's RSS after
    10 and after all of them, and every 100 moves (and its stream process's).
 
 RSS is ``VmRSS`` of ``/proc/<pid>/status``. DDS stays on loopback with a domain id of
@@ -30,10 +30,14 @@ def rss_mb(pid):
 
 
 def children(pid):
-    try:
-        return [int(p) for p in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
-    except OSError:
-        return []
+    """Child processes of ``pid``, started by any of its threads."""
+    out = []
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        try:
+            out += [int(p) for p in (task / "children").read_text().split()]
+        except OSError:
+            pass
+    return out
 
 
 def main():
@@ -76,9 +80,12 @@ def main():
             failed = 0
             for k in range(1, a.moves + 1):
                 try:
-                    result = client.execute(skip_recording=True, settle_time=0.1, method="zv",
-                                            distance=0.02 if k % 2 else -0.02, duration=0.4)
-                    failed += not result.success
+                    result = client.execute(skip_recording=True, settle_time=0.25,
+                                            distance=0.02 if k % 2 else -0.02, duration=0.8)
+                    if not result.success:
+                        failed += 1
+                        if failed <= 3:
+                            print(f"  move {k} failed: {result.message}")
                 except Exception as err:  # noqa: BLE001 - a benchmark reports, it goes on
                     failed += 1
                     print(f"  move {k}: {err}")
