@@ -80,6 +80,8 @@
     joint_names: ['carriage']
     # output joint_trajectory: points per second in the message (the controller interpolates between them with its quintic spline) (in [1, 10000] Hz; read-only)
     trajectory_rate: 1000.0
+    # true: the setpoint loop runs in a process of its own (node player_stream) that holds only the publisher, so no other thread of the player delays it (the GIL); false: a thread of the player (read-only)
+    stream_process: true
 
 /**/zvshape_rig_simulator:
   ros__parameters:

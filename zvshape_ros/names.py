@@ -71,6 +71,9 @@ CONTROLLER_TRAJECTORY_TOPIC = "carriage_controller/joint_trajectory"
 JOINT_STATES_TOPIC = "joint_states"
 VIEWER_NODE = "zvshape_viewer"
 
+# --- issue 12: the player's setpoint loop in a process of its own (nodes/stream_proc.py) ---
+PLAYER_STREAM_NODE = "player_stream"
+
 # --- namespaces (issue 10 §2) ---
 #: Where the suite's nodes are unless a ``__ns`` remap moves them (bags recorded before
 #: names were relative hold ``/zvshape/...`` too).

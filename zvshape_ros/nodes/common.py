@@ -19,16 +19,15 @@ import time
 import numpy as np
 import rclpy
 import rclpy.signals
-from builtin_interfaces.msg import Duration as DurationMsg
 from builtin_interfaces.msg import Time as TimeMsg
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from zvshape_ros import rosenv
 from zvshape_ros import names
 from zvshape_ros.names import JOINT
 from zvshape_ros.nodes.parameters import ConfigError
+from zvshape_ros.nodes import trajmsg
 
 #: Longest a node keeps working after SIGINT/SIGTERM [s] (then it exits regardless).
 DRAIN_TIMEOUT = 2.5
@@ -51,20 +50,8 @@ def stamp_ns(stamp):
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
-def trajectory_to_msg(t, position, velocity, acceleration, frame_id=""):
-    """Sampled arrays -> ``trajectory_msgs/JointTrajectory`` for the carriage joint."""
-    msg = JointTrajectory()
-    msg.header.frame_id = frame_id
-    msg.joint_names = [JOINT]
-    points = []
-    for ti, p, v, a in zip(np.asarray(t).tolist(), np.asarray(position).tolist(),
-                           np.asarray(velocity).tolist(), np.asarray(acceleration).tolist()):
-        ns = int(round(ti * 1e9))
-        points.append(JointTrajectoryPoint(
-            positions=[p], velocities=[v], accelerations=[a],
-            time_from_start=DurationMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)))
-    msg.points = points
-    return msg
+#: Sampled arrays -> ``JointTrajectory`` (built fast: :mod:`zvshape_ros.nodes.trajmsg`).
+trajectory_to_msg = trajmsg.trajectory_to_msg
 
 
 def trajectory_from_msg(msg):

@@ -174,6 +174,9 @@ PLAYER = (
     Param("trajectory_rate", 1000.0, "output joint_trajectory: points per second in the message "
           "(the controller interpolates between them with its quintic spline)", 1.0, 10000.0,
           dynamic=False, unit="Hz"),
+    Param("stream_process", True, "true: the setpoint loop runs in a process of its own (node "
+          "player_stream) that holds only the publisher, so no other thread of the player "
+          "delays it (the GIL); false: a thread of the player", dynamic=False),
 )
 
 RIG = (

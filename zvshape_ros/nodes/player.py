@@ -27,11 +27,12 @@ from zvshape_interfaces.msg import (MoveEvent, MovePlan, PendulumAngle, Recorder
                                     ResidualReport, Setpoint)
 from zvshape_interfaces.srv import PlanMove, Record
 from zvshape_ros import names, shaping
-from zvshape_ros.nodes import common, qos
+from zvshape_ros.nodes import common, qos, realtime, trajmsg
 from zvshape_ros.nodes.parameters import Parameters
 from zvshape_ros.nodes.player_move import MoveFailed, MoveRun
 from zvshape_ros.nodes.player_trajectory import TrajectoryOutput, joint_index
 from zvshape_ros.nodes.stream import SetpointStream
+from zvshape_ros.nodes.stream_proc import StreamProcess
 
 #: A carriage slower than this is at rest (for taking its position as the hold) [m/s].
 REST_SPEED = 1e-4
@@ -59,9 +60,11 @@ class PlayerNode(common.SuiteNode):
     def __init__(self):
         super().__init__(names.PLAYER_NODE)
         self.params = p = Parameters(self, on_change=self._on_change)
+        if not p["stream_process"]:
+            # the loop shares the GIL: before any thread is created, they inherit it
+            realtime.realtime_process(p["realtime_priority"], self.get_logger())
         self._cb = ReentrantCallbackGroup()
         self._io = MutuallyExclusiveCallbackGroup()
-        self.setpoint_pub = self.create_publisher(Setpoint, names.SETPOINT_TOPIC, qos.STREAM_QOS)
         self.event_pub = self.create_publisher(MoveEvent, names.EVENT_TOPIC, qos.EVENT_QOS)
         self.plan_pub = self.create_publisher(MovePlan, names.PLAN_TOPIC, qos.STATE_QOS)
         self.plan_client = self.create_client(PlanMove, names.PLAN_SERVICE, callback_group=self._cb,
@@ -82,6 +85,7 @@ class PlayerNode(common.SuiteNode):
         # output joint_trajectory: the axis is seen as its joint_state_broadcaster shows it
         self.to_controller = p["output"] == "joint_trajectory"
         self.carriage_topic = p["joint_state_topic"] if self.to_controller else names.CARRIAGE_TOPIC
+        self.stream_topic = p["trajectory_topic"] if self.to_controller else names.SETPOINT_TOPIC
         self._joint = p["joint_names"][0] if self.to_controller else None
         self._carriage = _Polled(self.monitor, JointState, self.carriage_topic)
         self._theta = _Polled(self.monitor, PendulumAngle, names.THETA_TOPIC)
@@ -95,11 +99,19 @@ class PlayerNode(common.SuiteNode):
         if self.to_controller:
             self.stream = TrajectoryOutput(self, p["rate"], p["trajectory_topic"], p["joint_names"],
                                            p["trajectory_rate"], logger=self.get_logger())
+        elif p["stream_process"]:
+            self.stream = StreamProcess(self.resolve_topic_name(names.SETPOINT_TOPIC),
+                                        names.PLAYER_STREAM_NODE, self.get_namespace(),
+                                        p["rate"], p["late_threshold"], p["max_catch_up"],
+                                        priority=p["realtime_priority"], logger=self.get_logger())
         else:
-            self.stream = SetpointStream(self.setpoint_pub, p["rate"], p["late_threshold"],
-                                         p["max_catch_up"], priority=p["realtime_priority"],
-                                         logger=self.get_logger())
+            self.stream = SetpointStream(
+                self.create_publisher(Setpoint, names.SETPOINT_TOPIC, qos.STREAM_QOS), p["rate"],
+                p["late_threshold"], p["max_catch_up"], priority=p["realtime_priority"],
+                logger=self.get_logger())
         self.stream.start()
+        if not p["stream_process"]:
+            realtime.tune_interpreter()
         self.create_timer(0.05, self._tick, callback_group=self._io)
         self.action = ActionServer(
             self, ExecuteMove, names.EXECUTE_ACTION, execute_callback=self._execute,
@@ -261,6 +273,7 @@ class PlayerNode(common.SuiteNode):
         request.move = move
         request.move.start_position = self.stream.hold_position
         request.move.sample_rate = self.stream.rate
+        request.arrays_only = True     # no message per sample: answered in milliseconds
         plan = self._call(self.plan_client, request, "the shaper service", attempts=2,
                           on_wait=on_wait)
         if not plan.success:
@@ -268,7 +281,14 @@ class PlayerNode(common.SuiteNode):
         if plan.mode_frequencies:
             self._modes = [shaping.Mode.from_damped(f, z) for f, z in
                            zip(plan.mode_frequencies, plan.damping_ratios)]
-        t, pos, vel, acc = common.trajectory_from_msg(plan.trajectory)
+        try:
+            t, pos, vel, acc = trajmsg.arrays_from_plan(plan)
+        except ValueError as err:
+            raise MoveFailed(f"the shaper's plan is unusable: {err}") from None
+        # the MovePlan topic (and its bag) carries the points, as before
+        stamp = plan.trajectory.header.stamp
+        plan.trajectory = trajmsg.trajectory_to_msg(t, pos, vel, acc)
+        plan.trajectory.header.stamp = stamp
         return request.move, plan, (pos, vel, acc)
 
     def _check_playable(self, pos, vel):

@@ -98,6 +98,10 @@ class TrajectoryOutput:
         self.published = 0
         self._thread = threading.Thread(target=self._run, name="trajectory-clock", daemon=True)
 
+    def subscription_count(self):
+        """Subscriptions matched to the trajectory publisher (the controller's)."""
+        return self._pub.get_subscription_count()
+
     def start(self):
         self._thread.start()
 

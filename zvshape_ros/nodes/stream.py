@@ -120,6 +120,10 @@ class SetpointStream:
         if self._thread.is_alive():
             self._thread.join(2.0)
 
+    def subscription_count(self):
+        """Subscriptions matched by the setpoint publisher."""
+        return self._pub.get_subscription_count()
+
     @property
     def hold_position(self):
         """The held position [m], or None before one is known."""
@@ -159,10 +163,7 @@ class SetpointStream:
         with self._lock:
             if self._program is not program or program.index > at:
                 return False
-            program.position = np.concatenate([program.position[:at], stop[0]])
-            program.velocity = np.concatenate([program.velocity[:at], stop[1]])
-            program.acceleration = np.concatenate([program.acceleration[:at], stop[2]])
-            program.stop_index = at
+            splice(program, at, stop)
             return True
 
     # --- the loop ---
@@ -249,6 +250,14 @@ class SetpointStream:
                         self._hold = (p, 0.0, 0.0)
                         self._program = None
                         prog.done.set()
+
+
+def splice(program, at, stop):
+    """Samples ``at`` and after of ``program``'s arrays replaced by the ``stop`` arrays."""
+    program.position = np.concatenate([program.position[:at], stop[0]])
+    program.velocity = np.concatenate([program.velocity[:at], stop[1]])
+    program.acceleration = np.concatenate([program.acceleration[:at], stop[2]])
+    program.stop_index = at
 
 
 def program_stats(prog, period_ns):
