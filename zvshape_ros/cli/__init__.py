@@ -2,7 +2,8 @@
 
 Each verb lives in its own module under ``zvshape_ros.cli`` with ``add_arguments(parser)``
 and ``run(args) -> int``; the module docstring is the verb's help. Verbs are imported only
-when used, so ``zvshape plan`` does not pay for rclpy.
+when used: ``zvshape --help`` imports none of them, ``zvshape plan`` only plan's, and
+pays for neither rclpy nor the other verbs' libraries (``bench/bench_cli.py``).
 """
 
 import argparse
@@ -18,33 +19,58 @@ VERBS = {
     "analyze": ("zvshape_ros.cli.analyze", "analyse recorded bags", False),
     "replay": ("zvshape_ros.cli.replay", "republish a bag to a live graph", True),
     "identify": ("zvshape_ros.cli.identify", "identify f_d and zeta from a bag or the rig", False),
+    "shape": ("zvshape_ros.cli.shape", "shape a trajectory file (YAML/JSON) and plot it", False),
 }
 
 
-def build_parser():
+def _chosen_verb(argv):
+    """The verb named on the command line (the first word that is not an option), or None."""
+    words = list(sys.argv[1:] if argv is None else argv)
+    skip = False
+    for w in words:
+        if skip:
+            skip = False
+        elif w == "--network":
+            skip = True
+        elif not w.startswith("-"):
+            return w if w in VERBS else None
+        elif w == "--":
+            return None
+    return None
+
+
+def build_parser(verb=None):
+    """The parser; only ``verb``'s module is imported (and its arguments added).
+
+    ``zvshape --help`` lists the verbs from ``VERBS`` alone, so it imports no verb module
+    (none of numpy, the shaping library, rclpy); ``zvshape plan ...`` imports plan's only.
+    """
     parser = argparse.ArgumentParser(prog="zvshape", description=__doc__.splitlines()[0])
     parser.add_argument("--network", choices=("loopback", "rig"), default=None,
                         help="DDS network: loopback (default) or rig (deliberately open "
                              "discovery to the rig network; same as ZVSHAPE_NETWORK=rig)")
     sub = parser.add_subparsers(dest="verb", metavar="VERB", required=True)
-    for verb, (modname, summary, _) in VERBS.items():
+    for name, (modname, summary, ros) in VERBS.items():
+        if name != verb:
+            sub.add_parser(name, help=summary)  # listed; never parsed (another verb is)
+            continue
         try:
             module = importlib.import_module(modname)
         except ModuleNotFoundError as err:
             if err.name != modname:
                 raise
             continue
-        p = sub.add_parser(verb, help=summary, description=module.__doc__,
+        p = sub.add_parser(name, help=summary, description=module.__doc__,
                            formatter_class=argparse.RawDescriptionHelpFormatter)
         module.add_arguments(p)
-        p.set_defaults(_module=module, _ros=VERBS[verb][2])
+        p.set_defaults(_module=module, _ros=ros)
     return parser
 
 
 def main(argv=None):
     from zvshape_ros import rosenv
 
-    parser = build_parser()
+    parser = build_parser(_chosen_verb(argv))
     args = parser.parse_args(argv)
     rosenv.apply(network=args.network)
     rosenv.use_service_profile()
