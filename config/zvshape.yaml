@@ -39,6 +39,8 @@ zvshape_shaper:
     max_pending: 256
     # design processes (a design that runs over its time is killed with its process) (in [1, 16]; read-only)
     design_workers: 2
+    # joint names a trajectory to shape may name (each is held to the stroke, velocity and acceleration limits above)
+    shape_joints: ['carriage']
 
 zvshape_player:
   ros__parameters:

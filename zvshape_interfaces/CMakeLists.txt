@@ -20,6 +20,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/RecorderStatus.msg"
   "srv/PlanMove.srv"
   "srv/Record.srv"
+  "srv/ShapeTrajectory.srv"
   "action/ExecuteMove.action"
   DEPENDENCIES builtin_interfaces std_msgs trajectory_msgs action_msgs
 )

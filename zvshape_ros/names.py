@@ -41,3 +41,8 @@ LEGACY_REQUEST_TOPIC = "/zvshape/request"
 LEGACY_TRAJECTORY_TOPIC = "/zvshape/planned_trajectory"
 
 JOINT = "carriage"
+
+# --- issue 11 §1: shape any trajectory (relative names: resolved in the node's namespace) ---
+SHAPE_SERVICE = "shape_trajectory"
+SHAPE_IN_TOPIC = "shaper/trajectory_in"
+SHAPE_OUT_TOPIC = "shaper/trajectory_shaped"

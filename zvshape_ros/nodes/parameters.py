@@ -128,6 +128,9 @@ SHAPER = (
           100000),
     Param("design_workers", 2, "design processes (a design that runs over its time is killed "
           "with its process)", 1, 16, dynamic=False),
+    # issue 11 §1: the joints ShapeTrajectory and the trajectory filter accept
+    Param("shape_joints", ["carriage"], "joint names a trajectory to shape may name (each is "
+          "held to the stroke, velocity and acceleration limits above)"),
 )
 
 PLAYER = (

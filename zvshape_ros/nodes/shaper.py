@@ -23,6 +23,7 @@ from zvshape_ros import names
 from zvshape_ros.nodes import common, qos
 from zvshape_ros.nodes.design_pool import DesignPool
 from zvshape_ros.nodes.parameters import ConfigError, Parameters
+from zvshape_ros.nodes.shape_service import ShapeServer
 
 #: MoveRequest fields passed to the design (everything but nested messages)
 REQUEST_FIELDS = ("distance", "velocity_change", "duration", "unshaped_duration", "method",
@@ -78,6 +79,7 @@ class ShaperNode(common.SuiteNode):
         self._cb = ReentrantCallbackGroup()
         self.srv = self.create_service(PlanMove, names.PLAN_SERVICE, self.on_plan,
                                        qos_profile=qos.SERVICE_QOS, callback_group=self._cb)
+        self.shape = ShapeServer(self, self.pool, self._cb)  # issue 11 §1
         self.get_logger().info(
             f"serving {names.PLAN_SERVICE}; modes f_d={self.params['mode_frequencies']} Hz, "
             f"zeta={self.params['damping_ratios']}; {self.params['design_workers']} design "
