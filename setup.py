@@ -15,6 +15,8 @@ setup(
         ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
     ],
     install_requires=["setuptools"],
+    # colcon test runs pytest for a package that declares it as a test dependency
+    extras_require={"test": ["pytest", "pytest-timeout"]},
     zip_safe=True,
     maintainer="zvshape_ros maintainers",
     maintainer_email="maintainers@zvshape-ros.org",
