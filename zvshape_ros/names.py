@@ -46,3 +46,6 @@ JOINT = "carriage"
 SHAPE_SERVICE = "shape_trajectory"
 SHAPE_IN_TOPIC = "shaper/trajectory_in"
 SHAPE_OUT_TOPIC = "shaper/trajectory_shaped"
+
+# --- issue 11 §4: simulated time (the ROS-wide name rclpy's TimeSource subscribes to: absolute) ---
+CLOCK_TOPIC = "/clock"

@@ -28,6 +28,9 @@ def add_arguments(parser):
     parser.add_argument("--loop", action="store_true", help="start again at the end (Ctrl-C stops)")
     parser.add_argument("--start-delay", type=float, default=1.0,
                         help="wait after creating the publishers so subscribers match [s] (default 1)")
+    parser.add_argument("--clock", action="store_true",
+                        help="publish the bag's log time on /clock, for nodes run with "
+                             "use_sim_time:=true (as ros2 bag play --clock)")
 
 
 def load_messages(path, topics=None, exclude=()):
@@ -75,13 +78,14 @@ def run(args):
     try:
         try:
             node = ReplayerNode(topics, messages, rate=args.rate, loop=args.loop,
-                                start_delay=args.start_delay)
+                                start_delay=args.start_delay, clock=args.clock)
         except ValueError as err:
             print(f"zvshape replay: error: {args.bag}: {err}", file=sys.stderr)
             return 1
         span = (messages[-1][1] - messages[0][1]) * 1e-9
         print(f"replaying {len(messages)} messages on {len(topics)} topics, {span:.2f} s of bag "
-              f"at rate {args.rate:g}{' (loop)' if args.loop else ''}", file=sys.stderr)
+              f"at rate {args.rate:g}{' (loop)' if args.loop else ''}"
+              f"{', bag time on /clock' if args.clock else ''}", file=sys.stderr)
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         t0 = time.monotonic()

@@ -90,7 +90,8 @@ class PlayerNode(common.SuiteNode):
         self._modes = [shaping.Mode.from_damped(1.42, 0.15)]
         self.stream = SetpointStream(self.setpoint_pub, p["rate"], p["late_threshold"],
                                      p["max_catch_up"], priority=p["realtime_priority"],
-                                     logger=self.get_logger())
+                                     logger=self.get_logger(),
+                                     clock_ns=lambda: self.get_clock().now().nanoseconds)
         self.stream.start()
         self.create_timer(0.05, self._tick, callback_group=self._io)
         self.action = ActionServer(

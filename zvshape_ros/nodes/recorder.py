@@ -89,7 +89,10 @@ class RecorderNode(common.SuiteNode):
         self.rec = None               # the current _Recording (open, or the last closed one)
         self._close_lock = threading.Lock()
         self._shutting_down = False
-        self.writer = rclpy.create_node(names.RECORDER_NODE + "_writer", context=self.context)
+        # the writer's clock gives the bags' log times: the recorder's use_sim_time applies
+        self.writer = rclpy.create_node(
+            names.RECORDER_NODE + "_writer", context=self.context,
+            parameter_overrides=[self.get_parameter("use_sim_time")])
         self._subs = [self.writer.create_subscription(msg_type, topic, self._stream_fn(topic),
                                                       qos.STREAM_IN_QOS, raw=True)
                       for topic, (msg_type, _) in STREAMS.items()]
@@ -169,7 +172,7 @@ class RecorderNode(common.SuiteNode):
         rec = self.rec
         now = time.monotonic()
         if rec is not None and rec.bag is not None:
-            rec.bag.flush(time.time_ns())
+            rec.bag.flush(self.writer.get_clock().now().nanoseconds)  # log times' clock
             silent = now - rec.last_setpoint
             timeout = min(self.params["player_timeout"], 0.3) if self._shutting_down \
                 else self.params["player_timeout"]

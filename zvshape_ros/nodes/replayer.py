@@ -4,7 +4,10 @@ Like ``ros2 bag play`` (not on PyPI): the CDR bytes are published as they were r
 (``Publisher.publish`` takes ``bytes`` and publishes them raw), with the QoS the bag's
 ``offered_qos_profiles`` name, at the bag's log-time spacing divided by ``rate``. The
 publishing loop runs in its own thread on absolute deadlines of the steady clock, so the
-timing error does not accumulate; the executor only serves discovery.
+timing error does not accumulate; the executor only serves discovery. With ``clock``
+(``zvshape replay --clock``, as ``ros2 bag play --clock``) it also publishes the log time
+of the message about to go on ``/clock``, every 10 ms of bag time, so nodes started with
+``use_sim_time:=true`` run on the bag's time.
 """
 
 from __future__ import annotations
@@ -16,6 +19,13 @@ import time
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
+
+from zvshape_ros import names
+
+
+#: Bag time between two /clock messages [ns]: 100 Hz (``ros2 bag play --clock`` uses 40 Hz);
+#: every message of the bag at 1 kHz would double what a sim-time node receives.
+CLOCK_PERIOD_NS = 10_000_000
 
 
 def message_class(msgtype):
@@ -54,6 +64,18 @@ def qos_from_bag(qos):
     return prof
 
 
+#: History of a volatile replayed topic at least this deep [messages]: a reliable writer
+#: keeping the last 10 only (a bag without offered QoS) loses what a subscriber stalled
+#: for 10 ms on a loaded machine had not acknowledged (seen: a 0.7 s gap in a 1 kHz gyro).
+REPLAY_DEPTH = 2000
+
+
+def _deep(profile):
+    if profile.durability == DurabilityPolicy.VOLATILE:
+        profile.depth = max(profile.depth, REPLAY_DEPTH)
+    return profile
+
+
 class ReplayerNode(Node):
     """Publishes ``messages`` (list of ``(topic, log_time_ns, bytes)``) on ``publishers``.
 
@@ -69,12 +91,20 @@ class ReplayerNode(Node):
         Start again after the last message.
     start_delay : float
         Wait this long after creating the publishers, so subscribers can match [s].
+    clock : bool
+        Publish the log time of each message on ``/clock`` (rosgraph_msgs/Clock) first.
     """
 
     def __init__(self, topics, messages, rate=1.0, loop=False, start_delay=1.0,
-                 name="zvshape_replayer", **kwargs):
+                 name="zvshape_replayer", clock=False, **kwargs):
         super().__init__(name, **kwargs)
-        self.pubs = {t: self.create_publisher(message_class(typ), t, qos_from_bag(q))
+        self.clock_pub = None
+        if clock:
+            from rosgraph_msgs.msg import Clock
+
+            self._clock_msg = Clock()
+            self.clock_pub = self.create_publisher(Clock, names.CLOCK_TOPIC, QoSProfile(depth=1))
+        self.pubs = {t: self.create_publisher(message_class(typ), t, _deep(qos_from_bag(q)))
                      for t, (typ, q) in topics.items()}
         self.messages, self.rate, self.loop, self.start_delay = messages, rate, loop, start_delay
         self.published = 0
@@ -98,6 +128,7 @@ class ReplayerNode(Node):
                 return
             while not self._stop.is_set():
                 t0_bag = self.messages[0][1]
+                self._clock_ns = None
                 t0 = time.perf_counter_ns()
                 for topic, t_ns, raw in self.messages:
                     deadline = t0 + (t_ns - t0_bag) / self.rate
@@ -112,6 +143,12 @@ class ReplayerNode(Node):
                     if self._stop.is_set():
                         return
                     self.max_lateness = max(self.max_lateness, (time.perf_counter_ns() - deadline) / 1e9)
+                    if self.clock_pub is not None and (self._clock_ns is None or
+                                                       t_ns - self._clock_ns >= CLOCK_PERIOD_NS):
+                        self._clock_ns = t_ns
+                        c = self._clock_msg.clock
+                        c.sec, c.nanosec = divmod(t_ns, 1_000_000_000)
+                        self.clock_pub.publish(self._clock_msg)
                     self.pubs[topic].publish(bytes(raw))
                     self.published += 1
                 self.passes += 1

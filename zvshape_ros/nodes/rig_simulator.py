@@ -187,7 +187,7 @@ class RigSimulatorNode(common.SuiteNode):
     def _realtime_loop(self):
         period = self.period_ns
         t0 = time.perf_counter_ns()
-        wall0 = time.time_ns()
+        wall0 = self.get_clock().now().nanoseconds  # the node's clock (use_sim_time)
         k = 0
         while not self._stop.is_set():
             deadline = t0 + k * period

@@ -94,8 +94,9 @@ class SetpointStream:
     """
 
     def __init__(self, publisher, rate=1000.0, late_threshold=0.5e-3, max_catch_up=10.0,
-                 spin_margin=0.25e-3, priority=0, logger=None):
+                 spin_margin=0.25e-3, priority=0, logger=None, clock_ns=time.time_ns):
         self._pub = publisher
+        self._clock_ns = clock_ns    # the node's clock [ns]: the stamps' epoch (use_sim_time)
         self._priority = int(priority)
         self._logger = logger
         self.period_ns = int(round(1e9 / rate))
@@ -182,7 +183,7 @@ class SetpointStream:
         msg = Setpoint()
         period = self.period_ns
         t0 = time.perf_counter_ns()
-        self.epoch_wall_ns = time.time_ns() - (time.perf_counter_ns() - t0)
+        self.epoch_wall_ns = self._clock_ns() - (time.perf_counter_ns() - t0)
         seq = 0
         while not self._stop.is_set():
             deadline = t0 + seq * period
