@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-BENCHES = ("bench_cli.py", "bench_shaping.py", "bench_rig.py", "bench_bags.py", "bench_decode.py", "bench_analyze.py",
+BENCHES = ("bench_cli.py", "bench_filter.py", "bench_shaping.py", "bench_rig.py", "bench_bags.py", "bench_decode.py", "bench_analyze.py",
            "bench_player.py", "bench_soak.py")
 
 
