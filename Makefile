@@ -10,7 +10,7 @@ VPY    := $(VENV)/bin/python
 RUN    := env -u _ROS_WHEELS_BOOTSTRAP_COMPLETE -u PYTHONPATH
 PYTEST_ARGS ?=
 
-.PHONY: setup test test-fast soak demo bench lock clean distclean
+.PHONY: setup test test-fast soak demo bench lock clean distclean colcon-check
 
 setup:
 	@$(PYTHON) tools/bootstrap.py
@@ -32,6 +32,11 @@ demo: setup
 
 bench: setup
 	@$(RUN) $(VPY) bench/run_all.py
+
+# colcon build + colcon test of both packages in a scratch workspace, colcon from PyPI in a
+# throwaway venv (pinned, pip's cache; minutes). test/test_colcon.py runs it (marked slow).
+colcon-check:
+	@$(RUN) $(PYTHON) tools/colcon_check.py
 
 # Re-resolve the pins from requirements.txt into constraints.txt (needs the network).
 lock:

@@ -360,7 +360,7 @@ def shape_path(times, positions, method="proposed", modes=(Mode.from_damped(1.42
     n = int(math.ceil((span + L) * rate - 1e-9)) + 1
     if n > limits.max_samples or (n - 1) / rate > limits.max_duration + 1e-9:
         raise InputError("trajectory.points", f"{span:.6g} s", "a shorter trajectory or a lower "
-                         f"sample_rate", f"shaped: {(n - 1) / rate:.6g} s, {n} samples; limits "
+                         "sample_rate", f"shaped: {(n - 1) / rate:.6g} s, {n} samples; limits "
                          f"max_duration {limits.max_duration:g} s, max_samples {limits.max_samples}")
     t = times[0] + np.arange(n) / rate
     if kernel.is_impulsive:
