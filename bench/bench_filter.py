@@ -4,7 +4,8 @@
 60 seeded random multi-waypoint, multi-joint trajectories per method (1-2 modes, f_d
 0.4-3 Hz, zeta 0-0.3, 1 kHz) are shaped with ``shaping.filter.shape_path`` and replayed
 through each mode's linear model with ``scipy.signal.lsim`` (first-order hold): the
-residual after the end over that of the unshaped path (max and median per method), the
+residual after the shaped end over that of the unshaped path after its own end (its last
+waypoint), max and median per method; the
 largest sampled-zero correction over the travel, and the time to shape one trajectory
 against a baseline measured in the same run, ``design_move`` of one PlanMove-like move
 (proposed, versine, 0.16 m in 0.76 s).
@@ -67,10 +68,12 @@ def main():
             sp = shape_path(times, pos, method, modes, 1000.0, WIDE)
             times_.append(time.perf_counter() - t1)
             corr.append(sp.correction / float(np.ptp(pos)))
+            # the unshaped path's residual from its own end (the last waypoint)
+            tu = times[0] + np.arange(math.ceil((times[-1] - times[0]) * 1000.0 - 1e-9) + 1) / 1000.0
             for j in range(pos.shape[1]):
-                unshaped = np.interp(sp.t, times, pos[:, j])
+                unshaped = np.interp(tu, times, pos[:, j])
                 for m in modes:
-                    ratios.append(residual(sp.t, sp.positions[:, j], m) / residual(sp.t, unshaped, m))
+                    ratios.append(residual(sp.t, sp.positions[:, j], m) / residual(tu, unshaped, m))
         per = statistics.median(times_)
         print(f"{method:18s} {max(ratios):10.2e} {statistics.median(ratios):10.2e} "
               f"{max(corr):16.2e} {per * 1e3:14.2f} {per / base:10.2f}")

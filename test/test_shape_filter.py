@@ -39,6 +39,13 @@ def residual(t, y, mode, periods=3.0):
     return float(np.max(np.abs(x[len(y):])))
 
 
+def unshaped_samples(times, pos, rate=RATE):
+    """The unshaped (linear) path sampled from its first to its last waypoint (held after):
+    its residual is measured from its own end, not the shaped path's later one."""
+    t = times[0] + np.arange(math.ceil((times[-1] - times[0]) * rate - 1e-9) + 1) / rate
+    return t, np.interp(t, times, pos)
+
+
 def kernel_length(method, modes):
     """The added duration in closed form (the methods' own formulas, Sec. 4)."""
     one = {"proposed": lambda m: 1.0 / m.fd, "proposed_robust": lambda m: 2.0 / m.fd,
@@ -76,9 +83,8 @@ def test_random_trajectories_leave_no_residual(seed, method):
     assert np.all(np.abs(sp.positions[0] - pos[0]) <= 1e-12)
     # after the kernel's length past the last waypoint the path is at the end, exactly
     assert np.all(sp.positions[sp.t >= times[-1] + added + 1e-9] == pos[-1])
-    unshaped_t = sp.t
     for j in range(pos.shape[1]):
-        unshaped = np.interp(unshaped_t, times, pos[:, j])
+        unshaped_t, unshaped = unshaped_samples(times, pos[:, j])
         for m in modes:
             r, r0 = residual(sp.t, sp.positions[:, j], m), residual(unshaped_t, unshaped, m)
             assert r0 > 1e-6, "a degenerate case: the unshaped path leaves no residual"

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from helpers import ros_args, spin_until, wait_future
-from test_shape_filter import residual
+from test_shape_filter import residual, unshaped_samples
 from zvshape_ros import names
 from zvshape_ros.shaping.modes import Mode
 
@@ -87,8 +87,8 @@ def test_the_service_shapes_a_two_joint_trajectory(shaper, method):
     assert np.allclose(t, want.t, atol=1e-9) and np.array_equal(y, want.positions)
     assert y[-1].tolist() == POS[-1]
     for j in range(2):
-        unshaped = np.interp(t, TIMES, np.array(POS)[:, j])
-        assert residual(t, y[:, j], mode) < 1e-9 * residual(t, unshaped, mode)
+        unshaped = residual(*unshaped_samples(TIMES, np.array(POS)[:, j]), mode)
+        assert residual(t, y[:, j], mode) < 1e-9 * unshaped
     has_acc = method == "proposed"
     assert all(len(p.accelerations) == (2 if has_acc else 0) for p in r.trajectory.points)
 
@@ -144,6 +144,6 @@ def test_the_filter_topic_publishes_the_shaped_trajectory(suite):
     assert got[0].joint_names == ["carriage"] and y[-1, 0] == POS[-1][0]
     assert np.allclose(np.diff(t), 1 / 250.0, atol=1e-9)
     assert t[-1] == pytest.approx(math.ceil((2.4 + 1 / mode.fd) * 250 - 1e-9) / 250)
-    unshaped = np.interp(t, TIMES, np.array(POS)[:, 0])
-    assert residual(t, y[:, 0], mode) < 1e-9 * residual(t, unshaped, mode)
+    unshaped = residual(*unshaped_samples(TIMES, np.array(POS)[:, 0]), mode)
+    assert residual(t, y[:, 0], mode) < 1e-9 * unshaped
     assert "not shaped" in suite.procs["shaper"].output()

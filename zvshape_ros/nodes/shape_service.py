@@ -21,8 +21,6 @@ from zvshape_ros.nodes import qos
 
 #: The filter's topics: commands, volatile, reliable (a lost trajectory is a lost move).
 FILTER_QOS = qos.COMMAND_QOS
-LIMIT_PARAMS = ("stroke_min", "stroke_max", "max_velocity", "max_acceleration", "max_duration",
-                "max_sample_rate", "max_samples", "max_modes")
 
 
 def _seconds(d):
@@ -46,10 +44,11 @@ def to_msg(header, joint_names, d):
 
 
 class ShapeServer:
-    """Serves ``names.SHAPE_SERVICE`` and runs the filter for ``node`` on ``pool``."""
+    """Serves ``names.SHAPE_SERVICE`` and runs the filter for ``node`` on ``pool``, with the
+    node's parameters named ``limit_params`` as the limits (PlanMove's)."""
 
-    def __init__(self, node, pool, callback_group):
-        self.node, self.pool = node, pool
+    def __init__(self, node, pool, callback_group, limit_params):
+        self.node, self.pool, self.limit_params = node, pool, tuple(limit_params)
         self.srv = node.create_service(ShapeTrajectory, names.SHAPE_SERVICE, self.on_shape,
                                        qos_profile=qos.SERVICE_QOS, callback_group=callback_group)
         self.pub = node.create_publisher(JointTrajectory, names.SHAPE_OUT_TOPIC, FILTER_QOS)
@@ -68,7 +67,7 @@ class ShapeServer:
                 "damping_ratios": [float(z) for z in zetas] if len(freqs) or len(zetas)
                 else list(p["damping_ratios"]),
                 "sample_rate": rate or p["sample_rate"], "oat_delay": oat_delay,
-                "limits": {k: p[k] for k in LIMIT_PARAMS}}
+                "limits": {k: p[k] for k in self.limit_params}}
 
     async def _run(self, job):
         if self.pool.pending() >= self.node.params["max_pending"]:
