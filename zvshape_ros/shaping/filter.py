@@ -153,7 +153,7 @@ def check_trajectory(joint_names, points, known_joints=None, max_points=100_001)
         if not math.isfinite(tk):
             raise InputError(f"{where}.time_from_start", tk, "finite")
         if k and tk <= times[k - 1]:
-            raise InputError(f"{where}.time_from_start", tk, f"> {times[k - 1]!r} s, the time "
+            raise InputError(f"{where}.time_from_start", tk, f"> {float(times[k - 1])!r} s, the time "
                              f"of point {k - 1} (times strictly increasing)")
         times[k] = tk
         for field, row, optional in (("positions", p, False), ("velocities", v, True)):
