@@ -69,7 +69,9 @@ def test_setup_py_imports_are_build_dependencies():
 @pytest.mark.parametrize("pkg", ["zvshape_ros", "zvshape_interfaces"])
 def test_package_xml_is_valid_for_catkin_pkg(pkg):
     catkin_pkg = pytest.importorskip("catkin_pkg.package")
-    path = REPO / ("package.xml" if pkg == "zvshape_ros" else "zvshape_interfaces/package.xml")
+    # the interfaces live inside the repository, or beside it in a colcon workspace's src/
+    path = REPO / "package.xml" if pkg == "zvshape_ros" else next(
+        p for p in (REPO / pkg / "package.xml", REPO.parent / pkg / "package.xml") if p.is_file())
     package = catkin_pkg.parse_package(str(path))
     package.validate()
     assert package.name == pkg
