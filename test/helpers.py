@@ -35,9 +35,18 @@ def wait_for(predicate, timeout, period=0.02):
     return predicate()
 
 
+def install_prefix():
+    """Where zvshape_ros is installed: the first AMENT_PREFIX_PATH entry whose ament index
+    has it (as ``ros2 run`` looks; a colcon workspace's install/zvshape_ros), else the venv."""
+    for entry in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
+        if entry and (Path(entry) / "share/ament_index/resource_index/packages/zvshape_ros").is_file():
+            return Path(entry)
+    return Path(sys.prefix)
+
+
 def executable(name):
     """Path of an installed node executable, where ``ros2 run zvshape_ros NAME`` looks."""
-    return Path(sys.prefix) / "lib" / "zvshape_ros" / name
+    return install_prefix() / "lib" / "zvshape_ros" / name
 
 
 def ros_args(params):

@@ -1,12 +1,11 @@
 """The stack is real: installed layout, generated interfaces, nodes in separate processes."""
 
 import os
-import sys
 from pathlib import Path
 
 import pytest
 
-from helpers import executable, spin_until, wait_future
+from helpers import executable, install_prefix, spin_until, wait_future
 
 NODES = ("shaper", "player", "rig_simulator", "evaluator", "recorder")
 from zvshape_ros.names import NODE_NAMES
@@ -34,10 +33,12 @@ def test_generated_interfaces_import():
 
 
 def test_installed_layout_is_what_ros2_run_and_launch_need():
-    prefix = Path(sys.prefix)
+    prefix = install_prefix()
     marker = prefix / "share/ament_index/resource_index/packages/zvshape_ros"
     assert marker.is_file()
-    assert (prefix / "share/ament_index/resource_index/packages/zvshape_interfaces").is_file()
+    # the interfaces in the same prefix (the venv) or in one of their own (colcon's isolated install)
+    assert any((Path(p) / "share/ament_index/resource_index/packages/zvshape_interfaces").is_file()
+               for p in [prefix, *os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)] if p)
     assert (prefix / "share/zvshape_ros/package.xml").is_file()
     assert (prefix / "share/zvshape_ros/config/zvshape.yaml").is_file()
     assert (prefix / "share/zvshape_ros/config/rig_measured.yaml").is_file()
