@@ -39,6 +39,8 @@
     max_pending: 256
     # design processes (a design that runs over its time is killed with its process) (in [1, 16]; read-only)
     design_workers: 2
+    # joint names a trajectory to shape may name (each is held to the stroke, velocity and acceleration limits above)
+    shape_joints: ['carriage']
 
 /**/zvshape_player:
   ros__parameters:
@@ -80,7 +82,7 @@
     joint_names: ['carriage']
     # output joint_trajectory: points per second in the message (the controller interpolates between them with its quintic spline) (in [1, 10000] Hz; read-only)
     trajectory_rate: 1000.0
-    # true: the setpoint loop runs in a process of its own (node player_stream) that holds only the publisher, so no other thread of the player delays it (the GIL); false: a thread of the player (read-only)
+    # true: the setpoint loop runs in a process of its own (node player_stream) that holds only the publisher, so no other thread of the player delays it (the GIL); false: a thread of the player (so is it with use_sim_time: the stamps then follow the node clock) (read-only)
     stream_process: true
 
 /**/zvshape_rig_simulator:
@@ -140,7 +142,7 @@
     # written data reaches the file at least this often (what a killed recorder can lose) (in [0.01, 10] s)
     flush_interval: 0.25
 
-zvshape_viewer:
+/**/zvshape_viewer:
   ros__parameters:
     # TCP port of the live view's WebSocket server on 127.0.0.1 (0: a free one, printed at start) (in [0, 65535]; read-only)
     port: 8765

@@ -74,6 +74,14 @@ VIEWER_NODE = "zvshape_viewer"
 # --- issue 12: the player's setpoint loop in a process of its own (nodes/stream_proc.py) ---
 PLAYER_STREAM_NODE = "player_stream"
 
+# --- issue 11 §1: shape any trajectory (relative names: resolved in the node's namespace) ---
+SHAPE_SERVICE = "shape_trajectory"
+SHAPE_IN_TOPIC = "shaper/trajectory_in"
+SHAPE_OUT_TOPIC = "shaper/trajectory_shaped"
+
+# --- issue 11 §4: simulated time (the ROS-wide name rclpy's TimeSource subscribes to: absolute) ---
+CLOCK_TOPIC = "/clock"
+
 # --- namespaces (issue 10 §2) ---
 #: Where the suite's nodes are unless a ``__ns`` remap moves them (bags recorded before
 #: names were relative hold ``/zvshape/...`` too).

@@ -128,6 +128,9 @@ SHAPER = (
           100000),
     Param("design_workers", 2, "design processes (a design that runs over its time is killed "
           "with its process)", 1, 16, dynamic=False),
+    # issue 11 §1: the joints ShapeTrajectory and the trajectory filter accept
+    Param("shape_joints", ["carriage"], "joint names a trajectory to shape may name (each is "
+          "held to the stroke, velocity and acceleration limits above)"),
 )
 
 PLAYER = (
@@ -176,7 +179,8 @@ PLAYER = (
           dynamic=False, unit="Hz"),
     Param("stream_process", True, "true: the setpoint loop runs in a process of its own (node "
           "player_stream) that holds only the publisher, so no other thread of the player "
-          "delays it (the GIL); false: a thread of the player", dynamic=False),
+          "delays it (the GIL); false: a thread of the player (so is it with use_sim_time: the "
+          "stamps then follow the node clock)", dynamic=False),
 )
 
 RIG = (

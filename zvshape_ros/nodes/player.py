@@ -99,7 +99,7 @@ class PlayerNode(common.SuiteNode):
         if self.to_controller:
             self.stream = TrajectoryOutput(self, p["rate"], p["trajectory_topic"], p["joint_names"],
                                            p["trajectory_rate"], logger=self.get_logger())
-        elif p["stream_process"]:
+        elif p["stream_process"] and not self.get_parameter("use_sim_time").value:
             self.stream = StreamProcess(self.resolve_topic_name(names.SETPOINT_TOPIC),
                                         names.PLAYER_STREAM_NODE, self.get_namespace(),
                                         p["rate"], p["late_threshold"], p["max_catch_up"],
@@ -108,7 +108,7 @@ class PlayerNode(common.SuiteNode):
             self.stream = SetpointStream(
                 self.create_publisher(Setpoint, names.SETPOINT_TOPIC, qos.STREAM_QOS), p["rate"],
                 p["late_threshold"], p["max_catch_up"], priority=p["realtime_priority"],
-                logger=self.get_logger())
+                logger=self.get_logger(), clock_ns=lambda: self.get_clock().now().nanoseconds)
         self.stream.start()
         if not p["stream_process"]:
             realtime.tune_interpreter()

@@ -90,6 +90,7 @@ class RecorderNode(common.SuiteNode):
         self.rec = None               # the current _Recording (open, or the last closed one)
         self._close_lock = threading.Lock()
         self._shutting_down = False
+        # the writer's clock gives the bags' log times: it inherits the recorder's use_sim_time
         self.writer = self.helper_node("_writer")
         # the suite's topics resolved in this recorder's namespace: a bag holds its own
         # suite's messages only, under the names they had in the graph (/crane_a/gyro)
@@ -174,7 +175,7 @@ class RecorderNode(common.SuiteNode):
         rec = self.rec
         now = time.monotonic()
         if rec is not None and rec.bag is not None:
-            rec.bag.flush(time.time_ns())
+            rec.bag.flush(self.writer.get_clock().now().nanoseconds)  # log times' clock
             silent = now - rec.last_setpoint
             timeout = min(self.params["player_timeout"], 0.3) if self._shutting_down \
                 else self.params["player_timeout"]
