@@ -12,7 +12,7 @@ import time
 
 import pytest
 
-from helpers import T0, make_bag, spin_until, wait_future
+from helpers import GYRO, T0, THETA, make_bag, spin_until, wait_future
 from zvshape_ros import names, rosenv
 
 pytestmark = pytest.mark.ros
@@ -68,7 +68,7 @@ def test_evaluator_and_recorder_run_on_the_bags_time(tmp_path, start_node, ros_n
     assert rep.move_id == 1 and rep.gyro_samples > 0, (rep.message, evaluator.output())
 
     recorded = open_bag(stop.bag_path)
-    assert names.GYRO_TOPIC in recorded.topics and names.THETA_TOPIC in recorded.topics
+    assert GYRO in recorded.topics and THETA in recorded.topics
     log_times = [t for _, _, t, _ in recorded.raw_messages()]
     assert len(log_times) > 1000
     assert lo <= min(log_times) and max(log_times) <= hi, \

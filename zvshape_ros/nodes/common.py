@@ -125,10 +125,10 @@ class SuiteNode(Node):
 
     def helper_node(self, suffix):
         """A second node of this process (its own callbacks and executor) in this node's
-        namespace, on its clock (``use_sim_time`` inherited): ``<name><suffix>``."""
+        namespace: ``<name><suffix>``. Its clock is the wall clock: read the main node's
+        clock (``self.get_clock()``, thread-safe) for stamps (``use_sim_time``)."""
         return rclpy.create_node(self.get_name() + suffix, namespace=self.get_namespace(),
-                                 context=self.context,
-                                 parameter_overrides=[self.get_parameter("use_sim_time")])
+                                 context=self.context)
 
     def begin_shutdown(self):
         """SIGINT/SIGTERM arrived: finish what must be finished (see :meth:`drained`)."""

@@ -90,7 +90,7 @@ class RecorderNode(common.SuiteNode):
         self.rec = None               # the current _Recording (open, or the last closed one)
         self._close_lock = threading.Lock()
         self._shutting_down = False
-        # the writer's clock gives the bags' log times: it inherits the recorder's use_sim_time
+        # the bags' log times come from the recorder's own clock (use_sim_time), read here
         self.writer = self.helper_node("_writer")
         # the suite's topics resolved in this recorder's namespace: a bag holds its own
         # suite's messages only, under the names they had in the graph (/crane_a/gyro)
@@ -117,7 +117,7 @@ class RecorderNode(common.SuiteNode):
     # --- writer thread ---
     def _write(self, rec, topic, data):
         try:
-            rec.bag.write(topic, self.writer.get_clock().now().nanoseconds, data)
+            rec.bag.write(topic, self.get_clock().now().nanoseconds, data)
         except (BagError, OSError) as err:
             self._fail(rec, f"{err}")
             return False
@@ -175,7 +175,7 @@ class RecorderNode(common.SuiteNode):
         rec = self.rec
         now = time.monotonic()
         if rec is not None and rec.bag is not None:
-            rec.bag.flush(self.writer.get_clock().now().nanoseconds)  # log times' clock
+            rec.bag.flush(self.get_clock().now().nanoseconds)  # log times' clock
             silent = now - rec.last_setpoint
             timeout = min(self.params["player_timeout"], 0.3) if self._shutting_down \
                 else self.params["player_timeout"]
@@ -191,7 +191,7 @@ class RecorderNode(common.SuiteNode):
 
     def status(self):
         rec, st = self.rec, RecorderStatus()
-        st.header.stamp = self.writer.get_clock().now().to_msg()
+        st.header.stamp = self.get_clock().now().to_msg()
         if rec is not None:
             st.recording = rec.bag is not None
             st.move_id, st.bag_path, st.messages, st.error = (rec.move_id, rec.path,
