@@ -223,7 +223,8 @@ def test_replay_resolves_relative_topics_in_the_bags_suite(tmp_path):
 def test_names_are_relative_and_namespaces_validated():
     relative = [v for k, v in vars(names).items()
                 if k.endswith(("_TOPIC", "_SERVICE", "_ACTION")) and isinstance(v, str)]
-    assert relative and not [v for v in relative if v.startswith("/")]
+    # /clock is ROS-wide (rclpy's TimeSource listens there), the one absolute name
+    assert relative and not [v for v in relative if v.startswith("/") and v != names.CLOCK_TOPIC]
     assert names.namespace("crane_a") == names.namespace("/crane_a/") == "/crane_a"
     assert names.resolve("gyro", "/") == "/gyro"
     for bad in ("9crane", "crane-a", "a//b", "crâne"):

@@ -30,7 +30,7 @@ def _chosen_verb(argv):
     for w in words:
         if skip:
             skip = False
-        elif w == "--network":
+        elif w in ("--network", "--namespace"):   # the global options that take a value
             skip = True
         elif not w.startswith("-"):
             return w if w in VERBS else None
