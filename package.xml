@@ -37,10 +37,11 @@
   <exec_depend>python3-rosbags</exec_depend>
   <exec_depend>python3-mcap</exec_depend>
 
+  <!-- the live view (nodes/viewer.py) and its protocol client (nodes/view_client.py) -->
   <exec_depend>python3-foxglove-sdk-pip</exec_depend>
+  <exec_depend>python3-websockets</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
-  <test_depend>python3-websockets</test_depend>
   <test_depend>python3-pytest-timeout</test_depend>
   <test_depend>python3-mcap-ros2-support</test_depend>
 

@@ -19,7 +19,8 @@ MODULE_KEYS = {"numpy": "python3-numpy", "scipy": "python3-scipy",
                "matplotlib": "python3-matplotlib", "yaml": "python3-yaml",
                "rosbags": "python3-rosbags", "mcap": "python3-mcap",
                "mcap_ros2": "python3-mcap-ros2-support", "pytest": "python3-pytest",
-               "setuptools": "python3-setuptools"}
+               "setuptools": "python3-setuptools", "websockets": "python3-websockets",
+               "foxglove": "python3-foxglove-sdk-pip"}
 #: Modules of the repository itself (the package, test helpers imported by other tests).
 OWN = {"zvshape_ros", "helpers", "conftest"}
 
