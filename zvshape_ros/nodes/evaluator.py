@@ -116,13 +116,15 @@ class EvaluatorNode(common.SuiteNode):
             stamps = np.fromiter((s for s, _ in self.gyro), dtype=np.int64, count=len(self.gyro))
             rates = np.fromiter((r for _, r in self.gyro), dtype=float, count=len(self.gyro))
             sel = select_samples(stamps, start_ns, end.duration, window, self.rest_window)
-            future = self._reporter.submit(self._report, move_id, end, stamps[sel], rates[sel],
-                                           start_ns, window)
+            # one report thread runs them in order: the ModalReport goes out before the
+            # ResidualReport, on which the recorder closes the move's bag
             if self.modal is not None:
                 payload = self.modal.snapshot(start_ns, end.duration, window, self.rest_window)
                 self._reports.append(self._reporter.submit(
                     self.modal.report, move_id, end, (stamps[sel], rates[sel]), payload,
                     start_ns, window, self.rest_window))
+            future = self._reporter.submit(self._report, move_id, end, stamps[sel], rates[sel],
+                                           start_ns, window)
             self._reports = [f for f in self._reports if not f.done()] + [future]
 
     def _report(self, move_id, end, stamps, rates, start_ns, window):
