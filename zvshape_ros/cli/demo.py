@@ -210,13 +210,15 @@ def run(args):
     t_start = time.monotonic()
     print(f"zvshape demo: rig '{args.rig}', clock {args.clock}, ROS_DOMAIN_ID={domain} "
           f"(loopback), output {out}", flush=True)
-    # consecutive experiments on the same rig share one suite
+    # consecutive experiments on the same rig share one suite, but each row of Experiment 3
+    # gets a rig of its own: its mode 1 (zeta 0.014) still swings from the move before for
+    # a minute, and the table compares the designs from rest
     plan_rigs = []
     for e in EXPERIMENTS:
         rig = rig_of(e[0], args.rig)
         if args.only not in (None, e[0]) or rig is None:
             continue
-        if not plan_rigs or plan_rigs[-1][0] != rig:
+        if not plan_rigs or plan_rigs[-1][0] != rig or e[0] == "3":
             plan_rigs.append((rig, []))
         plan_rigs[-1][1].append(e)
     results = []
