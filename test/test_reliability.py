@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from helpers import Busy, spin_until, wait_for, wait_future
+from helpers import EVENT, PLAN_T, REPORT, RIG_STATS, Busy, spin_until, wait_for, wait_future
 from zvshape_ros import names, rosenv
 
 pytestmark = pytest.mark.ros
@@ -122,8 +122,8 @@ def test_each_bag_holds_its_own_move_and_a_late_joiner_gets_the_newest_report(su
         results.append(result)
     for result in results:
         counts = {t: n for t, (_, n) in list_topics(result.bag_path).items()}
-        assert counts[names.PLAN_TOPIC] == 1 and counts[names.EVENT_TOPIC] == 2, counts
-        assert counts[names.REPORT_TOPIC] == 1 and counts[names.RIG_STATS_TOPIC] == 1, counts
+        assert counts[PLAN_T] == 1 and counts[EVENT] == 2, counts     # the bag's resolved names
+        assert counts[REPORT] == 1 and counts[RIG_STATS] == 1, counts
         moves = _bag_moves(result.bag_path)
         assert [m.move_id for m in moves] == [result.move_id]
         assert moves[0].fields is not None, moves[0].error
