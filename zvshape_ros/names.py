@@ -83,7 +83,7 @@ def namespace(ns=None):
     if ns is None:
         return DEFAULT_NAMESPACE
     text = str(ns).strip()
-    tokens = [t for t in text.strip("/").split("/")] if text.strip("/") else []
+    tokens = text.strip("/").split("/") if text.strip("/") else []
     for token in tokens:
         if not token or not (token[0].isalpha() or token[0] == "_") \
                 or not all(c.isalnum() or c == "_" for c in token) or not token.isascii():

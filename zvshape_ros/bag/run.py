@@ -73,6 +73,22 @@ def suite_namespace(topics, namespace=None, path=""):
     return found[0] if found else _names.DEFAULT_NAMESPACE
 
 
+def resolve_topics(bag_topics, topics, namespace=None, path=""):
+    """``(namespace, topics)`` with each relative name of ``topics`` resolved in the suite's
+    namespace in a bag (:func:`suite_namespace`); absolute names and None stay as they are.
+
+    The namespace is looked up only when ``namespace`` is given or some name is relative;
+    otherwise it is ``""``.
+
+    >>> resolve_topics(["/crane_a/gyro"], ["gyro", "/imu", None])
+    ('/crane_a', ['/crane_a/gyro', '/imu', None])
+    """
+    if namespace is None and all(not t or t.startswith("/") for t in topics):
+        return "", list(topics)
+    ns = suite_namespace(bag_topics, namespace, path)
+    return ns, [_names.resolve(t, ns) if t else t for t in topics]
+
+
 def _stamp_fields(msg):
     return {"sec": msg.header.stamp.sec, "nanosec": msg.header.stamp.nanosec}
 
@@ -251,14 +267,11 @@ def load_run(path, gyro_topic=GYRO_TOPIC, carriage_topic=CARRIAGE_TOPIC,
     if gyro_axis not in ("x", "y", "z"):
         raise BagError(f"{path}: gyro_axis must be x, y or z, not {gyro_axis!r}")
     bag = open_bag(path)
-    given = (gyro_topic, carriage_topic, setpoint_topic, angle_topic, event_topic, report_topic,
-             plan_topic, request_topic, trajectory_topic)
-    ns = ""
-    if namespace is not None or any(t and not t.startswith("/") for t in given):
-        ns = suite_namespace(bag.topics, namespace, str(path))
-    (gyro_topic, carriage_topic, setpoint_topic, angle_topic, event_topic, report_topic,
-     plan_topic, request_topic, trajectory_topic) = (_names.resolve(t, ns) if t else t
-                                                     for t in given)
+    ns, (gyro_topic, carriage_topic, setpoint_topic, angle_topic, event_topic, report_topic,
+         plan_topic, request_topic, trajectory_topic) = resolve_topics(
+        bag.topics, (gyro_topic, carriage_topic, setpoint_topic, angle_topic, event_topic,
+                     report_topic, plan_topic, request_topic, trajectory_topic),
+        namespace, str(path))
     spec = {"gyro": (gyro_topic, IMU), "carriage": (carriage_topic, JOINT_STATE),
             "setpoint": (setpoint_topic, SETPOINT), "angle": (angle_topic, ANGLE),
             "event": (event_topic, "zvshape_interfaces/msg/MoveEvent"),

@@ -54,17 +54,15 @@ def load_messages(path, topics=None, exclude=(), namespace=None):
     import warnings
 
     from zvshape_ros.bag.reader import open_bag
-    from zvshape_ros.bag.run import suite_namespace
+    from zvshape_ros.bag.run import resolve_topics
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         bag = open_bag(path)
     given = list(topics or ()) + list(exclude)
-    if namespace is not None or any(not t.startswith("/") for t in given):
-        ns = suite_namespace(bag.topics, namespace, str(path))
-        topics = [names.resolve(t, ns) for t in topics] if topics else None
-        exclude = [names.resolve(t, ns) for t in exclude]
-        if topics is None and namespace is not None:
-            topics = [t for t in bag.topics if (names.split(t) or ("",))[0] == ns]
+    ns, resolved = resolve_topics(bag.topics, given, namespace, str(path))
+    topics, exclude = (resolved[:len(topics)] if topics else None), resolved[len(topics or ()):]
+    if topics is None and namespace is not None:
+        topics = [t for t in bag.topics if (names.split(t) or ("",))[0] == ns]
     sel = [t for t in (topics or bag.topics) if t not in set(exclude)]
     qos = {topic: profiles[0] for topic, profiles in bag.offered_qos.items() if profiles}
     messages = [(topic, t, raw) for topic, _, t, raw in bag.raw_messages(sel)]
