@@ -12,6 +12,7 @@ import pytest
 import scipy.linalg
 from numpy.testing import assert_allclose
 
+from zvshape_ros import names
 from zvshape_ros.analysis.identify import identify_free_oscillation
 from zvshape_ros.analysis.modal import modal_residual, modal_residual_from_gyros
 from zvshape_ros.analysis.residual import evaluate_move
@@ -269,7 +270,8 @@ def test_identify_excite_finds_both_modes_and_writes_the_shaper_file(tmp_path, r
     for got, true in zip(found, truth):
         assert got["fd"] == pytest.approx(true.fd, rel=0.01)
         assert got["zeta"] == pytest.approx(true.zeta, rel=0.05)
-    params = yaml.safe_load((tmp_path / "m.yaml").read_text())["zvshape_shaper"]["ros__parameters"]
+    key = names.parameter_key(names.SHAPER_NODE)
+    params = yaml.safe_load((tmp_path / "m.yaml").read_text())[key]["ros__parameters"]
     assert sorted(params["mode_frequencies"]) == pytest.approx([m.fd for m in truth], rel=0.01)
 
 

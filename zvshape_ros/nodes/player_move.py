@@ -138,6 +138,8 @@ class MoveRun:
             kind, message = self._stream_and_watch()
             if kind == MoveEvent.FINISHED:
                 report = self._wait_report()
+                if report is not None:
+                    self._hold_settle()
         except MoveFailed as err:
             message = str(err)
             node.get_logger().error(f"move {self.move_id or '(not started)'} failed: {err}")
@@ -237,7 +239,10 @@ class MoveRun:
         end_ns = 0
         if prog is not None and prog.started:
             moved = (prog.length - prog.preroll - 1) / node.stream.rate
-            observe = self.settle if kind == MoveEvent.FINISHED else 0.05
+            # a finished move is recorded to the end of its settle time (or as far as it
+            # got: a cancel or shutdown while holding)
+            observe = min(self.settle, max(self.t() - moved, 0.05)) \
+                if kind == MoveEvent.FINISHED else 0.05
             end_ns = prog.start_stamp_ns + int(round((moved + observe) * 1e9))
         try:
             self.status = "closing the bag"
@@ -350,6 +355,24 @@ class MoveRun:
             self._watch_recorder()
             if "evaluator" in self.lost or time.monotonic() >= deadline:
                 return None
+            self.feedback()
+
+    def _hold_settle(self):
+        """Hold at rest, recording, to the end of the move's settle time.
+
+        The evaluator reports after its residual window, which may be shorter than the
+        settle time the goal asked for; the bag still gets the whole settle (a free decay
+        that ``zvshape identify`` fits). Ends early on a cancel, a shutdown or a lost recorder.
+        """
+        prog, node = self.prog, self.node
+        end = (prog.length - prog.preroll - 1) / node.stream.rate + self.settle
+        while self.t() < end:
+            if self.goal.is_cancel_requested or node._shutting_down.is_set():
+                return
+            self._watch_recorder()
+            if "recorder" in self.lost:
+                return
+            time.sleep(0.02)
             self.feedback()
 
     def _answer(self, kind, message, report):
