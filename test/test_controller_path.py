@@ -91,6 +91,15 @@ def test_axis_on_the_points_grid_gives_the_streamed_samples():
     assert_allclose(got, np.column_stack([d.position, d.velocity, d.acceleration]), atol=1e-12)
 
 
+def _known_positions(feedback):
+    """The feedback's carriage positions once the player knows one: NaN only in the
+    feedback sent while it waits for the rig's first state (a loaded machine)."""
+    positions = [fb.carriage_position for fb in feedback]
+    known = [p for p in positions if np.isfinite(p)]
+    assert known and positions[len(positions) - len(known):] == known, positions
+    return known
+
+
 def _moves(suite, **goal):
     residual = {}
     for method, distance in (("proposed", 0.16), ("unshaped", -0.16)):
@@ -101,7 +110,7 @@ def _moves(suite, **goal):
         progress = [fb.progress for fb in feedback]
         assert progress == sorted(progress) and progress[-1] == 1.0, progress
         assert any(0.2 < p < 0.8 for p in progress), progress      # seen moving, not jumped
-        positions = [fb.carriage_position for fb in feedback]
+        positions = _known_positions(feedback)
         assert positions[-1] == pytest.approx(positions[0] + distance, abs=1e-6), positions
     return residual, result
 
@@ -133,7 +142,7 @@ def test_rig_as_controller_axis_gives_the_streamed_residual(suite):
                                              cancel_after=0.3)
     assert status == GoalStatus.STATUS_CANCELED, result.message
     assert "carriage brought to rest with a shaped ramp" in result.message
-    start, end = feedback[0].carriage_position, feedback[-1].carriage_position
+    start, end = _known_positions(feedback)[0], feedback[-1].carriage_position
     assert start < end < start + 0.3, (start, end)      # stopped on the way
     suite.procs["rig_simulator"].stop()
     rig = suite.procs["rig_simulator"].output()
