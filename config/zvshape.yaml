@@ -135,12 +135,16 @@
     report_wait: 2.0
     # STOP waits this long for every live stream to reach its end stamp (keep report_wait + stream_wait below the player's service_timeout) (in [0, 60] s)
     stream_wait: 2.5
-    # no setpoint for this long while recording: the player is gone and the bag is closed (in [0.05, 60] s)
+    # no setpoint and no feedback of the player's move for this long while recording: the player is gone and the bag is closed (in [0.05, 60] s)
     player_timeout: 1.0
     # a recording still open after this is closed (in [1, 86400] s)
     max_recording: 600.0
     # written data reaches the file at least this often (what a killed recorder can lose) (in [0.01, 10] s)
     flush_interval: 0.25
+    # the player's output joint_trajectory: the controller's command topic, recorded (set as the player's) (read-only)
+    trajectory_topic: carriage_controller/joint_trajectory
+    # the player's output joint_trajectory: the axis's JointState, recorded as a stream (set as the player's) (read-only)
+    joint_state_topic: joint_states
 
 /**/zvshape_viewer:
   ros__parameters:

@@ -134,7 +134,21 @@ def test_rig_as_controller_axis_gives_the_streamed_residual(suite):
                         # a realtime rig on a loaded machine can stall for a second
                         "rig_timeout": 3.0, "evaluator_timeout": 5.0})
     controlled, result = _moves(suite)
-    assert result.bag_path == ""          # the recorder follows setpoint streams only
+    # the bag of a controller-run move: the trajectory sent, the axis's JointState, the
+    # gyro, and what the live evaluator reported, reproduced from the bag
+    from zvshape_ros import names
+    from zvshape_ros.analysis.report import moves_from_run
+    from zvshape_ros.bag.run import load_run
+
+    run = load_run(result.bag_path, carriage_topic=names.JOINT_STATES_TOPIC)
+    assert {suite.name(names.CONTROLLER_TRAJECTORY_TOPIC), suite.name(names.JOINT_STATES_TOPIC),
+            suite.name(names.GYRO_TOPIC)} <= set(run.topics), run.topics
+    assert run.custom_data.get("outcome") == "finished", run.custom_data
+    assert run.carriage_position[-1] == pytest.approx(
+        run.carriage_position[0] - 0.16, abs=1e-6)                      # the unshaped move
+    (recorded,) = moves_from_run(run)
+    assert recorded.report.evaluation.residual_amplitude == pytest.approx(
+        result.residual_amplitude, rel=1e-9)
     # a cancel sends a second trajectory: the shaped stop ramp from a sample ahead of now
     from action_msgs.msg import GoalStatus
 

@@ -73,6 +73,12 @@ def suite_namespace(topics, namespace=None, path=""):
     return found[0] if found else _names.DEFAULT_NAMESPACE
 
 
+def recorded_namespace(bag, namespace=None):
+    """``namespace`` if given, else the one zvshape_ros's recorder wrote in the bag's
+    ``custom_data`` (its own), else None (found from the topics)."""
+    return namespace if namespace is not None else (bag.custom_data.get("namespace") or None)
+
+
 def resolve_topics(bag_topics, topics, namespace=None, path=""):
     """``(namespace, topics)`` with each relative name of ``topics`` resolved in the suite's
     namespace in a bag (:func:`suite_namespace`); absolute names and None stay as they are.
@@ -271,7 +277,7 @@ def load_run(path, gyro_topic=GYRO_TOPIC, carriage_topic=CARRIAGE_TOPIC,
          plan_topic, request_topic, trajectory_topic) = resolve_topics(
         bag.topics, (gyro_topic, carriage_topic, setpoint_topic, angle_topic, event_topic,
                      report_topic, plan_topic, request_topic, trajectory_topic),
-        namespace, str(path))
+        recorded_namespace(bag, namespace), str(path))
     spec = {"gyro": (gyro_topic, IMU), "carriage": (carriage_topic, JOINT_STATE),
             "setpoint": (setpoint_topic, SETPOINT), "angle": (angle_topic, ANGLE),
             "event": (event_topic, "zvshape_interfaces/msg/MoveEvent"),

@@ -57,12 +57,13 @@ def load_messages(path, topics=None, exclude=(), namespace=None):
     import warnings
 
     from zvshape_ros.bag.reader import open_bag
-    from zvshape_ros.bag.run import resolve_topics
+    from zvshape_ros.bag.run import recorded_namespace, resolve_topics
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         bag = open_bag(path)
     given = list(topics or ()) + list(exclude)
-    ns, resolved = resolve_topics(bag.topics, given, namespace, str(path))
+    ns, resolved = resolve_topics(bag.topics, given, recorded_namespace(bag, namespace),
+                                  str(path))
     topics, exclude = (resolved[:len(topics)] if topics else None), resolved[len(topics or ()):]
     if topics is None and namespace is not None:
         topics = [t for t in bag.topics if (names.split(t) or ("",))[0] == ns]

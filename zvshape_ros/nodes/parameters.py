@@ -233,12 +233,18 @@ RECORDER = (
     Param("stream_wait", 2.5, "STOP waits this long for every live stream to reach its end stamp "
           "(keep report_wait + stream_wait below the player's service_timeout)", 0.0, 60.0,
           unit="s"),
-    Param("player_timeout", 1.0, "no setpoint for this long while recording: the player is gone "
-          "and the bag is closed", 0.05, 60.0, unit="s"),
+    Param("player_timeout", 1.0, "no setpoint and no feedback of the player's move for this "
+          "long while recording: the player is gone and the bag is closed", 0.05, 60.0,
+          unit="s"),
     Param("max_recording", 600.0, "a recording still open after this is closed", 1.0, 86400.0,
           unit="s"),
     Param("flush_interval", 0.25, "written data reaches the file at least this often (what a "
           "killed recorder can lose)", 0.01, 10.0, unit="s"),
+    Param("trajectory_topic", names.CONTROLLER_TRAJECTORY_TOPIC, "the player's output "
+          "joint_trajectory: the controller's command topic, recorded (set as the player's)",
+          dynamic=False),
+    Param("joint_state_topic", names.JOINT_STATES_TOPIC, "the player's output joint_trajectory: "
+          "the axis's JointState, recorded as a stream (set as the player's)", dynamic=False),
 )
 
 VIEWER = (

@@ -125,9 +125,7 @@ class MoveRun:
             self.prog = MoveProgram.with_preroll(
                 self.move_id, node.stream.hold_position,
                 int(round(self.params["pre_roll"] * node.stream.rate)), pos, vel, acc)
-            if not goal.skip_recording and not node.to_controller:
-                # the recorder follows a move by its setpoint stream, which this output
-                # does not have (a bag of a controller-run move is not made)
+            if not goal.skip_recording:
                 self._start_recording(goal.bag_name or plan.method)
             plan_msg = MovePlan(
                 move_id=self.move_id, request=move, trajectory=plan.trajectory,

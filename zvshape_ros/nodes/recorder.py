@@ -10,8 +10,13 @@ move and nothing else.
 The player opens and closes bags through ``record``. STOP closes a bag only once every
 live stream has been written up to the move's end stamp (``end_stamp``) and the move's
 report is in, then writes metadata.yaml with the move's outcome. A recording whose
-player has gone (no setpoint for ``player_timeout``) is closed by the recorder itself; a
-full disk fails the recording, not the recorder. A heartbeat (``recorder/status``, 5 Hz)
+player has gone (neither a setpoint nor feedback of its move for ``player_timeout``) is
+closed by the recorder itself; a full disk fails the recording, not the recorder.
+
+A move the player hands to a trajectory controller (its ``output: joint_trajectory``) has
+no setpoint stream: its bag holds the ``JointTrajectory`` messages sent on
+``trajectory_topic`` and the axis's ``JointState`` on ``joint_state_topic`` (a stream like
+the others), and the player is known to be alive by its action feedback (20 Hz). A heartbeat (``recorder/status``, 5 Hz)
 tells the player the recording is alive; it is published by a thread of its own, not by
 the writer's executor, so a writer that runs behind on a loaded machine (its queue holds
 10 s of every stream) is not taken for a dead one.
@@ -26,9 +31,11 @@ from pathlib import Path
 from rclpy.experimental import EventsExecutor
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu, JointState
+from trajectory_msgs.msg import JointTrajectory
 
 from zvshape_interfaces.msg import (ModalReport, MoveEvent, MovePlan, PendulumAngle, RecorderStatus,
                                     ResidualReport, RigMoveStats, Setpoint)
+from zvshape_interfaces.action import ExecuteMove
 from zvshape_interfaces.srv import Record
 from zvshape_ros import names
 from zvshape_ros.bag.errors import BagError
@@ -76,7 +83,7 @@ class _Recording:
         self.error = ""
         self.closed_why = ""
         self.stopped = None           # (success, message) of the STOP that closed it
-        self.opened = self.last_setpoint = time.monotonic()
+        self.opened = self.last_player = time.monotonic()   # last setpoint or feedback
 
 
 class RecorderNode(common.SuiteNode):
@@ -95,13 +102,26 @@ class RecorderNode(common.SuiteNode):
         # the suite's topics resolved in this recorder's namespace: a bag holds its own
         # suite's messages only, under the names they had in the graph (/crane_a/gyro)
         self.streams = {self.resolved(t): v for t, v in STREAMS.items()}
+        self.streams.setdefault(self.resolved(self.params["joint_state_topic"]),
+                                (JointState, "sensor_msgs/msg/JointState"))
         self.per_move = {self.resolved(t): v for t, v in PER_MOVE.items()}
+        #: the commands to a trajectory controller: written, not followed (no move id)
+        self.commands = {self.resolved(self.params["trajectory_topic"]):
+                         (JointTrajectory, "trajectory_msgs/msg/JointTrajectory")}
         self._subs = [self.writer.create_subscription(msg_type, topic, self._stream_fn(topic),
                                                       qos.STREAM_IN_QOS, raw=True)
                       for topic, (msg_type, _) in self.streams.items()]
         self._subs += [self.writer.create_subscription(msg_type, topic, self._move_fn(topic, msg_type),
                                                        profile, raw=True)
                        for topic, (msg_type, _, profile) in self.per_move.items()]
+        self._subs += [self.writer.create_subscription(msg_type, topic, self._command_fn(topic),
+                                                       qos.COMMAND_QOS, raw=True)
+                       for topic, (msg_type, _) in self.commands.items()]
+        # the player's action feedback: alive while it runs a move without setpoints
+        self._feedback_sub = self.writer.create_subscription(
+            ExecuteMove.Impl.FeedbackMessage,
+            self.resolved(names.EXECUTE_ACTION) + "/_action/feedback",
+            self._guarded(self._on_feedback), qos.LATEST_QOS, raw=True)
         self.status_pub = self.writer.create_publisher(RecorderStatus, names.RECORDER_STATUS_TOPIC,
                                                        qos.HEARTBEAT_QOS)
         self.writer.create_timer(0.2, self._guarded(self._writer_tick))
@@ -145,8 +165,20 @@ class RecorderNode(common.SuiteNode):
                 rec.last_stamp[topic] = header_stamp_ns(data)
                 rec.last_arrival[topic] = now = time.monotonic()
                 if is_setpoint:
-                    rec.last_setpoint = now
+                    rec.last_player = now
         return self._guarded(write)
+
+    def _command_fn(self, topic):
+        def write(data):
+            rec = self.rec
+            if rec is not None and rec.bag is not None:
+                self._write(rec, topic, data)
+        return self._guarded(write)
+
+    def _on_feedback(self, data):
+        rec = self.rec
+        if rec is not None:
+            rec.last_player = time.monotonic()
 
     def _move_fn(self, topic, msg_type):
         is_report = topic == self.resolved(names.REPORT_TOPIC)
@@ -176,11 +208,12 @@ class RecorderNode(common.SuiteNode):
         now = time.monotonic()
         if rec is not None and rec.bag is not None:
             rec.bag.flush(self.get_clock().now().nanoseconds)  # log times' clock
-            silent = now - rec.last_setpoint
+            silent = now - rec.last_player
             timeout = min(self.params["player_timeout"], 0.3) if self._shutting_down \
                 else self.params["player_timeout"]
             if silent > timeout:
-                self._close(rec, f"player lost: no {self.resolved(names.SETPOINT_TOPIC)} for {silent:.1f} s")
+                self._close(rec, f"player lost: no {self.resolved(names.SETPOINT_TOPIC)} and no "
+                                 f"move feedback for {silent:.1f} s")
             elif now - rec.opened > self.params["max_recording"]:
                 self._close(rec, f"closed after max_recording = {self.params['max_recording']:g} s")
 
@@ -244,11 +277,14 @@ class RecorderNode(common.SuiteNode):
         root = Path(self.params["bag_root"])
         try:
             bag = BagRecorder(root, request.label or "run", custom_data={
-                "move_id": request.move_id, "recorder": "zvshape_ros"})
+                "move_id": request.move_id, "recorder": "zvshape_ros",
+                "namespace": self.get_namespace()})
             for topic, (_, type_name) in self.streams.items():
                 bag.add_topic(topic, type_name, qos_profile(qos.STREAM_QOS))
             for topic, (_, type_name, profile) in self.per_move.items():
                 bag.add_topic(topic, type_name, qos_profile(profile))
+            for topic, (_, type_name) in self.commands.items():
+                bag.add_topic(topic, type_name, qos_profile(qos.COMMAND_QOS))
         except (BagError, OSError) as err:
             response.success = False
             response.message = f"cannot open a bag under {root}: {err}"
