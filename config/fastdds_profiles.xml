@@ -31,8 +31,15 @@
             <leaseAnnouncement><sec>1</sec><nanosec>0</nanosec></leaseAnnouncement>
           </discovery_config>
         </builtin>
+        <sendSocketBufferSize>4194304</sendSocketBufferSize>
+        <listenSocketBufferSize>4194304</listenSocketBufferSize>
       </rtps>
     </participant>
+    <data_writer profile_name="zvshape_writer" is_default_profile="true">
+      <times>
+        <heartbeatPeriod><sec>0</sec><nanosec>100000000</nanosec></heartbeatPeriod>
+      </times>
+    </data_writer>
     <data_writer profile_name="service">
       <qos>
         <reliability>

@@ -83,8 +83,10 @@ zvshape_rig_simulator:
     fresh_noise: false
     # carriage position at start-up (in [-100, 100] m; read-only)
     start_position: 0.0
-    # realtime clock: a tick at time T uses setpoints stamped <= T - this delay (the transport's latency budget) (in [0, 1] s; read-only)
+    # realtime clock: setpoint seq is applied this long after the earliest a setpoint of the stream arrived relative to its seq (the transport's latency budget; the two hosts' clocks may differ) (in [0, 1] s; read-only)
     realtime_delay: 0.05
+    # realtime clock: setpoints silent this long in the middle of a move trip the watchdog, which brings the carriage to rest itself with a ZV-shaped stop and takes setpoints again from the next move on (in [0.002, 10] s; read-only)
+    link_timeout: 0.05
     # a setpoint further than this per tick from the one before is refused and the rig holds (a restarted player or rig never jumps the carriage) (in [1e-06, 10] m)
     max_setpoint_step: 0.005
     # publish the true pendulum angle on /zvshape/rig/pendulum_truth

@@ -8,3 +8,5 @@ uint64 applied             # [-] setpoints of the move the rig stepped with; the
                            #     (lost in a sequence gap, or on the realtime clock too late)
 uint64 refused             # [-] setpoints of the move not applied because they jumped further than
                            #     the rig's max_setpoint_step allows (the rig held its position)
+string message             # why the rig ended the move itself ("" = the stream ran to its end), e.g.
+                           #     its watchdog's stop: "link to the player lost at t = 4.02 s: ..."

@@ -148,6 +148,14 @@ class EvaluatorNode(common.SuiteNode):
         if rig is not None:
             msg.setpoint_stats.received = rig.received
             msg.setpoint_stats.missing = max(int(end.setpoint_stats.planned) - int(rig.applied), 0)
+            missing = msg.setpoint_stats.missing
+            words = [msg.message] if msg.message else []
+            if missing:
+                words.append(f"the rig missed {missing} of {end.setpoint_stats.planned} "
+                             f"setpoints (received {rig.received})")
+            if rig.message:
+                words.append(f"the rig: {rig.message}")
+            msg.message = "; ".join(words)
         self.report_pub.publish(msg)
         self.get_logger().info(
             f"move {move_id} ({end.method}): residual {math.degrees(msg.residual_amplitude):.3f} "

@@ -171,8 +171,12 @@ RIG = (
     Param("fresh_noise", False, "true: mix the move id into the seed (new noise every move)"),
     Param("start_position", 0.0, "carriage position at start-up", -100.0, 100.0, dynamic=False,
           unit="m"),
-    Param("realtime_delay", 0.05, "realtime clock: a tick at time T uses setpoints stamped "
-          "<= T - this delay (the transport's latency budget)", 0.0, 1.0, dynamic=False, unit="s"),
+    Param("realtime_delay", 0.05, "realtime clock: setpoint seq is applied this long after the "
+          "earliest a setpoint of the stream arrived relative to its seq (the transport's latency "
+          "budget; the two hosts' clocks may differ)", 0.0, 1.0, dynamic=False, unit="s"),
+    Param("link_timeout", 0.05, "realtime clock: setpoints silent this long in the middle of a "
+          "move trip the watchdog, which brings the carriage to rest itself with a ZV-shaped stop "
+          "and takes setpoints again from the next move on", 0.002, 10.0, dynamic=False, unit="s"),
     Param("max_setpoint_step", 0.005, "a setpoint further than this per tick from the one before "
           "is refused and the rig holds (a restarted player or rig never jumps the carriage)",
           1e-6, 10.0, unit="m"),

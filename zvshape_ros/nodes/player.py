@@ -25,7 +25,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from zvshape_interfaces.action import ExecuteMove
 from zvshape_interfaces.msg import (MoveEvent, MovePlan, PendulumAngle, RecorderStatus,
-                                    ResidualReport, Setpoint)
+                                    ResidualReport, RigMoveStats, Setpoint)
 from zvshape_interfaces.srv import PlanMove, Record
 from zvshape_ros import names, shaping
 from zvshape_ros.nodes import common, qos
@@ -85,6 +85,10 @@ class PlayerNode(common.SuiteNode):
         self._poll_lock = threading.Lock()
         self.create_subscription(ResidualReport, names.REPORT_TOPIC, self._on_report,
                                  qos.STATE_QOS, callback_group=self._io)
+        # what the rig says of each move (its watchdog's stop); kept for the newest moves
+        self._rig_stats = {}
+        self.create_subscription(RigMoveStats, names.RIG_STATS_TOPIC, self._on_rig_stats,
+                                 qos.EVENT_QOS, callback_group=self._io)
         self.create_subscription(JointTrajectory, names.TRAJECTORY_IN_TOPIC, self._on_trajectory,
                                  qos.COMMAND_QOS, callback_group=self._cb)
         self._modes = [shaping.Mode.from_damped(1.42, 0.15)]
@@ -155,6 +159,11 @@ class PlayerNode(common.SuiteNode):
     def _tick(self):
         if not self._reserved:
             self._sync_hold()
+
+    def _on_rig_stats(self, msg):
+        self._rig_stats[msg.move_id] = msg
+        while len(self._rig_stats) > 16:
+            self._rig_stats.pop(next(iter(self._rig_stats)))
 
     def _on_report(self, msg):
         with self._report_cv:

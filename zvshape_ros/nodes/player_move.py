@@ -46,6 +46,8 @@ class MoveRun:
         self._rec_started = 0.0
         self._rec_seen = False
         self.lost = {}                 # part -> what was lost, in words
+        self._rig_lost = False         # the carriage state stopped coming mid-move
+        self._rec_lost_at = None       # move time the recorder's status stopped coming
         self.status = "starting"
         self._next_feedback = 0.0
 
@@ -136,6 +138,8 @@ class MoveRun:
             plan_msg.header.stamp = node.get_clock().now().to_msg()
             node.plan_pub.publish(plan_msg)
             kind, message = self._stream_and_watch()
+            if self._rig_lost:
+                message = self._rig_word(message)
             if kind == MoveEvent.FINISHED:
                 report = self._wait_report()
         except MoveFailed as err:
@@ -195,7 +199,7 @@ class MoveRun:
             self.feedback()
 
     def _watch_recorder(self):
-        if not self.recording or "recorder" in self.lost:
+        if not self.recording or ("recorder" in self.lost and self._rec_lost_at is None):
             return
         polled = self.node._recorder
         st = polled.msg
@@ -210,7 +214,19 @@ class MoveRun:
                 return
         timeout = self.params["recorder_timeout"]
         age = polled.age() if self._rec_seen else time.monotonic() - self._rec_started - 1.0
+        if self._rec_lost_at is not None and age < timeout and st is not None \
+                and st.move_id == self.move_id and st.recording:
+            # the same recording is alive again: it was the network, not the recorder
+            gap = self.t() - self._rec_lost_at
+            self.lost["recorder"] = (
+                f"link to the recorder lost at t = {self._rec_lost_at:.2f} s for {gap:.1f} s "
+                f"(no {names.RECORDER_STATUS_TOPIC} meanwhile; the recording went on): the bag "
+                f"{self.bag_path} may lack what was sent meanwhile")
+            self._rec_lost_at = None
+            return
         if age > timeout:
+            if "recorder" not in self.lost and self._rec_seen:
+                self._rec_lost_at = self.t() - age
             self.lose("recorder", f"the recorder was lost at t = {self.t():.2f} s (no "
                                   f"{names.RECORDER_STATUS_TOPIC} for {timeout:g} s): the bag "
                                   f"{self.bag_path} lacks what came after")
@@ -301,9 +317,10 @@ class MoveRun:
             return MoveEvent.STOPPED, f"shutdown requested at t = {self.t():.2f} s"
         age = node.rig_age()
         if age > self.params["rig_timeout"]:
-            return MoveEvent.ABORTED, (f"rig lost at t = {self.t():.2f} s: no "
-                                       f"{names.CARRIAGE_TOPIC} for {age:.2f} s (simulator "
-                                       "stopped or restarted)")
+            self._rig_lost = True
+            return MoveEvent.ABORTED, (f"link to the rig lost at t = {self.t() - age:.2f} s: no "
+                                       f"{names.CARRIAGE_TOPIC} for {age:.2f} s (the rig "
+                                       "stopped or restarted, or the network to it is down)")
         return None, ""
 
     def _splice_stop(self):
@@ -331,6 +348,23 @@ class MoveRun:
             if stream.replace(prog, at, stop):
                 return True
         return False
+
+    def _rig_word(self, message):
+        """The rig was lost mid-move: wait (``rig_wait``) for what the rig says of the move
+        once the link is back (its watchdog's stop, on ``rig/move_stats``)."""
+        node = self.node
+        deadline = time.monotonic() + self.params["rig_wait"]
+        self.status = f"{message}; waiting for the rig to say what it did"
+        while time.monotonic() < deadline and not node._shutting_down.is_set():
+            stats = node._rig_stats.get(self.move_id)
+            if stats is not None:
+                return message + (f"; the rig reports: {stats.message}" if stats.message else
+                                  "; the rig reports the move ran to its end")
+            time.sleep(0.02)
+            self.feedback()
+        back = node.rig_age() <= self.params["rig_timeout"]
+        return message + ("; the rig is back but said nothing of the move" if back else
+                          f"; no word from the rig within {self.params['rig_wait']:g} s")
 
     # --- after the move ---
     def _wait_report(self):
@@ -378,6 +412,11 @@ class MoveRun:
                                 "running?")
         elif report is not None and not math.isfinite(report.residual_amplitude):
             problems.append(f"move streamed but not evaluated: {report.message}")
+        if report is not None and report.setpoint_stats.missing:
+            st = report.setpoint_stats
+            problems.append(f"the rig missed {st.missing} of {st.planned} setpoints (received "
+                            f"{st.received}; late or lost on the way: is the link fast "
+                            "enough?)")
         problems += [text for text in self.lost.values() if text not in problems]
         result.message = "; ".join(problems)
         result.success = kind == MoveEvent.FINISHED and not problems

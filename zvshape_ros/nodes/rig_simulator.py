@@ -11,9 +11,13 @@ Two clocks:
   not depend on when messages arrive, so runs are deterministic. While no setpoint comes
   (no player yet), the rig's time stands still and it publishes its carriage state at
   10 Hz, so a player can take the carriage's position as its hold.
-- ``realtime``: a 1 kHz loop on the steady clock; the tick at time ``T`` applies the newest
-  setpoint stamped at or before ``T - realtime_delay`` (:class:`~zvshape_ros.rig.StampHold`)
-  and stamps its outputs ``T - realtime_delay + period``, on the setpoints' time line.
+- ``realtime``: a 1 kHz loop on the steady clock; setpoint ``seq`` is applied by tick
+  ``seq + offset``, the offset set from the arrivals plus ``realtime_delay``, and the outputs
+  are stamped on the setpoints' time line (:class:`~zvshape_ros.rig.link.SeqHold`): the
+  rig's clock may differ from the player's host's by any offset. A watchdog
+  (:class:`~zvshape_ros.rig.link.RealtimeLink`) brings the carriage to rest with a ZV-shaped
+  stop of its own when the setpoints stop for ``link_timeout`` in the middle of a move, and
+  says why on ``rig/move_stats``; it takes setpoints again when a new move starts.
 
 Either way a setpoint that jumps further than ``max_setpoint_step`` per tick from the one
 before (or, for the first, from the carriage) is refused and the rig holds
@@ -31,9 +35,10 @@ from zvshape_interfaces.msg import RigMoveStats, Setpoint
 from zvshape_ros import names
 from zvshape_ros.nodes import common, qos
 from zvshape_ros.nodes.parameters import ConfigError, Parameters
-from zvshape_ros.rig import (MoveTally, RigSimulator, SetpointGuard, StampHold, load_rig_config,
-                            move_seed)
+from zvshape_ros.rig import MoveTally, RigSimulator, SetpointGuard, load_rig_config, move_seed
+from zvshape_ros.rig.link import RealtimeLink
 from zvshape_ros.errors import InputError
+from zvshape_ros.nodes.rig_link import rig_clock_offset_ns
 
 HOLD, PREROLL = Setpoint.PHASE_HOLD, Setpoint.PHASE_PREROLL
 #: Lockstep: publish the carriage state at this period while no setpoint arrives [s].
@@ -77,7 +82,12 @@ class RigSimulatorNode(common.SuiteNode):
         self._last_setpoint = None    # monotonic time of the last setpoint
         self._last_moving = 0.0       # ... of the last setpoint of a move
         self._lock = threading.Lock()
-        self._hold = StampHold(int(round(p["realtime_delay"] * 1e9)))
+        rate = self.config.rate_hz
+        self._link = RealtimeLink(int(round(p["realtime_delay"] * rate)), self.period_ns,
+                                  max(1, int(round(p["link_timeout"] * rate))), self.config.fd,
+                                  self.config.zeta, rate)
+        self._hold = self._link.hold
+        self._t0 = time.perf_counter_ns()
         self.create_subscription(Setpoint, names.SETPOINT_TOPIC, self._on_setpoint,
                                  qos.STREAM_IN_QOS)
         self._stop = threading.Event()
@@ -122,7 +132,13 @@ class RigSimulatorNode(common.SuiteNode):
             self._publish(self.sim.current(), self.get_clock().now().nanoseconds, gyro=False)
 
     # --- one setpoint, applied or refused ---
-    def _apply(self, setpoint, move_id, phase, last):
+    def _publish_stats(self, done, message=""):
+        stats = RigMoveStats(move_id=done[0], received=done[1], applied=done[2],
+                             refused=self._refused.pop(done[0], 0), message=message)
+        stats.header.stamp = self.get_clock().now().to_msg()
+        self.stats_pub.publish(stats)
+
+    def _apply(self, setpoint, move_id, phase, last, sample=0):
         """The setpoint tuple to step with (None = hold); counts the move's statistics."""
         if phase != HOLD:
             self._last_moving = time.monotonic()
@@ -137,10 +153,7 @@ class RigSimulatorNode(common.SuiteNode):
                 self.get_logger().info(f"setpoints accepted again at {setpoint[0]:.5f} m")
             done = self._tally.applied(counted, last)
             if done is not None:
-                stats = RigMoveStats(move_id=done[0], received=done[1], applied=done[2],
-                                     refused=self._refused.pop(done[0], 0))
-                stats.header.stamp = self.get_clock().now().to_msg()
-                self.stats_pub.publish(stats)
+                self._publish_stats(done)
             return setpoint
         if counted:
             self._refused[counted] = self._refused.get(counted, 0) + 1
@@ -161,8 +174,10 @@ class RigSimulatorNode(common.SuiteNode):
         if self.clock_mode == "realtime":
             with self._lock:
                 self._tally.received(counted)
-                self._hold.push(common.stamp_ns(msg.header.stamp),
-                                (setpoint, msg.move_id, msg.phase, msg.last))
+                arrival = (time.perf_counter_ns() - self._t0) / self.period_ns
+                self._link.push(msg.seq, common.stamp_ns(msg.header.stamp),
+                                (setpoint, msg.move_id, msg.phase, msg.last, msg.move_sample),
+                                arrival)
             return
         if self.expected_seq is not None and msg.seq < self.expected_seq:
             if self.expected_seq - msg.seq > 1:
@@ -185,9 +200,10 @@ class RigSimulatorNode(common.SuiteNode):
         self.expected_seq = msg.seq + 1
 
     def _realtime_loop(self):
-        period = self.period_ns
-        t0 = time.perf_counter_ns()
-        wall0 = time.time_ns()
+        from zvshape_ros.nodes.rig_link import realtime_tick
+
+        period, t0 = self.period_ns, self._t0
+        wall0 = time.time_ns() + rig_clock_offset_ns()
         k = 0
         while not self._stop.is_set():
             deadline = t0 + k * period
@@ -196,15 +212,7 @@ class RigSimulatorNode(common.SuiteNode):
                 time.sleep((deadline - now - 250_000) * 1e-9)
             while time.perf_counter_ns() < deadline:
                 pass
-            tick_wall = wall0 + k * period
-            applied = None
-            with self._lock:
-                item = self._hold.take(tick_wall)
-                if item is not None:
-                    applied = self._apply(*item)
-                else:
-                    self._guard.tick()
-            self._publish(self.sim.step(applied), tick_wall - self._hold.delay_ns + period)
+            realtime_tick(self, k, wall0 + k * period)
             k += 1
 
     # --- life cycle ---
@@ -221,7 +229,7 @@ class RigSimulatorNode(common.SuiteNode):
             self.get_logger().info(
                 f"setpoints received {self.received}, applied {hold.applied}, "
                 f"ticks held {hold.held}, dropped as late {hold.dropped}, refused "
-                f"{self._guard.refused}")
+                f"{self._guard.refused}, watchdog stops {self._link.watchdog.trips}")
         else:
             self.get_logger().info(f"setpoints received {self.received}, missing {self.missing}, "
                                    f"refused {self._guard.refused}")

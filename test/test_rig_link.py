@@ -1,0 +1,142 @@
+"""The rig's end of the setpoint link, in simulated time (no ROS): hold by sequence number
+whatever the hosts' clocks, the watchdog, and the rig's own shaped stop."""
+
+import math
+
+import numpy as np
+import pytest
+
+from zvshape_ros.errors import InputError
+from zvshape_ros.rig import RigSimulator, simulate
+from zvshape_ros.rig.link import LinkWatchdog, RealtimeLink, SeqHold, shaped_stop, zv_impulses
+
+PERIOD = 1_000_000
+
+
+def pulse(n=600):
+    t = np.arange(n) / 1000.0
+    a = np.where(t < 0.3, np.sin(2 * np.pi * t / 0.3), 0.0)
+    v = np.cumsum(a) / 1000.0
+    p = np.cumsum(v) / 1000.0
+    return np.column_stack([p, v, a])
+
+
+@pytest.mark.parametrize("clock_offset_ms", [-200, 0, 200, 12345])
+def test_seq_hold_is_the_lockstep_physics_whatever_the_clock_offset(clock_offset_ms):
+    # setpoint k stamped on the player's clock, arriving with up to 19 ms of jitter, the
+    # rig's ticks on its own clock, offset by clock_offset_ms and a fraction of a period
+    rng = np.random.default_rng(2)
+    sp = pulse()
+    lockstep = simulate("measured", sp, seed=3)
+    hold, sim = SeqHold(delay_ticks=20, period_ns=PERIOD), RigSimulator("measured", seed=3)
+    sim.reset(position=0.0)
+    stamp0 = 1_797_000_000_000_000_000
+    arrival = np.maximum.accumulate(np.arange(len(sp)) + rng.uniform(0, 19, len(sp)))
+    arrival += clock_offset_ms + 0.37          # in ticks of the rig's clock
+    out, stamps, i, tick = [], [], 0, int(math.floor(arrival[0]))
+    while len(out) < len(sp):
+        while i < len(sp) and arrival[i] <= tick:
+            hold.push(i, stamp0 + i * PERIOD, tuple(sp[i]), arrival[i])
+            i += 1
+        item = hold.take(tick)
+        if item is not None or hold.applied:
+            out.append(sim.step(item))
+            stamps.append(hold.stamp_at(tick) + PERIOD)
+        tick += 1
+    assert (hold.applied, hold.dropped, hold.held) == (len(sp), 0, 0)
+    assert np.array_equal([o.gyro_rate for o in out], lockstep["gyro_rate"])
+    # outputs on the setpoints' time line, as the lockstep rig stamps them
+    assert np.array_equal(stamps, stamp0 + (np.arange(len(sp)) + 1) * PERIOD)
+
+
+def test_seq_hold_counts_late_setpoints_and_follows_a_new_stream():
+    hold = SeqHold(delay_ticks=2, period_ns=PERIOD)
+    for k in range(5):
+        hold.push(k, k * PERIOD, k, arrival_tick=k + 0.5)
+    assert hold.offset == 3 and [hold.take(t) for t in range(3, 8)] == [0, 1, 2, 3, 4]
+    hold.push(5, 5 * PERIOD, 5, arrival_tick=20.0)       # a stall: due at tick 8
+    assert hold.take(20) is None and hold.dropped == 1   # ticks 8..19 held, then too late
+    hold.push(0, 0, "new", arrival_tick=30.0)            # seq went back: a restarted player
+    assert hold.offset == 32 and hold.take(32) == "new"
+    with pytest.raises(InputError, match=r"realtime_delay = -1: must be >= 0"):
+        SeqHold(-1, PERIOD)
+
+
+def test_watchdog_trips_only_in_a_move_and_waits_for_a_new_one():
+    dog = LinkWatchdog(timeout_ticks=50)
+    assert not any(dog.tick(None) for _ in range(500))          # between moves: nothing
+    dog.tick((9, 1, False))                                      # pre-roll of move 9
+    assert [dog.tick(None) for _ in range(51)].index(True) == 50
+    assert not dog.accepts(9, 2) and not dog.accepts(0, 0)      # the rest of move 9, holds
+    assert dog.accepts(10, 1) and dog.accepts(0, 0)              # a new move's pre-roll
+    dog.tick((10, 2, True))                                      # its last sample
+    assert not any(dog.tick(None) for _ in range(500))
+
+
+@pytest.mark.parametrize("a0", [0.0, 1.2, -2.0])
+def test_shaped_stop_is_continuous_with_bounded_jerk(a0):
+    p0, v0, rate = 0.25, 0.08, 1000.0
+    stop = shaped_stop(p0, v0, a0, fd=1.42, zeta=0.15, rate=rate)
+    full = np.vstack([[p0, v0, a0], stop])
+    assert np.all(np.abs(np.diff(full[:, 0])) < 1e-3)              # no position step
+    assert np.all(np.abs(np.diff(full[:, 1])) < 2.5e-3)            # nor velocity step
+    jerk = np.abs(np.diff(full[:, 2])) * rate
+    (a1, a2), _ = zv_impulses(1.42, 0.15)
+    dv = v0 + a0 * 0.05
+    assert jerk.max() <= abs(a0) * math.pi / 0.2 + abs(dv) * 2 * math.pi / 0.2 ** 2 + 1e-6
+    assert tuple(stop[-1, 1:]) == (0.0, 0.0)
+    # the velocity is the integral of the acceleration, the position that of the velocity
+    assert np.allclose(np.diff(full[:, 1]) * rate, (full[1:, 2] + full[:-1, 2]) / 2, atol=2e-3)
+
+
+def swing_after(stop_rows, v0, settle=3000):
+    """Swing amplitude [rad] left on the measured rig after running at v0 and stopping."""
+    sim = RigSimulator("measured", seed=0)
+    cfg = sim.config
+    sim.reset(0.0)
+    n = 3000
+    ramp = np.clip(np.arange(n) / 2000.0, 0, 1)      # a slow start: little swing of its own
+    p = np.cumsum(v0 * ramp) / 1000.0
+    for k in range(n):
+        sim.step((p[k], v0 * ramp[k], 0.0))
+    swing_at_stop = sim.state
+    for row in stop_rows(p[-1]):
+        sim.step(tuple(row))
+    w = 2 * math.pi * cfg.fd
+    amp = 0.0
+    for _ in range(settle):
+        s = sim.step(None)
+        amp = max(amp, math.hypot(s.theta, s.theta_dot / w))
+    return amp, swing_at_stop
+
+
+def test_rig_stop_leaves_far_less_swing_than_a_dead_stop():
+    v0 = 0.08
+    cfg = RigSimulator("measured").config
+    shaped, _ = swing_after(lambda p: shaped_stop(p, v0, 0.0, cfg.fd, cfg.zeta, 1000.0), v0)
+    dead, _ = swing_after(lambda p: [(p, 0.0, 0.0)], v0)
+    # a dead stop at 0.08 m/s swings the pendulum by degrees; the shaped stop adds little
+    assert dead > math.radians(1.0), dead
+    assert shaped < 0.1 * dead, (shaped, dead)
+
+
+def test_realtime_link_stops_on_its_own_and_takes_the_next_move():
+    link = RealtimeLink(delay_ticks=5, period_ns=PERIOD, timeout_ticks=50, fd=1.42, zeta=0.15,
+                        rate=1000.0)
+    state = (0.1, 0.05, 0.0)
+    kinds = []
+    for k in range(300):                       # move 3 streams 300 samples, then silence
+        link.push(k, k * PERIOD, ((0.1, 0.05, 0.0), 3, 2, False, k), arrival_tick=k + 0.2)
+    for tick in range(2000):
+        kind, row = link.next(tick, lambda: state)
+        kinds.append(kind)
+    assert kinds.count("setpoint") == 300 and link.trip[0] == 3
+    assert link.trip[1] == pytest.approx(0.350, abs=0.002)     # 299 samples + 51 silent ticks
+    assert kinds.count("stop") == len(shaped_stop(*state, 1.42, 0.15, 1000.0))
+    # the link is back: the old move's samples are ignored, a new move's are applied
+    for k in range(2000, 2100):
+        link.push(k, k * PERIOD, ((0.2, 0.0, 0.0), 3, 2, False, k), arrival_tick=k + 100.2)
+    for k in range(2100, 2200):
+        link.push(k, k * PERIOD, ((0.2, 0.0, 0.0), 4, 1, False, 0), arrival_tick=k + 100.2)
+    later = [link.next(t, lambda: state)[0] for t in range(2000, 2400)]
+    assert link.ignored == 100 and later.count("setpoint") == 100

@@ -1,0 +1,63 @@
+"""The realtime rig simulator's tick: the setpoint link (:mod:`zvshape_ros.rig.link`) glued
+to the simulator and its topics. Kept out of ``rig_simulator.py`` so the node stays small.
+
+Test hook: the environment variable ``ZVSHAPE_TEST_CLOCK_OFFSET`` [s] shifts the realtime
+rig's own wall clock by that much, as a rig computer whose clock is off would be (the
+two-host tests set +-0.2 s). The rig never compares the setpoints' stamps with its clock,
+so nothing but the stamps it publishes before the first setpoint depends on it.
+"""
+
+import os
+
+CLOCK_OFFSET_VARIABLE = "ZVSHAPE_TEST_CLOCK_OFFSET"
+
+
+def rig_clock_offset_ns(environ=None):
+    """The test hook's clock offset [ns] (0 unless ``ZVSHAPE_TEST_CLOCK_OFFSET`` is set)."""
+    text = (os.environ if environ is None else environ).get(CLOCK_OFFSET_VARIABLE, "").strip()
+    try:
+        return int(round(float(text) * 1e9)) if text else 0
+    except ValueError:
+        return 0
+
+
+def trip_message(trip, timeout_s):
+    """The sentence a watchdog stop (:attr:`RealtimeLink.trip`) is reported with
+    (``RigMoveStats.message``)."""
+    move_id, moved, (position, velocity, _) = trip
+    return (f"link to the player lost at t = {moved:.2f} s: no setpoint for "
+            f"{timeout_s * 1e3:.0f} ms (link_timeout); the rig brought the carriage to rest "
+            f"itself with a ZV-shaped stop from {velocity:.3f} m/s at {position:.4f} m")
+
+
+def realtime_tick(node, k, tick_wall_ns):
+    """One tick of the realtime rig: take what is due, step the physics, publish."""
+    link, sim = node._link, node.sim
+
+    def state():
+        now = sim.current()
+        return sim.position, now.carriage_velocity, now.carriage_acceleration
+
+    applied = None
+    with node._lock:
+        kind, payload = link.next(k, state)
+        if kind == "setpoint":
+            applied = node._apply(*payload)
+        elif kind == "stop":
+            node._guard.accept(payload[0], sim.position)  # the guard follows the stop
+            applied = payload
+        else:
+            node._guard.tick()
+        trip = link.trip
+        link.trip = None
+        if trip is not None:
+            message = trip_message(trip, node.params["link_timeout"])
+            done = node._tally.applied(0, False)
+            node._publish_stats(done or (trip[0], 0, 0), message)
+            node.get_logger().warning(f"move {trip[0]}: {message}")
+    stamp = link.hold.stamp_at(k)
+    stamp = (tick_wall_ns - link.hold.delay * node.period_ns if stamp is None else stamp) \
+        + node.period_ns
+    sample = sim.step(applied)
+    if kind != "skip":
+        node._publish(sample, stamp)
