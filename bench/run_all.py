@@ -11,7 +11,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 BENCHES = ("bench_shaping.py", "bench_rig.py", "bench_bags.py", "bench_decode.py", "bench_analyze.py",
-           "bench_player.py", "bench_soak.py")
+           "bench_player.py", "bench_soak.py", "bench_two_hosts.py")
 
 
 def main():

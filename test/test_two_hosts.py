@@ -105,12 +105,14 @@ def test_both_splits_run_the_move_as_one_host_does(hosts, domain, tmp_path, cloc
         assert eth0 == 0, f"{split}: {eth0} DDS packets on eth0"
         print(f"{clock} {split}: residual {result['residual_amplitude']!r} rad, stats "
               f"{result['stats']}, DDS packets on the veth {veth}, on eth0 {eth0}")
-    # one host uses no veth; both splits cross it with at least every setpoint or every
-    # rig sample (1 kHz) as its own datagram: shared memory did not carry them
-    assert packets["single-host"][0] == 0, packets
+    # on one host only discovery crosses the veth (its static peer is the empty rig
+    # host); both splits cross it with every sample of the streams that cross, each a
+    # datagram of its own: shared memory did not carry them
     samples = 1000 * (0.6 + MOVE["duration"] + 1.5)
     assert packets["stream-across"][0] > 2 * samples and packets["stream-local"][0] > 2 * samples, \
         packets
+    assert packets["single-host"][0] < 0.1 * min(packets["stream-across"][0],
+                                                 packets["stream-local"][0]), packets
     ref = residual["single-host"]
     assert 0.001 < ref < 0.1, residual           # the measured rig does swing a little
     for split in ("stream-across", "stream-local"):
@@ -134,3 +136,96 @@ def test_rig_clock_offset_from_the_player_changes_nothing(hosts, domain, tmp_pat
     start = next(e for e in run.events if e["event"] == 1)
     start_ns = start["header"]["stamp"]["sec"] * 1_000_000_000 + start["header"]["stamp"]["nanosec"]
     assert np.any(run.gyro_stamp_ns == start_ns + 1_000_000), "gyro not on the setpoint grid"
+
+
+def angle_window(run, t0_ns, lo, hi):
+    """The evaluator's angle [rad] recorded in ``[t0 + lo, t0 + hi]`` [s]."""
+    t = (np.asarray(run.angle["stamp_ns"]) - t0_ns) * 1e-9
+    a = np.asarray(run.angle["angle"])
+    sel = (t >= lo) & (t <= hi) & np.isfinite(a)
+    return t[sel], a[sel]
+
+
+@pytest.mark.parametrize("split", ["stream-across", "stream-local"])
+def test_link_down_for_a_second_mid_move(hosts, domain, tmp_path, split):
+    import time
+
+    cut = {}
+
+    def pull_the_cable(dep):
+        cut["at"] = time.time()
+        hosts.link(False)
+        time.sleep(LINK_DOWN)
+        hosts.link(True)
+
+    back = dict(MOVE, distance=0.1)
+    results, dep, veth, eth0 = run_moves(
+        hosts, split, domain, tmp_path, [LONG_MOVE, back], "realtime",
+        overrides={"player": {"recorder_timeout": 0.6 if split == "stream-local" else 1.0},
+                   # a loaded 2-core machine stalls processes for 0.1 s at times: the
+                   # watchdog waits 0.25 s (default 0.05) after 0.1 s of latency budget
+                   "rig_simulator": {"link_timeout": 0.25, "realtime_delay": 0.1}},
+        marks=(0.5,), on_mark=pull_the_cable)
+    first, second = results
+    print(f"{split}: first move: {first['message']!r}\nsecond: success {second['success']}, "
+          f"residual {second['residual_amplitude']!r}, stats {second['stats']}")
+    assert eth0 == 0
+    run = load_run(first["bag_path"])                 # closed (metadata.yaml) and readable
+    outcome = run.custom_data.get("outcome", "")
+    assert run.has_metadata, run.warnings
+    start = next(e for e in run.events if e["event"] == 1)
+    t0 = start["header"]["stamp"]["sec"] * 1_000_000_000 + start["header"]["stamp"]["nanosec"]
+    lost_at = cut["at"] - t0 * 1e-9
+    if split == "stream-across":
+        # the stream stopped at the rig: its watchdog stopped the carriage, the player
+        # lost the rig's state; the result and the bag say both in words
+        assert first["status"] == STATUS_ABORTED
+        assert "link to the rig lost at t = " in first["message"], first
+        assert "the rig reports: link to the player lost at t = " in first["message"], first
+        assert "brought the carriage to rest itself" in first["message"], first
+        assert "link to the rig lost at t = " in outcome, outcome
+        said = float(first["message"].split("link to the rig lost at t = ")[1].split(" s")[0])
+        assert abs(said - lost_at) < 0.3, (said, lost_at)
+        # the swing: the rig's ZV-shaped stop cancels what it excites itself, so after it
+        # the pendulum swings no more than the move made it swing before the cut, plus
+        # 0.5 deg (a dead stop at the move's speed there, 0.08 m/s, leaves about 4 deg)
+        _, before = angle_window(run, t0, lost_at - 1.5, lost_at)
+        ta, after = angle_window(run, t0, lost_at + 1.0, lost_at + 3.0)
+        assert before.size > 1000 and after.size > 200, (before.size, after.size, outcome)
+        bound = np.abs(before).max() + math.radians(0.5)
+        print(f"swing before the cut {math.degrees(np.abs(before).max()):.3f} deg, after the "
+              f"rig's stop {math.degrees(np.abs(after).max()):.3f} deg (bound "
+              f"{math.degrees(bound):.3f} deg), {after.size} samples")
+        assert np.abs(after).max() <= bound
+    else:
+        # the stream stayed on the rig: the move ran to its end; the player lost the
+        # station's recorder for the second and says so
+        assert "link to the recorder lost at t = " in first["message"], first
+        assert first["stats"]["missing"] == 0 and first["stats"]["received"] == \
+            first["stats"]["planned"], first
+        assert math.isfinite(first["residual_amplitude"]), first
+        assert "link to the recorder lost at t = " in outcome, outcome
+        said = float(first["message"].split("link to the recorder lost at t = ")[1].split(" s")[0])
+        assert abs(said - lost_at) < 0.8, (said, lost_at)
+    gaps = find_gaps(np.asarray(run.gyro_stamp_ns) * 1e-9, 1e-3)
+    print(f"{split}: bag outcome {outcome!r}; gyro gaps in the bag: {gaps.size}")
+    # the link is back: the next move runs cleanly
+    assert second["success"], second
+    check_complete(second)
+
+
+def test_link_too_slow_for_the_streams_is_reported(hosts, domain, tmp_path):
+    # 200 kbit/s each way: the 1 kHz streams need several Mbit/s
+    def throttle(dep):
+        hosts.limit("200kbit", burst="4kb", latency="100ms")
+
+    results, dep, *_ = run_moves(hosts, "stream-across", domain, tmp_path, [MOVE], "realtime",
+                                 marks=(0.0,), on_mark=throttle)
+    hosts.unlimit()
+    (result,) = results
+    print(f"slow link: {result['message']!r}, stats {result['stats']}")
+    assert not result["success"], result
+    st = result["stats"]
+    assert "the rig missed" in result["message"] or "rig lost" in result["message"] \
+        or "incomplete" in result["message"], result
+    assert st["missing"] > 0 or "lost" in result["message"], st

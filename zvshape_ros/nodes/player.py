@@ -37,6 +37,10 @@ from zvshape_ros.nodes.stream import SetpointStream
 REST_SPEED = 1e-4
 #: The rig at rest must disagree with the hold this long before the hold is retaken [s].
 SYNC_AFTER = 0.5
+#: At rest for retaking the hold: slower than this [m/s]. A PI carriage at rest
+#: limit-cycles by an encoder count or two (seen: +-0.3 mm/s about where the rig's own stop
+#: left it), which REST_SPEED would take for motion forever.
+SYNC_REST_SPEED = 2e-3
 
 
 class _Polled:
@@ -143,7 +147,7 @@ class PlayerNode(common.SuiteNode):
                                        "carriage; streaming")
             return 0.0
         off = abs(pos - hold)
-        if off <= self.params["sync_tolerance"] or abs(vel) > REST_SPEED:
+        if off <= self.params["sync_tolerance"] or abs(vel) > SYNC_REST_SPEED:
             self._mismatch_since = None
             return off
         now = time.monotonic()

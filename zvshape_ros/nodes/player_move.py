@@ -28,6 +28,9 @@ class MoveFailed(Exception):
 #: Outcome of the streaming part: the terminal MoveEvent, or NOT_STARTED (stopped in the
 #: pre-roll: nothing moved).
 NOT_STARTED = 0
+#: After a move the link to the rig was lost in, the bag goes on this long [s]: the rig's
+#: own stop and the swing after it are in the bag once the link is back.
+RIG_STOP_OBSERVE = 1.5
 
 
 class MoveRun:
@@ -233,8 +236,9 @@ class MoveRun:
 
     def _watch_evaluator(self):
         node = self.node
-        if "evaluator" in self.lost or node.rig_age() > self.params["rig_timeout"]:
-            return  # no gyro without the rig: not the evaluator's fault
+        if "evaluator" in self.lost or self._rig_lost \
+                or node.rig_age() > self.params["rig_timeout"]:
+            return  # no gyro without the rig (or the link to it): not the evaluator's fault
         age = node._theta.age()
         if age > self.params["evaluator_timeout"]:
             self.lose("evaluator", f"the evaluator was lost at t = {self.t():.2f} s (no "
@@ -247,12 +251,15 @@ class MoveRun:
         prog, node = self.prog, self.node
         outcome = {MoveEvent.FINISHED: "finished", MoveEvent.CANCELLED: "cancelled",
                    MoveEvent.ABORTED: "aborted", MoveEvent.STOPPED: "stopped"}.get(kind, "failed")
-        if message:
-            outcome += f": {message}"
+        notes = [message] + [text for text in self.lost.values() if text != message]
+        if any(notes):
+            outcome += ": " + "; ".join(n for n in notes if n)
         end_ns = 0
         if prog is not None and prog.started:
             moved = (prog.length - prog.preroll - 1) / node.stream.rate
-            observe = self.settle if kind == MoveEvent.FINISHED else 0.05
+            # a rig that stopped on its own (the link lost) is recorded while it stops
+            observe = (self.settle if kind == MoveEvent.FINISHED else
+                       RIG_STOP_OBSERVE if self._rig_lost else 0.05)
             end_ns = prog.start_stamp_ns + int(round((moved + observe) * 1e9))
         try:
             self.status = "closing the bag"

@@ -7,8 +7,10 @@ acts on an old move's messages.
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-#: 1 kHz streams, publisher side: reliable; the history covers retransmission only.
-STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
+#: 1 kHz streams, publisher side: reliable; the history covers retransmission only: 10 s,
+#: as the reader side, so a reader on another host starved of CPU (or behind a link that
+#: stalled) for seconds is repaired, not given a gap (2 s lost samples on a loaded machine).
+STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
                         reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
 #: 1 kHz streams, subscriber side: the reader history is what absorbs a stalled Python

@@ -46,6 +46,9 @@ def realtime_tick(node, k, tick_wall_ns):
         elif kind == "stop":
             node._guard.accept(payload[0], sim.position)  # the guard follows the stop
             applied = payload
+        elif kind == "extrapolate":
+            node._guard.tick()
+            applied = payload
         else:
             node._guard.tick()
         trip = link.trip

@@ -323,8 +323,9 @@ class RealtimeLink:
 
     def next(self, tick, state):
         """What tick ``tick`` applies: ``("setpoint", item)``, ``("stop", row)`` (a row of
-        the rig's own stop), ``("hold", None)`` or ``("skip", None)`` (between moves, the
-        time line was moved one tick back: publish nothing for this tick).
+        the rig's own stop), ``("extrapolate", row)`` (in a move, the setpoint due has not
+        come: the last one carried on), ``("hold", None)`` or ``("skip", None)`` (between
+        moves, the time line was moved one tick back: publish nothing for this tick).
 
         ``state()`` gives the carriage's ``(position, velocity, acceleration)``, the start
         of a stop if the watchdog trips at this tick (then :attr:`trip` is set)."""
@@ -343,12 +344,21 @@ class RealtimeLink:
             self.ignored += 1
             item = None
         elif item is not None:
-            self._last = (item[4], tick)
+            self._last = (item[4], tick, item[0])
         if self.watchdog.tick(None if item is None else item[1:4]):
-            sample, at = self._last or (0, tick)
+            sample, at, _ = self._last or (0, tick, None)
             moved = (sample + tick - at) / self.rate
             now = tuple(state())
             self.trip = (self.watchdog.stopped_move, moved, now)
             self._stop = iter(shaped_stop(*now, fd=self.fd, zeta=self.zeta, rate=self.rate))
             return "stop", tuple(next(self._stop))
-        return ("setpoint", item) if item is not None else ("hold", None)
+        if item is not None:
+            return "setpoint", item
+        if self.watchdog.moving and self._last is not None and self._last[2] is not None:
+            # a setpoint missing in the middle of a move: carry on along the last one (at
+            # constant acceleration) rather than hold its position, which would be a
+            # command to stop dead
+            tau = (tick - self._last[1]) / self.rate
+            p, v, a = self._last[2]
+            return "extrapolate", (p + v * tau + 0.5 * a * tau * tau, v + a * tau, a)
+        return "hold", None
