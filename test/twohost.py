@@ -108,9 +108,9 @@ class Deployment:
         base.setdefault("rig_simulator", {})["publish_truth"] = True
         base.setdefault("player", {})["settle_time"] = 1.5
         # generous waits: the machine running the tests is shared and loaded (the defaults
-        # are for a rig computer of its own)
-        base["player"].update(service_timeout=15.0, rig_wait=15.0)
-        base.setdefault("recorder", {}).update(report_wait=5.0, stream_wait=5.0)
+        # are for a rig computer of its own): a recorder seconds behind still gets its bag whole
+        base["player"].update(service_timeout=40.0, rig_wait=15.0)
+        base.setdefault("recorder", {}).update(report_wait=10.0, stream_wait=25.0)
         self.params = {n: {**base.get(n, {}), **(overrides or {}).get(n, {})} for n in ORDER}
         self.env_extra = env_extra or {}
         self.procs = {}
