@@ -161,10 +161,7 @@ def test_link_down_for_a_second_mid_move(hosts, domain, tmp_path, split):
     back = dict(MOVE, distance=0.1)
     results, dep, veth, eth0 = run_moves(
         hosts, split, domain, tmp_path, [LONG_MOVE, back], "realtime",
-        overrides={"player": {"recorder_timeout": 0.6 if split == "stream-local" else 1.0},
-                   # a loaded 2-core machine stalls processes for 0.1 s at times: the
-                   # watchdog waits 0.25 s (default 0.05) after 0.1 s of latency budget
-                   "rig_simulator": {"link_timeout": 0.25, "realtime_delay": 0.1}},
+        overrides={"player": {"recorder_timeout": 0.6 if split == "stream-local" else 1.0}},
         marks=(0.5,), on_mark=pull_the_cable)
     first, second = results
     print(f"{split}: first move: {first['message']!r}\nsecond: success {second['success']}, "
@@ -190,7 +187,8 @@ def test_link_down_for_a_second_mid_move(hosts, domain, tmp_path, split):
         # the pendulum swings no more than the move made it swing before the cut, plus
         # 0.5 deg (a dead stop at the move's speed there, 0.08 m/s, leaves about 4 deg)
         _, before = angle_window(run, t0, lost_at - 1.5, lost_at)
-        ta, after = angle_window(run, t0, lost_at + 1.0, lost_at + 3.0)
+        # the rig trips 0.5 s after the cut (latency budget + link_timeout), stops in 0.55 s
+        ta, after = angle_window(run, t0, lost_at + 1.1, lost_at + 3.0)
         assert before.size > 1000 and after.size > 200, (before.size, after.size, outcome)
         bound = np.abs(before).max() + math.radians(0.5)
         print(f"swing before the cut {math.degrees(np.abs(before).max()):.3f} deg, after the "

@@ -111,6 +111,11 @@ class Deployment:
         # are for a rig computer of its own): a recorder seconds behind still gets its bag whole
         base["player"].update(service_timeout=40.0, rig_wait=15.0)
         base.setdefault("recorder", {}).update(report_wait=10.0, stream_wait=25.0)
+        if clock == "realtime":
+            # a loaded 2-core machine stalls a process for 0.1 s at times: a 0.25 s latency
+            # budget (default 0.05) and watchdog (default 0.05) keep such stalls from
+            # changing the physics or stopping the carriage
+            base["rig_simulator"].update(realtime_delay=0.25, link_timeout=0.25)
         self.params = {n: {**base.get(n, {}), **(overrides or {}).get(n, {})} for n in ORDER}
         self.env_extra = env_extra or {}
         self.procs = {}
