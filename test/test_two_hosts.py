@@ -138,6 +138,13 @@ def test_rig_clock_offset_from_the_player_changes_nothing(hosts, domain, tmp_pat
     assert np.any(run.gyro_stamp_ns == start_ns + 1_000_000), "gyro not on the setpoint grid"
 
 
+def swing(t, angle):
+    """Swing amplitude [rad] of a recorded angle: half its peak to peak about a straight line
+    (the integrated gyro drifts slowly: bias error and noise since the move started)."""
+    line = np.polyval(np.polyfit(t, angle, 1), t)
+    return 0.5 * float(np.ptp(angle - line))
+
+
 def angle_window(run, t0_ns, lo, hi):
     """The evaluator's angle [rad] recorded in ``[t0 + lo, t0 + hi]`` [s]."""
     t = (np.asarray(run.angle["stamp_ns"]) - t0_ns) * 1e-9
@@ -186,15 +193,15 @@ def test_link_down_for_a_second_mid_move(hosts, domain, tmp_path, split):
         # the swing: the rig's ZV-shaped stop cancels what it excites itself, so after it
         # the pendulum swings no more than the move made it swing before the cut, plus
         # 0.5 deg (a dead stop at the move's speed there, 0.08 m/s, leaves about 4 deg)
-        _, before = angle_window(run, t0, lost_at - 1.5, lost_at)
+        tb, before = angle_window(run, t0, lost_at - 1.5, lost_at)
         # the rig trips 0.5 s after the cut (latency budget + link_timeout), stops in 0.55 s
         ta, after = angle_window(run, t0, lost_at + 1.1, lost_at + 3.0)
-        assert before.size > 1000 and after.size > 200, (before.size, after.size, outcome)
-        bound = np.abs(before).max() + math.radians(0.5)
-        print(f"swing before the cut {math.degrees(np.abs(before).max()):.3f} deg, after the "
-              f"rig's stop {math.degrees(np.abs(after).max()):.3f} deg (bound "
+        assert before.size > 1000 and after.size > 700, (before.size, after.size, outcome)
+        bound = swing(tb, before) + math.radians(0.5)
+        print(f"swing before the cut {math.degrees(swing(tb, before)):.3f} deg, after the "
+              f"rig's stop {math.degrees(swing(ta, after)):.3f} deg (bound "
               f"{math.degrees(bound):.3f} deg), {after.size} samples")
-        assert np.abs(after).max() <= bound
+        assert swing(ta, after) <= bound
     else:
         # the stream stayed on the rig: the move ran to its end; the player lost the
         # station's recorder for the second and says so
