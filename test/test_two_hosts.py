@@ -185,8 +185,13 @@ def test_link_down_for_a_second_mid_move(hosts, domain, tmp_path, split):
         # lost the rig's state; the result and the bag say both in words
         assert first["status"] == STATUS_ABORTED
         assert "link to the rig lost at t = " in first["message"], first
-        assert "the rig reports: link to the player lost at t = " in first["message"], first
-        assert "brought the carriage to rest itself" in first["message"], first
+        # either the rig's watchdog stopped the carriage, or -- when the rig had more than
+        # the outage queued (its latency budget grows with a starved process) -- the
+        # player's own stop ramp reached it once the link was back; either way it says so
+        itself = "the rig reports: link to the player lost at t = " in first["message"]
+        assert itself or "the rig reports the move ran to its end" in first["message"], first
+        if itself:
+            assert "brought the carriage to rest itself" in first["message"], first
         assert "link to the rig lost at t = " in outcome, outcome
         said = float(first["message"].split("link to the rig lost at t = ")[1].split(" s")[0])
         assert abs(said - lost_at) < 0.3, (said, lost_at)
