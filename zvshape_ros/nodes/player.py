@@ -24,7 +24,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from zvshape_interfaces.action import ExecuteMove
 from zvshape_interfaces.msg import (MoveEvent, MovePlan, PendulumAngle, RecorderStatus,
-                                    ResidualReport, Setpoint)
+                                    ResidualReport, RigMoveStats, Setpoint)
 from zvshape_interfaces.srv import PlanMove, Record
 from zvshape_ros import names, shaping
 from zvshape_ros.nodes import common, qos, realtime, trajmsg
@@ -38,6 +38,10 @@ from zvshape_ros.nodes.stream_proc import StreamProcess
 REST_SPEED = 1e-4
 #: The rig at rest must disagree with the hold this long before the hold is retaken [s].
 SYNC_AFTER = 0.5
+#: At rest for retaking the hold: slower than this [m/s]. A PI carriage at rest
+#: limit-cycles by an encoder count or two (seen: +-0.3 mm/s about where the rig's own stop
+#: left it), which REST_SPEED would take for motion forever.
+SYNC_REST_SPEED = 2e-3
 
 
 class _Polled:
@@ -93,6 +97,10 @@ class PlayerNode(common.SuiteNode):
         self._poll_lock = threading.Lock()
         self.create_subscription(ResidualReport, names.REPORT_TOPIC, self._on_report,
                                  qos.STATE_QOS, callback_group=self._io)
+        # what the rig says of each move (its watchdog's stop); kept for the newest moves
+        self._rig_stats = {}
+        self.create_subscription(RigMoveStats, names.RIG_STATS_TOPIC, self._on_rig_stats,
+                                 qos.EVENT_QOS, callback_group=self._io)
         self.create_subscription(JointTrajectory, names.TRAJECTORY_IN_TOPIC, self._on_trajectory,
                                  qos.COMMAND_QOS, callback_group=self._cb)
         self._modes = [shaping.Mode.from_damped(1.42, 0.15)]
@@ -161,7 +169,7 @@ class PlayerNode(common.SuiteNode):
                                        "carriage; streaming")
             return 0.0
         off = abs(pos - hold)
-        if off <= self.params["sync_tolerance"] or abs(vel) > REST_SPEED:
+        if off <= self.params["sync_tolerance"] or abs(vel) > SYNC_REST_SPEED:
             self._mismatch_since = None
             return off
         now = time.monotonic()
@@ -177,6 +185,11 @@ class PlayerNode(common.SuiteNode):
     def _tick(self):
         if not self._reserved:
             self._sync_hold()
+
+    def _on_rig_stats(self, msg):
+        self._rig_stats[msg.move_id] = msg
+        while len(self._rig_stats) > 16:
+            self._rig_stats.pop(next(iter(self._rig_stats)))
 
     def _on_report(self, msg):
         with self._report_cv:

@@ -11,9 +11,13 @@ Two clocks:
   not depend on when messages arrive, so runs are deterministic. While no setpoint comes
   (no player yet), the rig's time stands still and it publishes its carriage state at
   10 Hz, so a player can take the carriage's position as its hold.
-- ``realtime``: a 1 kHz loop on the steady clock; the tick at time ``T`` applies the newest
-  setpoint stamped at or before ``T - realtime_delay`` (:class:`~zvshape_ros.rig.StampHold`)
-  and stamps its outputs ``T - realtime_delay + period``, on the setpoints' time line.
+- ``realtime``: a 1 kHz loop on the steady clock; setpoint ``seq`` is applied by tick
+  ``seq + offset``, the offset set from the arrivals plus ``realtime_delay``, and the outputs
+  are stamped on the setpoints' time line (:class:`~zvshape_ros.rig.link.SeqHold`): the
+  rig's clock may differ from the player's host's by any offset. A watchdog
+  (:class:`~zvshape_ros.rig.link.RealtimeLink`) brings the carriage to rest with a ZV-shaped
+  stop of its own when the setpoints stop for ``link_timeout`` in the middle of a move, and
+  says why on ``rig/move_stats``; it takes setpoints again when a new move starts.
 
 Either way a setpoint that jumps further than ``max_setpoint_step`` per tick from the one
 before (or, for the first, from the carriage) is refused and the rig holds
@@ -33,9 +37,10 @@ from zvshape_ros.nodes import common, qos
 from zvshape_ros.nodes.parameters import ConfigError, Parameters
 from zvshape_ros.nodes.rig_trajectory import TrajectoryInput
 from zvshape_ros.nodes.two_mode import PayloadGyro, is_two_mode
-from zvshape_ros.rig import (MoveTally, SetpointGuard, StampHold, load_rig_config, make_simulator,
-                            move_seed)
+from zvshape_ros.rig import MoveTally, SetpointGuard, load_rig_config, make_simulator, move_seed
+from zvshape_ros.rig.link import RealtimeLink
 from zvshape_ros.errors import InputError
+from zvshape_ros.nodes.rig_link import rig_clock_offset_ns
 
 HOLD, PREROLL = Setpoint.PHASE_HOLD, Setpoint.PHASE_PREROLL
 #: Lockstep: publish the carriage state at this period while no setpoint arrives [s].
@@ -81,13 +86,20 @@ class RigSimulatorNode(common.SuiteNode):
         self._last_setpoint = None    # monotonic time of the last setpoint
         self._last_moving = 0.0       # ... of the last setpoint of a move
         self._lock = threading.Lock()
-        self._hold = StampHold(int(round(p["realtime_delay"] * 1e9)))
-        self._source, self._traj = self._hold, None    # what the realtime loop takes from
+        rate = self.config.rate_hz
+        # the setpoint stream held by sequence number, watched by the link watchdog (its stop
+        # is shaped for mode 1: the lowest, of a two-mode rig)
+        self._link = RealtimeLink(int(round(p["realtime_delay"] * rate)), self.period_ns,
+                                  max(1, int(round(p["link_timeout"] * rate))), self.config.fd,
+                                  self.config.zeta, rate)
+        self._hold = self._link.hold
+        self._t0 = time.perf_counter_ns()
+        self._traj = None             # the trajectory input (input joint_trajectory)
         if p["input"] == "joint_trajectory":
             if self.clock_mode != "realtime":
                 raise ConfigError("input = 'joint_trajectory' needs clock = 'realtime' (an axis "
                                   "under a trajectory controller ticks on its own clock)", "clock")
-            self._source = self._traj = TrajectoryInput(self, p["start_position"])
+            self._traj = TrajectoryInput(self, p["start_position"])
         else:
             self.create_subscription(Setpoint, names.SETPOINT_TOPIC, self._on_setpoint,
                                      qos.STREAM_IN_QOS)
@@ -138,7 +150,13 @@ class RigSimulatorNode(common.SuiteNode):
             self._publish(self.sim.current(), self.get_clock().now().nanoseconds, gyro=False)
 
     # --- one setpoint, applied or refused ---
-    def _apply(self, setpoint, move_id, phase, last):
+    def _publish_stats(self, done, message=""):
+        stats = RigMoveStats(move_id=done[0], received=done[1], applied=done[2],
+                             refused=self._refused.pop(done[0], 0), message=message)
+        stats.header.stamp = self.get_clock().now().to_msg()
+        self.stats_pub.publish(stats)
+
+    def _apply(self, setpoint, move_id, phase, last, sample=0):
         """The setpoint tuple to step with (None = hold); counts the move's statistics."""
         if phase != HOLD:
             self._last_moving = time.monotonic()
@@ -153,10 +171,7 @@ class RigSimulatorNode(common.SuiteNode):
                 self.get_logger().info(f"setpoints accepted again at {setpoint[0]:.5f} m")
             done = self._tally.applied(counted, last)
             if done is not None:
-                stats = RigMoveStats(move_id=done[0], received=done[1], applied=done[2],
-                                     refused=self._refused.pop(done[0], 0))
-                stats.header.stamp = self.get_clock().now().to_msg()
-                self.stats_pub.publish(stats)
+                self._publish_stats(done)
             return setpoint
         if counted:
             self._refused[counted] = self._refused.get(counted, 0) + 1
@@ -177,8 +192,10 @@ class RigSimulatorNode(common.SuiteNode):
         if self.clock_mode == "realtime":
             with self._lock:
                 self._tally.received(counted)
-                self._hold.push(common.stamp_ns(msg.header.stamp),
-                                (setpoint, msg.move_id, msg.phase, msg.last))
+                arrival = (time.perf_counter_ns() - self._t0) / self.period_ns
+                self._link.push(msg.seq, common.stamp_ns(msg.header.stamp),
+                                (setpoint, msg.move_id, msg.phase, msg.last, msg.move_sample),
+                                arrival)
             return
         if self.expected_seq is not None and msg.seq < self.expected_seq:
             if self.expected_seq - msg.seq > 1:
@@ -201,9 +218,11 @@ class RigSimulatorNode(common.SuiteNode):
         self.expected_seq = msg.seq + 1
 
     def _realtime_loop(self):
-        period = self.period_ns
-        t0 = time.perf_counter_ns()
-        wall0 = self.get_clock().now().nanoseconds  # the node's clock (use_sim_time)
+        from zvshape_ros.nodes.rig_link import realtime_tick
+
+        period, t0 = self.period_ns, self._t0
+        # the node's clock (use_sim_time), shifted by the two-host tests' offset hook
+        wall0 = self.get_clock().now().nanoseconds + rig_clock_offset_ns()
         k = 0
         while not self._stop.is_set():
             deadline = t0 + k * period
@@ -213,14 +232,15 @@ class RigSimulatorNode(common.SuiteNode):
             while time.perf_counter_ns() < deadline:
                 pass
             tick_wall = wall0 + k * period
-            applied = None
-            with self._lock:
-                item = self._source.take(tick_wall)
-                if item is not None:
-                    applied = self._apply(*item)
-                else:
-                    self._guard.tick()
-            self._publish(self.sim.step(applied), tick_wall - self._source.delay_ns + period)
+            if self._traj is None:
+                realtime_tick(self, k, tick_wall)
+            else:
+                with self._lock:
+                    item = self._traj.take(tick_wall)
+                    applied = self._apply(*item) if item is not None else None
+                    if item is None:
+                        self._guard.tick()
+                self._publish(self.sim.step(applied), tick_wall + period)
             k += 1
 
     # --- life cycle ---
@@ -237,7 +257,7 @@ class RigSimulatorNode(common.SuiteNode):
             self.get_logger().info(
                 f"setpoints received {self.received}, applied {hold.applied}, "
                 f"ticks held {hold.held}, dropped as late {hold.dropped}, refused "
-                f"{self._guard.refused}")
+                f"{self._guard.refused}, watchdog stops {self._link.watchdog.trips}")
         else:
             self.get_logger().info(f"setpoints received {self.received}, missing {self.missing}, "
                                    f"refused {self._guard.refused}")
