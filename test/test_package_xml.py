@@ -21,8 +21,8 @@ MODULE_KEYS = {"numpy": "python3-numpy", "scipy": "python3-scipy",
                "mcap_ros2": "python3-mcap-ros2-support", "pytest": "python3-pytest",
                "setuptools": "python3-setuptools", "websockets": "python3-websockets",
                "foxglove": "python3-foxglove-sdk-pip"}
-#: Modules of the repository itself (the package, test helpers imported by other tests).
-OWN = {"zvshape_ros", "helpers", "conftest"}
+#: Modules of the repository itself (the package, the test modules and helpers the tests import).
+OWN = {"zvshape_ros"} | {p.stem for p in (REPO / "test").glob("*.py")}
 
 
 def imports(*folders):
