@@ -62,6 +62,35 @@ def test_seq_hold_counts_late_setpoints_and_follows_a_new_stream():
         SeqHold(-1, PERIOD)
 
 
+@pytest.mark.parametrize("first_lag,later_lag", [(40.3, 2.3), (2.3, 40.3)])
+def test_realtime_link_retimes_between_moves_without_a_sample_missing(first_lag, later_lag):
+    # the first setpoints of a hold came late (a loaded start) and the later ones early, or
+    # the other way round: the hold's time line walks a tick per RETIME_EVERY towards the
+    # arrivals, and the outputs, stamped on the stream's time line, keep one per period
+    link = RealtimeLink(delay_ticks=5, period_ns=PERIOD, timeout_ticks=50, fd=1.42, zeta=0.15,
+                        rate=1000.0)
+    n, stamps, kinds = 6000, [], []
+    arrivals = {k: k + (first_lag if k < 200 else later_lag) for k in range(n)}
+    pending = sorted(arrivals, key=arrivals.get)
+    offset0 = None
+    for tick in range(n + 100):
+        while pending and arrivals[pending[0]] <= tick:
+            k = pending.pop(0)
+            link.push(k, k * PERIOD, ((0.0, 0.0, 0.0), 0, 0, False, 0), arrival_tick=arrivals[k])
+        offset0 = link.hold.offset if offset0 is None else offset0
+        kind, _ = link.next(tick, lambda: (0.0, 0.0, 0.0))
+        kinds.append(kind)
+        if kind == "catch-up":
+            stamps.append(link.hold.stamp_at(tick - 1) + PERIOD)
+            kind, _ = link.next(tick, lambda: (0.0, 0.0, 0.0), retime=False)
+        if kind != "skip" and link.hold.stamp_at(tick) is not None:
+            stamps.append(link.hold.stamp_at(tick) + PERIOD)
+    # it did retime: a tick passed over (arrivals got earlier) or a tick repeated (later)
+    walked = kinds.count("catch-up") if later_lag < first_lag else kinds.count("skip")
+    assert walked == abs(link.hold.offset - offset0) > 30, (walked, link.hold.offset, offset0)
+    assert np.all(np.diff(stamps) == PERIOD), np.unique(np.diff(stamps))
+
+
 def test_watchdog_trips_only_in_a_move_and_waits_for_a_new_one():
     dog = LinkWatchdog(timeout_ticks=50)
     assert not any(dog.tick(None) for _ in range(500))          # between moves: nothing

@@ -38,9 +38,17 @@ def realtime_tick(node, k, tick_wall_ns):
         now = sim.current()
         return sim.position, now.carriage_velocity, now.carriage_acceleration
 
-    applied = None
+    applied, caught = None, None
     with node._lock:
         kind, payload = link.next(k, state)
+        if kind == "catch-up":
+            # the time line moved a tick forward between moves: the tick it passed over
+            # is stepped and published now too (no sample missing from the record)
+            if payload is None:
+                node._guard.tick()
+            caught = (sim.step(None if payload is None else node._apply(*payload)),
+                      link.hold.stamp_at(k - 1) + node.period_ns)
+            kind, payload = link.next(k, state, retime=False)
         if kind == "setpoint":
             applied = node._apply(*payload)
         elif kind == "stop":
@@ -61,6 +69,8 @@ def realtime_tick(node, k, tick_wall_ns):
     stamp = link.hold.stamp_at(k)
     stamp = (tick_wall_ns - link.hold.delay * node.period_ns if stamp is None else stamp) \
         + node.period_ns
+    if caught is not None:
+        node._publish(*caught)
     sample = sim.step(applied)
     if kind != "skip":
         node._publish(sample, stamp)

@@ -321,11 +321,15 @@ class RealtimeLink:
     def stopping(self):
         return self._stop is not None
 
-    def next(self, tick, state):
+    def next(self, tick, state, retime=True):
         """What tick ``tick`` applies: ``("setpoint", item)``, ``("stop", row)`` (a row of
         the rig's own stop), ``("extrapolate", row)`` (in a move, the setpoint due has not
-        come: the last one carried on), ``("hold", None)`` or ``("skip", None)`` (between
-        moves, the time line was moved one tick back: publish nothing for this tick).
+        come: the last one carried on), ``("hold", None)``, ``("skip", None)`` (between
+        moves, the time line was moved one tick back: publish nothing for this tick) or
+        ``("catch-up", item or None)`` (between moves, the time line was moved one tick
+        forward: the setpoint it passes over, to be applied and published now, before this
+        tick's own, which ``next(tick, state, retime=False)`` then gives; so the outputs
+        keep one sample per period of the stream's time line).
 
         ``state()`` gives the carriage's ``(position, velocity, acceleration)``, the start
         of a stop if the watchdog trips at this tick (then :attr:`trip` is set)."""
@@ -336,9 +340,12 @@ class RealtimeLink:
                     self.ignored += 1
                 return "stop", tuple(row)
             self._stop = None
-        if tick % RETIME_EVERY == 0 and not self.watchdog.moving and self.hold.idle() \
-                and self.hold.retime() > 0:
-            return "skip", None
+        if retime and tick % RETIME_EVERY == 0 and not self.watchdog.moving and self.hold.idle():
+            step = self.hold.retime()
+            if step > 0:
+                return "skip", None
+            if step < 0:
+                return "catch-up", self.hold.take(tick - 1)
         item = self.hold.take(tick)
         if item is not None and not self.watchdog.accepts(item[1], item[2]):
             self.ignored += 1
