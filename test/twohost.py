@@ -110,7 +110,11 @@ class Deployment:
         # generous waits: the machine running the tests is shared and loaded (the defaults
         # are for a rig computer of its own): a recorder seconds behind still gets its bag whole
         base["player"].update(service_timeout=40.0, rig_wait=15.0)
-        base.setdefault("recorder", {}).update(report_wait=10.0, stream_wait=25.0)
+        # the recorder bridges a link outage of up to player_timeout (the streams are
+        # reliable with 10 s of history: the bag is repaired once the link is back); the
+        # tests cut it for 1 s, the default 1 s would close the bag
+        base.setdefault("recorder", {}).update(report_wait=10.0, stream_wait=25.0,
+                                               player_timeout=3.0)
         if clock == "realtime":
             # a loaded 2-core machine stalls a process for 0.1 s at times: a 0.25 s latency
             # budget (default 0.05) and watchdog (default 0.05) keep such stalls from
