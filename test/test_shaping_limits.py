@@ -12,7 +12,6 @@ import types
 
 import numpy as np
 import pytest
-import scipy
 
 from zvshape_ros.errors import InputError, echo
 from zvshape_ros.shaping import METHODS, Mode, design_move, feasible_slope, predict
@@ -119,11 +118,12 @@ def test_every_method_carries_its_damping_limit(method):
 
 @pytest.mark.parametrize("method", ["ei", "zv_negative", "zv_negative_unity"])
 def test_damping_limit_refuses_before_any_solver_runs(monkeypatch, method):
-    # the methods whose kernels come from fsolve: beyond max_damping_ratio no solver is tried
+    # the methods whose kernels come from a solver: beyond max_damping_ratio none is tried
+    # (shapers.newton, numpy only, replaced scipy.optimize.fsolve: issue 11 §4)
     def no_solver(*args, **kwargs):
-        raise AssertionError("fsolve ran for a refused damping ratio")
+        raise AssertionError("a solver ran for a refused damping ratio")
 
-    monkeypatch.setattr(scipy.optimize, "fsolve", no_solver)
+    monkeypatch.setattr(shapers, "newton", no_solver)
     rec = METHODS[method]
     z = round(rec.max_damping_ratio + 0.01, 6)
     limit = rf"must be <= {rec.max_damping_ratio:g} for {method}"

@@ -6,11 +6,11 @@ import dataclasses
 import math
 
 import numpy as np
-import scipy
 
 from zvshape_ros.errors import InputError
 
 from . import closedform, evaluation, quadrature, statespace
+from ._numeric import brentq
 from .foh import foh_integral_rows, foh_row
 from .kernels import BASES
 from .modes import Mode, as_modes, finite_positive  # noqa: F401 - Mode: the doctests
@@ -545,4 +545,4 @@ def _fig6_ta(kernel, unshaped, post, dv, dy, min_ta, method, max_ta=None):
     hi = min(max(2 * lo, 1.0), top)
     while ratio(hi) < target:
         hi = min(2 * hi, top)
-    return scipy.optimize.brentq(lambda x: ratio(x) - target, lo, hi, xtol=1e-13, rtol=1e-14)
+    return brentq(lambda x: ratio(x) - target, lo, hi, xtol=1e-13, rtol=1e-14)

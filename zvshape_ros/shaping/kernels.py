@@ -24,10 +24,10 @@ import math
 from math import comb, factorial
 
 import numpy as np
-import scipy
 
 from zvshape_ros.errors import InputError
 
+from ._numeric import brentq
 from .quadrature import support_nodes
 from .unshaped import COSINE_SERIES, cosine_series, trapezium_knots
 
@@ -209,7 +209,7 @@ def first_spectral_zero(name):
     if not idx.size:
         raise InputError("base", name, "a function with a spectral zero")
     i = idx[0]
-    return scipy.optimize.brentq(ct, grid[i], grid[i + 1], xtol=1e-15, rtol=1e-15)
+    return brentq(ct, grid[i], grid[i + 1], xtol=1e-15, rtol=1e-15)
 
 
 _ZERO_CACHE = {}

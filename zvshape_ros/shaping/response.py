@@ -16,10 +16,10 @@ e^(p t)): its amplitude 2 |r eta_N| equals sqrt(x^2 + ((x' + zeta w0 x)/w_d)^2).
 from __future__ import annotations
 
 import numpy as np
-import scipy
 
 from zvshape_ros.errors import InputError
 
+from ._numeric import first_order
 from .foh import foh_coeffs, foh_row
 from .modes import Mode, as_modes
 from .quadrature import moments
@@ -30,8 +30,8 @@ _ORDER = {"acceleration": 0, "velocity": 1, "displacement": 2}
 
 def _mode_eta(u, h, p):
     lam, alpha, beta = foh_coeffs(p, h)
-    eta = scipy.signal.lfilter([beta, alpha], [1.0, -lam], u.astype(complex))
-    # lfilter starts from eta_0 = beta u_0; the true state at t = 0 is 0.
+    eta = first_order(beta, alpha, lam, u.astype(complex))
+    # the recursion starts from eta_0 = beta u_0; the true state at t = 0 is 0.
     if u[0] == 0:
         return eta
     return eta - beta * u[0] * np.exp(np.arange(len(u)) * (p * h))

@@ -32,11 +32,12 @@ import math
 from typing import Callable
 
 import numpy as np
-import scipy
 
 from zvshape_ros.errors import InputError
 
+from ._numeric import newton
 from .kernels import base_duration, base_kernel, convolve, impulse_kernel
+from .modes import Mode
 
 EI_TOLERANCE = 0.05
 OAT_DELAY_FACTOR = 0.2  # T = 0.2 T0 = 0.2 / f0 (Sec. 4, item 1)
@@ -48,6 +49,8 @@ EI_CACHE_SIZE = 256
 #: Hard cap on the impulses of a multi-mode kernel (their number is the product over the
 #: modes, eq. 23: 50 ZV modes would be 2^50), checked before it is built.
 MAX_KERNEL_IMPULSES = 4096
+#: Steps in zeta of the negative ZV shapers' fallback continuation (``_solve_times``).
+CONTINUATION_STEPS = 16
 
 
 def _zv_K(mode):
@@ -67,24 +70,39 @@ def zvd_kernel(mode, **_):
 
 
 def _solve_times(mode, amps, guess_periods):
-    """Times t2, t3 (s) making sum A_j exp(-s1 t_j) = 0 for fixed amplitudes (eq. 3)."""
-    p = mode.pole
+    """Times t2, t3 (s) making sum A_j exp(-s1 t_j) = 0 for fixed amplitudes (eq. 3).
+
+    Newton steps of at most 0.02 periods from the undamped guess; where they end on
+    another root (heavy damping: t2 and t3 close in), by continuation in zeta from 0.
+    """
     amps = np.asarray(amps, dtype=float)
-    scale = 1.0 / mode.fd
 
-    def eq(x):
-        t = np.concatenate([[0.0], x * scale])
-        z = np.sum(amps * np.exp(-p * t))
-        return [z.real, z.imag]
+    def equations(p, scale):
+        def eq(x):
+            t = np.concatenate([[0.0], x * scale])
+            z = np.sum(amps * np.exp(-p * t))
+            return [z.real, z.imag]
+        return eq
 
+    def good(x, res):
+        return res <= 1e-11 and 0 < x[0] < x[1]
+
+    eq = equations(mode.pole, 1.0 / mode.fd)
     with np.errstate(all="ignore"):  # wild iterates overflow; judged by the residual
-        x, info, ier, msg = scipy.optimize.fsolve(eq, guess_periods, full_output=True, xtol=1e-14)
+        x, msg = newton(eq, guess_periods, xtol=1e-14, max_step=0.02)
         res = max(abs(v) for v in eq(x))
-    # judge by the residual: fsolve reports "xtol too small" once it is at rounding level
-    if not res <= 1e-11 or not (0 < x[0] < x[1]):
+        if not good(x, res):
+            x = np.asarray(guess_periods, dtype=float)
+            for z in np.linspace(0.0, mode.zeta, CONTINUATION_STEPS + 1)[1:-1]:
+                x, _ = newton(equations(Mode.from_damped(1.0, float(z)).pole, 1.0), x,
+                              xtol=1e-14, max_step=0.02)
+            x, msg = newton(eq, x, xtol=1e-14, max_step=0.02)
+            res = max(abs(v) for v in eq(x))
+    # judged by the residual, whatever made the iteration stop
+    if not good(x, res):
         raise InputError("zeta", mode.zeta, "a damping ratio the negative shaper can be solved for",
-                         "fsolve: " + " ".join(str(msg).split()))
-    return np.concatenate([[0.0], x * scale])
+                         f"Newton iteration: {msg}, residual {res:.3g}")
+    return np.concatenate([[0.0], x / mode.fd])
 
 
 def zv_negative_kernel(mode, **_):
@@ -150,7 +168,7 @@ def oat_kernel(mode, delay=None, **_):
 
 
 def _ei_solve(zeta, x0, vtol):
-    """One fsolve of the EI conditions from ``x0``: (x, max residual, message)."""
+    """One Newton solve of the EI conditions from ``x0``: (x, max residual, message)."""
     q = math.sqrt(1 - zeta ** 2)
     w0 = 2 * math.pi / q  # f_d = 1
 
@@ -173,9 +191,9 @@ def _ei_solve(zeta, x0, vtol):
                 zl.real, zl.imag, zh.real, zh.imag]
 
     with np.errstate(all="ignore"):  # wild iterates overflow; judged by the residual
-        x, info, ier, msg = scipy.optimize.fsolve(eqs, x0, full_output=True, xtol=1e-13)
+        x, msg = newton(eqs, x0, xtol=1e-13)
         res = max(map(abs, eqs(x)))
-    return x, (res if np.isfinite(res) else math.inf), " ".join(str(msg).split())
+    return x, (res if np.isfinite(res) else math.inf), f"Newton iteration: {msg}"
 
 
 _EI_TABLE = []  # (zeta, x) every EI_TABLE_STEP from 0 (by continuation), built on first use
@@ -199,8 +217,8 @@ def _ei_guess(zeta, vtol):
 def _ei_solution(zeta, vtol=EI_TOLERANCE):
     """EI amplitudes and times in units of T_d = 1/f_d for f_d = 1 (cached per zeta).
 
-    From the tabulated solution nearest below zeta (from the undamped guess alone fsolve
-    stalls at scattered zeta in [0.1, 0.7]); failing that, by continuation from it.
+    From the tabulated solution nearest below zeta (from the undamped guess alone scipy's
+    fsolve stalled at scattered zeta in [0.1, 0.7]); failing that, by continuation from it.
     """
     z0, x0 = _ei_guess(zeta, vtol)
     x, res, msg = _ei_solve(zeta, x0, vtol)

@@ -20,7 +20,7 @@ the integral by Gauss-Legendre on every smooth piece of v (intervals that contai
 breakpoint of v are split there; the integrand is entire on each piece, and the number of
 nodes, 4 to 16, is chosen from its fastest phase change per sample), and a
 Dirac impulse c at s adds e^(A (t - s)) b c.  The cost is O(N D^2) for N samples and D
-cells, with the recursion itself run per cell by ``scipy.signal.lfilter`` (e^(A h) is block
+cells, with the recursion itself run per cell by ``_numeric.first_order`` (e^(A h) is block
 lower triangular because each cell only listens to earlier ones).  Two integrator cells
 appended after the output give the running integrals (and, over the kernel alone, the
 exact moments that fix the amplitude, eqs. 15 and 19).
@@ -38,8 +38,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import scipy
 
+from ._numeric import expm, first_order
 from .piecewise import expand_rows
 from .quadrature import moments
 from .unshaped import ua_elements
@@ -137,7 +137,7 @@ class Realisation:
         m = max(1, int(math.ceil(4.0 * norm * h)))  # anchors h/m apart: ||A d|| <= 1/8
         step = h / m
         anchors = np.arange(m + 1) * step
-        E = scipy.linalg.expm(anchors[:, None, None] * self.A[None])
+        E = expm(anchors[:, None, None] * self.A[None])
         idx = np.clip(np.rint(taus / step).astype(int), 0, m)
         d = taus - anchors[idx]
         powers = [self.b]
@@ -372,7 +372,7 @@ def sample(kernel, ua, k, rate, n, integrals=False):
             x0 += contrib[at0].sum(axis=0)
         if np.any(~at0):
             np.add.at(U, j[~at0] - 1, contrib[~at0])
-    X = _recur(scipy.linalg.expm(sys_.A * h), U, x0, sys_.cells)
+    X = _recur(expm(sys_.A * h), U, x0, sys_.cells)
     y = X @ sys_.output if kernel.cascade else v(t)
     if integrals:
         return y, X[:, -2], X[:, -1]
@@ -394,11 +394,11 @@ def _recur(Phi, U, x0, cells):
             W += Phi[s:s + size, :s] @ X[:s, :-1]
         if size == 1:
             phi = Phi[s, s]
-            X[s, 1:] = scipy.signal.lfilter([1.0], [1.0, -phi], W[0], zi=[phi * x0[s]])[0]
+            X[s, 1:] = first_order(1.0, 0.0, phi, W[0], zi=phi * x0[s])
         else:  # the diagonal block is multiplication by phi = e^(lam h)
             phi = complex(Phi[s, s], Phi[s + 1, s])
             z0 = complex(x0[s], x0[s + 1])
-            y = scipy.signal.lfilter([1.0], [1.0, -phi], W[0] + 1j * W[1], zi=[phi * z0])[0]
+            y = first_order(1.0, 0.0, phi, W[0] + 1j * W[1], zi=phi * z0)
             X[s, 1:], X[s + 1, 1:] = y.real, y.imag
     return X.T
 
@@ -414,7 +414,7 @@ def kernel_moments(kernel):
     times, weights = kernel.times[order], kernel.weights[order]
     L = float(kernel.length)
     gaps = np.diff(np.concatenate([[0.0], times, [L]]))
-    E = scipy.linalg.expm(np.clip(gaps, 0.0, None)[:, None, None] * sys_.A[None])
+    E = expm(np.clip(gaps, 0.0, None)[:, None, None] * sys_.A[None])
     x = np.zeros(sys_.dim)
     for i, w in enumerate(weights):
         x = E[i] @ x + sys_.b * w
