@@ -6,8 +6,10 @@ started) and a whole ``zvshape plan ...`` run, in fresh processes of the venv's 
 (a) the wall time, median of N runs, minus that of ``python -c pass`` measured in the
 same loop (the interpreter, site and the ROS wheels' bootstrap .pth), and (b) the sum of
 ``python -X importtime`` self times (each module's own import, all of them) minus that
-of ``python -c pass``.  Aim: under 0.3 s for --help and plan's start.  The whole plan run
-also imports what its design uses (scipy.optimize, scipy.signal, ...): shown, not aimed.
+of ``python -c pass``.  Aims (issue 11 §4): under 0.3 s of wall time for --help and
+plan's start, and under 0.3 s of import time for the whole plan run (its wall time also
+holds the design itself, which is not import).  The design imports numpy only
+(zvshape_ros.shaping._numeric in place of scipy's brentq, fsolve, lfilter and expm).
 """
 
 import argparse
@@ -77,7 +79,10 @@ def main(argv=None):
         heavy = sorted(m for m in mods - base_mods if m.split(".")[0] in ("numpy", "scipy", "rclpy",
                                                                         "matplotlib", "yaml"))
         tops = sorted({m.split(".")[0] for m in heavy})
-        aim = "" if "whole" in name else ("  [aim < 300 ms: " + ("met" if w - b < 0.3 else "NOT met") + "]")
+        if "whole" in name:
+            aim = "  [aim < 300 ms of imports: " + ("met" if imp - ib < 0.3 else "NOT met") + "]"
+        else:
+            aim = "  [aim < 300 ms wall: " + ("met" if w - b < 0.3 else "NOT met") + "]"
         print(f"{name:30s} +{(w - b) * 1e3:6.0f} ms wall, +{(imp - ib) * 1e3:6.0f} ms of imports "
               f"({len(mods - base_mods)} modules; heavy: {', '.join(tops) or 'none'}){aim}")
     return 0

@@ -348,8 +348,8 @@ MAX_DAMPING_WHY_DEFAULT = ("beyond 0.99, f0 = f_d / sqrt(1 - zeta^2) > 7 f_d: th
                            "outruns the 20 x f_d sample rate and e^(-zeta w0 t) spans > 44 "
                            "e-folds in one period")
 MAX_DAMPING_WHY = {
-    "ei": "fsolve stops converging for the EI conditions from zeta ~ 0.655 on, even by "
-          "continuation in zeta",
+    "ei": "the EI conditions stop being solvable from zeta ~ 0.67 on, even by continuation "
+          "in zeta (scipy's fsolve stopped at ~0.655, the Newton solver at ~0.67)",
     "zv_negative": "the negative ZV impulse times have no solution from zeta ~ 0.96 on",
     "zv_negative_unity": "the UM-ZV impulse times stop converging from zeta ~ 0.76 on",
     "oat": "from zeta ~ 0.94 on f0 = f_d / sqrt(1 - zeta^2) outruns the 20 x f_d sample "
