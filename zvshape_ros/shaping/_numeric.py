@@ -242,7 +242,8 @@ def _recursion(lam, w):
     for j in range(1, B):
         Y[j] += lam * Y[j - 1]
     # lam^(j+1), |.| <= 1 for |lam| <= 1, from the given lam in extended precision: the
-    # carry multiplies by lam^B n/B times, so its rounding must stay at half an ulp
+    # carry multiplies by lam^B n/B times, so its rounding must stay at half an ulp (where
+    # long double is double, as on Windows, the error grows towards n eps instead)
     ext = np.clongdouble if np.iscomplexobj(w) else np.longdouble
     powers = np.cumprod(np.full(B, lam, dtype=ext)).astype(w.dtype)
     carry = _recursion(powers[-1], Y[-1].copy())  # the true end value of each block
