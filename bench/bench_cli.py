@@ -58,6 +58,16 @@ def import_seconds(args, env):
     return total * 1e-6, names
 
 
+def median_imports(args, env, runs=5):
+    """Median over ``runs`` starts of ``import_seconds`` (one start is noisy on a shared
+    machine), and the modules of the last."""
+    seconds = []
+    for _ in range(runs):
+        s, names = import_seconds(args, env)
+        seconds.append(s)
+    return statistics.median(seconds), names
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=9)
@@ -70,12 +80,12 @@ def main(argv=None):
         for name, a in CASES.items():
             rows[name].append(wall(a, env))
     b = statistics.median(base)
-    ib, base_mods = import_seconds(None, env)
+    ib, base_mods = median_imports(None, env)
     print(f"baseline python -c pass: {b * 1e3:.0f} ms wall (median of {args.repeat}), "
-          f"{ib * 1e3:.0f} ms of imports")
+          f"{ib * 1e3:.0f} ms of imports (median of 5)")
     for name, a in CASES.items():
         w = statistics.median(rows[name])
-        imp, mods = import_seconds(a, env)
+        imp, mods = median_imports(a, env)
         heavy = sorted(m for m in mods - base_mods if m.split(".")[0] in ("numpy", "scipy", "rclpy",
                                                                         "matplotlib", "yaml"))
         tops = sorted({m.split(".")[0] for m in heavy})
