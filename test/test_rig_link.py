@@ -91,6 +91,53 @@ def test_realtime_link_retimes_between_moves_without_a_sample_missing(first_lag,
     assert np.all(np.diff(stamps) == PERIOD), np.unique(np.diff(stamps))
 
 
+def test_after_its_stop_the_rig_applies_no_hold_setpoint_even_when_it_retimes():
+    # the two-host link test: after the rig's own stop the link came back and the player's
+    # hold setpoints (at the end of its own stop ramp, 39 mm further) arrived late, then
+    # on time; the hold's time line walked forward, and the setpoint a catch-up passed
+    # over went to the carriage unfiltered (a 39 mm step, a 15 deg swing). Now a catch-up
+    # passes the watchdog too: nothing but a new move's pre-roll is applied.
+    link = RealtimeLink(delay_ticks=5, period_ns=PERIOD, timeout_ticks=50, fd=1.42, zeta=0.15,
+                        rate=1000.0)
+    state = (0.26, 0.1, 0.0)
+    for k in range(300):
+        link.push(k, k * PERIOD, ((0.2 + k * 1e-4, 0.1, 0.0), 3, 2, False, k), arrival_tick=k + 0.2)
+    kinds = [link.next(tick, lambda: state)[0] for tick in range(1000)]
+    assert link.trip is not None and "stop" in kinds
+    hold = ((0.3036, 0.0, 0.0), 0, 0, False, 0)
+    arrivals = {k: k + (300.2 if k < 1500 else 5.2) for k in range(1000, 6000)}
+    pending = sorted(arrivals, key=arrivals.get)
+    out = []
+    for tick in range(1000, 6000):
+        while pending and arrivals[pending[0]] <= tick:
+            k = pending.pop(0)
+            link.push(k, k * PERIOD, hold, arrival_tick=arrivals[k])
+        kind, payload = link.next(tick, lambda: state)
+        out.append((kind, payload))
+        if kind == "catch-up":
+            out.append(link.next(tick, lambda: state, retime=False))
+    catch_ups = [p for k, p in out if k == "catch-up"]
+    assert len(catch_ups) > 30                               # it did walk the time line
+    assert all(p is None for p in catch_ups), catch_ups[:3]
+    assert not [k for k, _ in out if k == "setpoint"]        # no hold applied after the stop
+    assert link.ignored > 3500                              # every hold that came
+
+
+def test_guard_checks_the_first_setpoint_after_a_reset_against_the_carriage():
+    from zvshape_ros.rig import SetpointGuard
+
+    guard = SetpointGuard(0.005)
+    assert guard.accept(0.26, position=0.26)
+    guard.reset()                              # the rig's own stop ended here
+    for _ in range(1000):                      # held for a second: no widening now
+        guard.tick()
+    assert not guard.accept(0.3036, position=0.2647)     # a 39 mm step
+    assert guard.accept(0.2650, position=0.2647)         # where the carriage is
+    for _ in range(10):                        # lost setpoints mid-move still widen it
+        guard.tick()
+    assert guard.accept(0.2650 + 0.04, position=0.2650)
+
+
 def test_watchdog_trips_only_in_a_move_and_waits_for_a_new_one():
     dog = LinkWatchdog(timeout_ticks=50)
     assert not any(dog.tick(None) for _ in range(500))          # between moves: nothing

@@ -52,7 +52,9 @@ def realtime_tick(node, k, tick_wall_ns):
         if kind == "setpoint":
             applied = node._apply(*payload)
         elif kind == "stop":
-            node._guard.accept(payload[0], sim.position)  # the guard follows the stop
+            # the rig's own stop: afterwards the first setpoint applied must lie within one
+            # tick's step of where the carriage came to rest (however long it held)
+            node._guard.reset()
             applied = payload
         elif kind == "extrapolate":
             node._guard.tick()

@@ -345,7 +345,12 @@ class RealtimeLink:
             if step > 0:
                 return "skip", None
             if step < 0:
-                return "catch-up", self.hold.take(tick - 1)
+                passed = self.hold.take(tick - 1)
+                if passed is not None and not self.watchdog.accepts(passed[1], passed[2]):
+                    self.ignored += 1          # after a trip, as at any tick
+                    passed = None
+                self.watchdog.tick(None if passed is None else passed[1:4])
+                return "catch-up", passed
         item = self.hold.take(tick)
         if item is not None and not self.watchdog.accepts(item[1], item[2]):
             self.ignored += 1

@@ -364,8 +364,9 @@ class SetpointGuard:
     """Refuses setpoints that jump, as a drive's following-error limit would.
 
     A setpoint is accepted when it lies within ``max_step`` per tick of the last accepted
-    one (the first one: of the carriage's position); ticks without a setpoint (lost in a
-    gap) widen the allowance, refused ones do not. A refused setpoint is not applied -- the
+    one; ticks without a setpoint (lost in a gap) widen the allowance, refused ones do not.
+    The first one (and the first after :meth:`reset`) must lie within ``max_step`` of the
+    carriage's position, however long the rig has held: a carriage at rest never steps. A refused setpoint is not applied -- the
     rig holds the last accepted one -- so a restarted player or rig can never command a
     step of the carriage, however long it insists; :attr:`refused` counts them.
 
@@ -398,8 +399,11 @@ class SetpointGuard:
     def accept(self, setpoint_position, position):
         """Whether to apply a setpoint at ``setpoint_position`` [m]; ``position`` is the
         carriage's (used before any setpoint was accepted)."""
-        ref = position if self._last is None else self._last
-        if abs(setpoint_position - ref) <= self.max_step * self._ticks:
+        if self._last is None:
+            ref, allowance = position, self.max_step
+        else:
+            ref, allowance = self._last, self.max_step * self._ticks
+        if abs(setpoint_position - ref) <= allowance:
             self._last, self._ticks = float(setpoint_position), 1
             return True
         self.refused += 1
