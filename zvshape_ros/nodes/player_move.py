@@ -138,6 +138,7 @@ class MoveRun:
                 predicted_peak=plan.predicted_peak, predicted_residual=plan.predicted_residual)
             plan_msg.header.stamp = node.get_clock().now().to_msg()
             node.plan_pub.publish(plan_msg)
+            self._wait_matched()
             kind, message = self._stream_and_watch()
             if self._rig_lost:
                 message = self._rig_word(message)
@@ -160,6 +161,7 @@ class MoveRun:
         node = self.node
         node._wait_for_rig()
         node._check_playable(pos, vel)
+        self._wait_matched()
         self.move_id = node._new_move_id()
         self.prog = MoveProgram(self.move_id, pos, vel, acc)
         self._stream_and_watch()
@@ -192,14 +194,30 @@ class MoveRun:
         self._rec_started = time.monotonic()
         if rec.message:
             node.get_logger().warning(f"recorder: {rec.message}")
-        # Our side of the match with every subscriber the graph knows (the recorder's
-        # raw subscriptions included): a sample published before is not delivered.
-        deadline = time.monotonic() + self.params["service_timeout"]
+
+    def _wait_matched(self):
+        """Our side of the match with every subscriber of the stream the graph knows (the
+        rig's, the recorder's raw one), and with one at least, within ``service_timeout``.
+
+        The stream is volatile: a sample published before a subscription matched is not
+        delivered to it. A rig whose state the player gets may still not be matched the
+        other way (discovery runs per endpoint; seen on a loaded machine: the rig got a
+        move from its middle and refused the 31 mm step)."""
+        node = self.node
         topic = node.stream_topic
-        while (node.stream.subscription_count() < node.count_subscribers(topic)
-               and time.monotonic() < deadline):
+
+        def matched():
+            return node.stream.subscription_count() >= max(1, node.count_subscribers(topic))
+        deadline = time.monotonic() + self.params["service_timeout"]
+        while not matched() and time.monotonic() < deadline and not node._shutting_down.is_set():
             time.sleep(0.01)
             self.feedback()
+        if not matched():
+            raise MoveFailed(
+                f"{node.resolved(topic)} is matched to {node.stream.subscription_count()} of "
+                f"the {node.count_subscribers(topic)} subscriptions the graph knows within "
+                f"service_timeout = {self.params['service_timeout']:g} s: the rig (or "
+                "controller) would not get the move; nothing moved")
 
     def _watch_recorder(self):
         if not self.recording or ("recorder" in self.lost and self._rec_lost_at is None):
