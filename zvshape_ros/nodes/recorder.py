@@ -73,8 +73,8 @@ def header_stamp_ns(data):
 class _Recording:
     """One open (or just closed) bag and what was written to it."""
 
-    def __init__(self, bag, move_id):
-        self.bag, self.move_id = bag, move_id
+    def __init__(self, bag, move_id, topics):
+        self.bag, self.move_id, self.topics = bag, move_id, topics
         self.path = str(bag.path)
         self.reported = False
         self.last_stamp = {}          # stream topic -> header stamp of the last written [ns]
@@ -102,12 +102,15 @@ class RecorderNode(common.SuiteNode):
         # the suite's topics resolved in this recorder's namespace: a bag holds its own
         # suite's messages only, under the names they had in the graph (/crane_a/gyro)
         self.streams = {self.resolved(t): v for t, v in STREAMS.items()}
-        self.streams.setdefault(self.resolved(self.params["joint_state_topic"]),
-                                (JointState, "sensor_msgs/msg/JointState"))
+        joint_states = self.resolved(self.params["joint_state_topic"])
+        #: written only to the bags of moves sent to a trajectory controller
+        self.controller_only = set() if joint_states in self.streams else {joint_states}
+        self.streams.setdefault(joint_states, (JointState, "sensor_msgs/msg/JointState"))
         self.per_move = {self.resolved(t): v for t, v in PER_MOVE.items()}
         #: the commands to a trajectory controller: written, not followed (no move id)
         self.commands = {self.resolved(self.params["trajectory_topic"]):
                          (JointTrajectory, "trajectory_msgs/msg/JointTrajectory")}
+        self.controller_only |= set(self.commands)
         self._subs = [self.writer.create_subscription(msg_type, topic, self._stream_fn(topic),
                                                       qos.STREAM_IN_QOS, raw=True)
                       for topic, (msg_type, _) in self.streams.items()]
@@ -159,7 +162,7 @@ class RecorderNode(common.SuiteNode):
 
         def write(data):
             rec = self.rec
-            if rec is None or rec.bag is None:
+            if rec is None or rec.bag is None or topic not in rec.topics:
                 return
             if self._write(rec, topic, data):
                 rec.last_stamp[topic] = header_stamp_ns(data)
@@ -171,7 +174,7 @@ class RecorderNode(common.SuiteNode):
     def _command_fn(self, topic):
         def write(data):
             rec = self.rec
-            if rec is not None and rec.bag is not None:
+            if rec is not None and rec.bag is not None and topic in rec.topics:
                 self._write(rec, topic, data)
         return self._guarded(write)
 
@@ -279,19 +282,27 @@ class RecorderNode(common.SuiteNode):
             bag = BagRecorder(root, request.label or "run", custom_data={
                 "move_id": request.move_id, "recorder": "zvshape_ros",
                 "namespace": self.get_namespace()})
+            # a move sent to a trajectory controller (someone publishes its command topic)
+            # gets the controller's topics too; a streamed one does not
+            controller = any(self.count_publishers(t) for t in self.commands)
+            topics = set(self.streams) | set(self.per_move) | set(self.commands)
+            if not controller:
+                topics -= self.controller_only
             for topic, (_, type_name) in self.streams.items():
-                bag.add_topic(topic, type_name, qos_profile(qos.STREAM_QOS))
+                if topic in topics:
+                    bag.add_topic(topic, type_name, qos_profile(qos.STREAM_QOS))
             for topic, (_, type_name, profile) in self.per_move.items():
                 bag.add_topic(topic, type_name, qos_profile(profile))
             for topic, (_, type_name) in self.commands.items():
-                bag.add_topic(topic, type_name, qos_profile(qos.COMMAND_QOS))
+                if topic in topics:
+                    bag.add_topic(topic, type_name, qos_profile(qos.COMMAND_QOS))
         except (BagError, OSError) as err:
             response.success = False
             response.message = f"cannot open a bag under {root}: {err}"
             self.get_logger().error(response.message)
             return response
         with self._cv:
-            self.rec = _Recording(bag, request.move_id)
+            self.rec = _Recording(bag, request.move_id, topics)
         late = [] if self._wait(lambda: not self._unmatched(), self.params["match_wait"]) \
             else self._unmatched()
         response.success, response.bag_path = True, str(bag.path)
