@@ -78,7 +78,11 @@ def test_two_suites_in_one_domain_each_move_runs_on_its_own_rig(start_node, ros_
         status, res[key], _ = suite.execute(timeout=120.0, method="proposed", distance=distance,
                                             duration=0.8, settle_time=3.0)
         assert status == GoalStatus.STATUS_SUCCEEDED, (key, res[key].message)
-        spin_until(ros_node, lambda: False, 1.0)   # the newest samples after the result
+        # the newest samples after the result: a test node starved beside ten nodes and two
+        # busy loops takes them seconds late, so wait for the move's end position to show
+        spin_until(ros_node, lambda: abs(seen[key][-1] - seen[key][mark[key]] - distance) < 1e-6,
+                   30.0)
+        spin_until(ros_node, lambda: False, 1.0)
         other = "b" if key == "a" else "a"
         still = seen[other][mark[other]:]
         assert len(still) > 20 and np.ptp(still) < 1e-9, (other, len(still), np.ptp(still))

@@ -230,7 +230,7 @@ def test_link_too_slow_for_the_streams_is_reported(hosts, domain, tmp_path):
         hosts.limit("200kbit", burst="4kb", latency="100ms")
 
     results, dep, *_ = run_moves(hosts, "stream-across", domain, tmp_path, [MOVE], "realtime",
-                                 marks=(0.0,), on_mark=throttle)
+                                 marks=(0.02,), on_mark=throttle)   # once the move streams
     hosts.unlimit()
     (result,) = results
     print(f"slow link: {result['message']!r}, stats {result['stats']}")
