@@ -257,10 +257,14 @@ class RecorderNode(common.SuiteNode):
             self.get_logger().info(text)
 
     # --- service (main thread) ---
-    def _unmatched(self):
-        """Topics whose subscription has not matched every publisher in the graph yet."""
+    def _unmatched(self, essential=()):
+        """Topics whose subscription has not matched every publisher in the graph yet, or
+        (``essential``) no publisher at all: this node's view of the graph can lag the
+        player's, which already streams to the rig (seen: a first bag whose gyro began
+        0.6 s late, after the pre-roll, while the evaluator had it all)."""
         return [sub.topic_name for sub in self._subs
-                if sub.get_publisher_count() < self.count_publishers(sub.topic_name)]
+                if sub.get_publisher_count() < max(self.count_publishers(sub.topic_name),
+                                                   int(sub.topic_name in essential))]
 
     def _wait(self, predicate, timeout):
         deadline = time.monotonic() + timeout
@@ -303,8 +307,12 @@ class RecorderNode(common.SuiteNode):
             return response
         with self._cv:
             self.rec = _Recording(bag, request.move_id, topics)
-        late = [] if self._wait(lambda: not self._unmatched(), self.params["match_wait"]) \
-            else self._unmatched()
+        # the streams every move has: the gyro, the carriage, the command
+        essential = {self.resolved(names.GYRO_TOPIC)} | (
+            set(self.commands) | (self.controller_only & set(self.streams)) if controller else
+            {self.resolved(names.CARRIAGE_TOPIC), self.resolved(names.SETPOINT_TOPIC)})
+        late = [] if self._wait(lambda: not self._unmatched(essential), self.params["match_wait"]) \
+            else self._unmatched(essential)
         response.success, response.bag_path = True, str(bag.path)
         self.get_logger().info(f"recording move {request.move_id} to {bag.path}")
         if late:
