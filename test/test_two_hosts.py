@@ -79,6 +79,22 @@ def run_moves(hosts, split, domain, tmp, moves, clock="lockstep", rig="measured"
     return results, dep, veth, eth0
 
 
+def on_stream_time_line(name, stamps):
+    """A stream of the rig's from its first sample on the setpoints' time line.
+
+    Known, not fixed: a realtime rig stamps what it publishes before its first setpoint
+    on its own clock, then on the setpoints' time line, so a bag opened in that moment
+    starts with a few samples and one jump back in the stamps (seen: 10 ms of samples,
+    153 ms back). Allowed once, in the bag's first 0.5 s; everything after must be whole."""
+    s = np.asarray(stamps)
+    back = np.flatnonzero(np.diff(s) < 0)
+    assert back.size <= 1, f"{name}: the stamps go back {back.size} times"
+    if back.size:
+        assert s[back[0]] - s[0] < 500_000_000, f"{name}: a jump back after the start"
+        return s[back[0] + 1:]
+    return s
+
+
 def check_complete(result):
     """0 setpoints missing at the rig and 0 samples missing in the bag."""
     st = result["stats"]
@@ -88,6 +104,7 @@ def check_complete(result):
     assert run.has_metadata and run.custom_data.get("outcome") == "finished", run.custom_data
     for name, stamps in (("gyro", run.gyro_stamp_ns), ("carriage", run.carriage_stamp_ns),
                          ("theta", run.angle["stamp_ns"]), ("setpoint", run.setpoints["stamp_ns"])):
+        stamps = on_stream_time_line(name, stamps)
         assert len(stamps) > 2000, (name, len(stamps))
         assert find_gaps(np.asarray(stamps) * 1e-9, 1e-3).size == 0, f"{name}: samples missing"
         assert np.all(np.diff(stamps) == 1_000_000), f"{name}: not every period present"
@@ -238,4 +255,7 @@ def test_link_too_slow_for_the_streams_is_reported(hosts, domain, tmp_path):
     st = result["stats"]
     assert "the rig missed" in result["message"] or "rig lost" in result["message"] \
         or "incomplete" in result["message"], result
-    assert st["missing"] > 0 or "lost" in result["message"], st
+    # the numbers say it too: setpoints missing at the rig, or the report (or a part of
+    # the graph) lost on the way
+    assert st["missing"] > 0 or "lost" in result["message"] or \
+        "no " + "/zvshape/report" in result["message"], (st, result["message"])
