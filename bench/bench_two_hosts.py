@@ -35,7 +35,7 @@ arrival, stamp = [], []
 def on(msg):
     arrival.append(time.time_ns())
     stamp.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
-node.create_subscription(Setpoint, names.SETPOINT_TOPIC, on, STREAM_IN_QOS)
+node.create_subscription(Setpoint, names.resolve(names.SETPOINT_TOPIC), on, STREAM_IN_QOS)  # the suite's namespace
 deadline = time.monotonic() + 60.0
 while len(arrival) < 500 and time.monotonic() < deadline:   # warm up: the stream flows
     rclpy.spin_once(node, timeout_sec=0.05)
