@@ -245,11 +245,13 @@ class SuiteUnderTest:
         """Wait until the (re)started ``name`` serves and the test node sees it (a dead
         server's entry can linger in the graph for its lease: the log line is the proof)."""
         ready = {"player": self.action.server_is_ready,
-                 "shaper": self.plan_client.service_is_ready}.get(name)
+                 "shaper": self.plan_client.service_is_ready,
+                 "evaluator": lambda: True}.get(name)    # the evaluator: its first log line
         if ready is None:
             return
         proc = self.procs[name]
-        assert spin_until(self.node, lambda: "serving" in proc.output() and ready(), timeout), \
+        line = "integrating" if name == "evaluator" else "serving"
+        assert spin_until(self.node, lambda: line in proc.output() and ready(), timeout), \
             proc.output()
 
     def send(self, feedback=None, **fields):
