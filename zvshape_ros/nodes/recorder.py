@@ -16,10 +16,12 @@ closed by the recorder itself; a full disk fails the recording, not the recorder
 A move the player hands to a trajectory controller (its ``output: joint_trajectory``) has
 no setpoint stream: its bag holds the ``JointTrajectory`` messages sent on
 ``trajectory_topic`` and the axis's ``JointState`` on ``joint_state_topic`` (a stream like
-the others), and the player is known to be alive by its action feedback (20 Hz). A heartbeat (``recorder/status``, 5 Hz)
-tells the player the recording is alive; it is published by a thread of its own, not by
-the writer's executor, so a writer that runs behind on a loaded machine (its queue holds
-10 s of every stream) is not taken for a dead one.
+the others), and the player is known to be alive by its action feedback (20 Hz).
+
+A heartbeat (``recorder/status``, 5 Hz) tells the player the recording is alive; it is
+published by a thread of its own, not by the writer's executor, so a writer that runs
+behind on a loaded machine (its queue holds 10 s of every stream) is not taken for a dead
+one.
 """
 
 import struct
