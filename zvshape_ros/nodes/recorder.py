@@ -63,6 +63,8 @@ PER_MOVE = {
     names.MODAL_REPORT_TOPIC: (ModalReport, "zvshape_interfaces/msg/ModalReport", qos.STATE_QOS),
 }
 _STAMP = struct.Struct("<iI")
+#: On use_sim_time before the first /clock: at most this many messages wait for its time.
+EARLY_LIMIT = 60_000
 
 
 def header_stamp_ns(data):
@@ -82,6 +84,7 @@ class _Recording:
         self.last_stamp = {}          # stream topic -> header stamp of the last written [ns]
         self.last_arrival = {}        # stream topic -> monotonic time it was written
         self.messages = 0
+        self.early = []               # (topic, data) that came before the clock started
         self.error = ""
         self.closed_why = ""
         self.stopped = None           # (success, message) of the STOP that closed it
@@ -141,13 +144,32 @@ class RecorderNode(common.SuiteNode):
 
     # --- writer thread ---
     def _write(self, rec, topic, data):
+        """Write ``data`` with this node's time as its log time.
+
+        On ``use_sim_time`` that time is 0 until the first ``/clock`` arrives, which may
+        be after a message published on it (another topic: no order between the two).
+        Such a message waits (at most ``EARLY_LIMIT``) and is written with the clock's
+        first time, not with 0, before the whole run."""
+        now = self.get_clock().now().nanoseconds
+        if now == 0 and len(rec.early) < EARLY_LIMIT:
+            rec.early.append((topic, data))
+            return True
         try:
-            rec.bag.write(topic, self.get_clock().now().nanoseconds, data)
+            if rec.early:
+                self._write_early(rec, now)
+            rec.bag.write(topic, now, data)
         except (BagError, OSError) as err:
             self._fail(rec, f"{err}")
             return False
         rec.messages += 1
         return True
+
+    @staticmethod
+    def _write_early(rec, log_time):
+        early, rec.early = rec.early, []
+        for topic, data in early:
+            rec.bag.write(topic, log_time, data)
+        rec.messages += len(early)
 
     def _guarded(self, fn):
         """A writer-thread callback that logs an unexpected error instead of ending the
@@ -243,6 +265,11 @@ class RecorderNode(common.SuiteNode):
             if bag is None:
                 return
             rec.closed_why = outcome
+            if rec.early:       # the clock never started (use_sim_time, no /clock)
+                try:
+                    self._write_early(rec, self.get_clock().now().nanoseconds)
+                except (BagError, OSError) as err:
+                    rec.error = rec.error or f"recording to {rec.path} failed: {err}"
             bag.set_custom_data("outcome", outcome)
             if rec.error:
                 bag.set_custom_data("error", rec.error)
