@@ -122,9 +122,26 @@ class ReplayerNode(Node):
         self._stop.set()
         self.thread.join(5.0)
 
+    def _wait_start(self):
+        """Wait ``start_delay``; True if stopped meanwhile. With ``clock`` the bag's first
+        log time goes on ``/clock`` every 10 ms meanwhile (as ``ros2 bag play`` publishes
+        its time while paused), so that a node on ``use_sim_time`` has a time before the
+        first message reaches it."""
+        deadline = time.monotonic() + self.start_delay
+        while self.clock_pub is not None and self.messages:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return self._stop.is_set()
+            c = self._clock_msg.clock
+            c.sec, c.nanosec = divmod(self.messages[0][1], 1_000_000_000)
+            self.clock_pub.publish(self._clock_msg)
+            if self._stop.wait(min(left, CLOCK_PERIOD_NS * 1e-9)):
+                return True
+        return self._stop.wait(max(deadline - time.monotonic(), 0.0))
+
     def _play(self):
         try:
-            if self._stop.wait(self.start_delay) or not self.messages:
+            if self._wait_start() or not self.messages:
                 return
             while not self._stop.is_set():
                 t0_bag = self.messages[0][1]
