@@ -80,18 +80,17 @@ def run_moves(hosts, split, domain, tmp, moves, clock="lockstep", rig="measured"
 
 
 def on_stream_time_line(name, stamps):
-    """A stream of the rig's from its first sample on the setpoints' time line.
+    """A stream of the rig's: its stamps only go forward, from the bag's first sample.
 
-    Known, not fixed: a realtime rig stamps what it publishes before its first setpoint
-    on its own clock, then on the setpoints' time line, so a bag opened in that moment
-    starts with a few samples and one jump back in the stamps (seen: 10 ms of samples,
-    153 ms back). Allowed once, in the bag's first 0.5 s; everything after must be whole."""
+    A realtime rig stamps what it publishes before its first setpoint on its own clock,
+    then on the setpoints' time line: a jump back as large as the clocks' offset. The
+    player starts a recording only once the rig's state is on that time line
+    (``MoveRun._wait_followed``), so no bag holds the jump."""
     s = np.asarray(stamps)
     back = np.flatnonzero(np.diff(s) < 0)
-    assert back.size <= 1, f"{name}: the stamps go back {back.size} times"
-    if back.size:
-        assert s[back[0]] - s[0] < 500_000_000, f"{name}: a jump back after the start"
-        return s[back[0] + 1:]
+    assert back.size == 0, (f"{name}: the stamps go back {back.size} times, first by "
+                            f"{(s[back[0]] - s[back[0] + 1]) * 1e-6:.1f} ms at "
+                            f"{(s[back[0]] - s[0]) * 1e-9:.3f} s")
     return s
 
 

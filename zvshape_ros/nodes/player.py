@@ -95,6 +95,8 @@ class PlayerNode(common.SuiteNode):
         self._theta = _Polled(self.monitor, PendulumAngle, names.THETA_TOPIC)
         self._recorder = _Polled(self.monitor, RecorderStatus, names.RECORDER_STATUS_TOPIC)
         self._poll_lock = threading.Lock()
+        #: set once the rig showed it stamps its own clock, not the stream's (MoveRun)
+        self.rig_own_clock = False
         self.create_subscription(ResidualReport, names.REPORT_TOPIC, self._on_report,
                                  qos.STATE_QOS, callback_group=self._io)
         # what the rig says of each move (its watchdog's stop); kept for the newest moves
@@ -153,6 +155,19 @@ class PlayerNode(common.SuiteNode):
 
     def rig_age(self):
         return self._carriage_state()[0]
+
+    def rig_follows(self):
+        """True if the newest carriage state is stamped on the stream's time line (one of
+        its ticks, ``epoch + n period``): the rig steps with our setpoints. A realtime rig
+        stamps its own clock until the stream reaches it, then switches to the stream's
+        stamps, a jump as large as the two hosts' clock offset; a recording started before
+        would hold it."""
+        self._poll()
+        msg, epoch = self._carriage.msg, self.stream.epoch_wall_ns
+        if msg is None or not epoch:
+            return False
+        stamp = common.stamp_ns(msg.header.stamp)
+        return stamp > epoch and (stamp - epoch) % self.stream.period_ns == 0
 
     def _sync_hold(self):
         """Take the measured position as the hold when there is none, or when the rig at

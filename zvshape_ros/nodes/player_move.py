@@ -31,6 +31,9 @@ NOT_STARTED = 0
 #: After a move the link to the rig was lost in, the bag goes on this long [s]: the rig's
 #: own stop and the swing after it are in the bag once the link is back.
 RIG_STOP_OBSERVE = 1.5
+#: A rig fed the stream this long [s] whose state is still not stamped on the stream's
+#: time line stamps its own clock (a driver that does not hold by stamp): not waited for.
+FOLLOW_WAIT = 3.0
 
 
 class MoveRun:
@@ -130,6 +133,7 @@ class MoveRun:
             self.prog = MoveProgram.with_preroll(
                 self.move_id, node.stream.hold_position,
                 int(round(self.params["pre_roll"] * node.stream.rate)), pos, vel, acc)
+            self._wait_followed()
             if not goal.skip_recording:
                 self._start_recording(goal.bag_name or plan.method)
             plan_msg = MovePlan(
@@ -194,6 +198,31 @@ class MoveRun:
         self._rec_started = time.monotonic()
         if rec.message:
             node.get_logger().warning(f"recorder: {rec.message}")
+
+    def _wait_followed(self):
+        """Before the recording starts: the stream reaches every subscriber, and the rig's
+        state is stamped on the stream's time line (:meth:`PlayerNode.rig_follows`), so
+        that the bag's stamps do not jump back where the rig switched from its own clock.
+
+        A rig that stays off the time line for ``FOLLOW_WAIT`` s after the match (a driver
+        that stamps its own clock, as real ones may) is remembered as such, with a warning
+        once, and not waited for again."""
+        node = self.node
+        self._wait_matched()
+        if node.to_controller or node.rig_own_clock:
+            return
+        deadline = time.monotonic() + FOLLOW_WAIT
+        while not node.rig_follows() and time.monotonic() < deadline \
+                and not node._shutting_down.is_set():
+            time.sleep(0.01)
+            self.feedback()
+        if not node.rig_follows() and not node._shutting_down.is_set():
+            node.rig_own_clock = True
+            node.get_logger().warning(
+                f"the rig's {node.resolved(node.carriage_topic)} is not stamped on the "
+                f"setpoint stream's time line {FOLLOW_WAIT:g} s after the stream reached it: "
+                "it stamps its own clock (bags of its moves are on that clock); not waiting "
+                "for it again")
 
     def _wait_matched(self):
         """Our side of the match with every subscriber of the stream the graph knows (the
