@@ -14,7 +14,7 @@ from scipy.linalg import expm
 from scipy.special import ellipk
 
 from zvshape_ros.rig import (RIG_NAMES, MoveTally, RigSimulator, StampHold, closed_loop_response, find_config,
-                             load_rig_config, rig_config_from_dict, simulate)
+                             load_rig_config, make_simulator, rig_config_from_dict, simulate)
 from zvshape_ros.rig import config as cfgmod
 from zvshape_ros.errors import InputError
 
@@ -439,3 +439,13 @@ def test_carriage_left_mid_move_holds_where_a_new_stream_says(name):
         sample = sim.step((hold, 0.0, 0.0))
     assert abs(sample.carriage_velocity) < 1e-3
     assert abs(sample.carriage_position - hold) < 2e-3, (sample.carriage_position, hold)
+
+
+@pytest.mark.parametrize("name", [n for n in RIG_NAMES if n.startswith("double_pendulum")])
+def test_one_pendulum_simulator_refuses_a_two_mode_config_by_name(name):
+    # it said "'DoublePendulumConfig' object has no attribute 'moment'" (bench_rig.py hit it)
+    with pytest.raises(InputError, match=r"config = .*must be a rig with one pendulum.*make_simulator"):
+        RigSimulator(name)
+    with pytest.raises(InputError, match="make_simulator"):
+        simulate(name, np.zeros((10, 3)))
+    assert type(make_simulator(load_rig_config(name))).__name__ == "DoublePendulumSimulator"

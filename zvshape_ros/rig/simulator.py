@@ -97,9 +97,11 @@ def checked_setpoint(setpoint):
 
 
 def _as_config(config):
-    if isinstance(config, RigConfig):
-        return config
-    return load_rig_config(config)
+    loaded = config if isinstance(config, RigConfig) else load_rig_config(config)
+    if not isinstance(loaded, RigConfig):
+        raise InputError("config", getattr(loaded, "name", config), "a rig with one pendulum",
+                         "a two-mode crane: use rig.make_simulator or rig.simulate_double")
+    return loaded
 
 
 class RigSimulator:
