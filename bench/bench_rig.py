@@ -10,7 +10,7 @@ import numpy as np
 from zvshape_ros.analysis.identify import identify_free_oscillation
 from zvshape_ros.analysis.residual import evaluate_move
 from zvshape_ros.analysis.theta import GyroIntegrator, integrate_gyro
-from zvshape_ros.rig import RIG_NAMES, RigSimulator, simulate
+from zvshape_ros.rig import RIG_NAMES, load_rig_config, make_simulator, simulate
 
 
 def per_call(fn, n):
@@ -23,10 +23,10 @@ def per_call(fn, n):
 def main():
     n = 10000  # 10 s of rig time
     for name in RIG_NAMES:
-        sim = RigSimulator(name, seed=0)
+        sim = make_simulator(load_rig_config(name), seed=0)
         sp = (0.1, 0.0, 0.0)
         dt = min(per_call(lambda: sim.step(sp), n) for _ in range(3))
-        print(f"rig {name:8s}: {dt * 1e6:6.1f} us/step, {1 / dt:8.0f} steps/s = {1 / dt / 1000:5.1f}x real time")
+        print(f"rig {name:21s}: {dt * 1e6:6.1f} us/step, {1 / dt:8.0f} steps/s = {1 / dt / 1000:5.1f}x real time")
     g = GyroIntegrator()
     g.begin_move(0.0)
     k = iter(range(10 ** 9))
