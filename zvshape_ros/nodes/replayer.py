@@ -122,6 +122,11 @@ class ReplayerNode(Node):
         self._stop.set()
         self.thread.join(5.0)
 
+    def _publish_clock(self, t_ns):
+        c = self._clock_msg.clock
+        c.sec, c.nanosec = divmod(t_ns, 1_000_000_000)
+        self.clock_pub.publish(self._clock_msg)
+
     def _wait_start(self):
         """Wait ``start_delay``; True if stopped meanwhile. With ``clock`` the bag's first
         log time goes on ``/clock`` every 10 ms meanwhile (as ``ros2 bag play`` publishes
@@ -132,9 +137,7 @@ class ReplayerNode(Node):
             left = deadline - time.monotonic()
             if left <= 0:
                 return self._stop.is_set()
-            c = self._clock_msg.clock
-            c.sec, c.nanosec = divmod(self.messages[0][1], 1_000_000_000)
-            self.clock_pub.publish(self._clock_msg)
+            self._publish_clock(self.messages[0][1])
             if self._stop.wait(min(left, CLOCK_PERIOD_NS * 1e-9)):
                 return True
         return self._stop.wait(max(deadline - time.monotonic(), 0.0))
@@ -163,9 +166,7 @@ class ReplayerNode(Node):
                     if self.clock_pub is not None and (self._clock_ns is None or
                                                        t_ns - self._clock_ns >= CLOCK_PERIOD_NS):
                         self._clock_ns = t_ns
-                        c = self._clock_msg.clock
-                        c.sec, c.nanosec = divmod(t_ns, 1_000_000_000)
-                        self.clock_pub.publish(self._clock_msg)
+                        self._publish_clock(t_ns)
                     self.pubs[topic].publish(bytes(raw))
                     self.published += 1
                 self.passes += 1
