@@ -257,4 +257,4 @@ def test_link_too_slow_for_the_streams_is_reported(hosts, domain, tmp_path):
     # the numbers say it too: setpoints missing at the rig, or the report (or a part of
     # the graph) lost on the way
     assert st["missing"] > 0 or "lost" in result["message"] or \
-        "no " + "/zvshape/report" in result["message"], (st, result["message"])
+        "no /zvshape/report" in result["message"], (st, result["message"])
