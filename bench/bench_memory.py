@@ -53,7 +53,7 @@ def main():
     root = Path(tempfile.mkdtemp(prefix="zvshape-bench-memory-"))
     print(f"bench_memory: ROS_DOMAIN_ID={domain}, loopback; {a.plans} plans, {a.moves} moves")
     overrides = run_parameters("ideal", "lockstep")
-    overrides["player"] = {"pre_roll": 0.05}
+    overrides["player"]["pre_roll"] = 0.05
     suite = Suite(overrides, nodes=("shaper", "rig_simulator", "evaluator", "player"),
                   log_dir=root / "logs").start()
     try:

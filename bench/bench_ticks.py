@@ -51,7 +51,10 @@ def traced_run(priority, loaded, root, in_process=True):
             return cmd
 
     overrides = run_parameters("ideal", "lockstep")
-    overrides["player"] = {"realtime_priority": priority, "stream_process": in_process}
+    # the stream's own timing is measured: the player paces by the steady clock (no
+    # use_sim_time), which a lockstep rig takes up as it does any stream
+    overrides["player"] = {"realtime_priority": priority, "stream_process": in_process,
+                           "use_sim_time": False}
     os.environ["ZVSHAPE_TICK_TRACE"] = str(trace)
     suite = TracedSuite(overrides, nodes=("shaper", "rig_simulator", "evaluator", "player"),
                         log_dir=root / "logs").start()

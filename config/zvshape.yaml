@@ -82,6 +82,8 @@
     joint_names: ['carriage']
     # output joint_trajectory: points per second in the message (the controller interpolates between them with its quintic spline) (in [1, 10000] Hz; read-only)
     trajectory_rate: 1000.0
+    # on use_sim_time (a lockstep rig's /clock): the stream runs at most this far ahead of the clock, so a slow simulation slows the stream down instead of losing setpoints (in [0.001, 1] s; read-only)
+    lockstep_window: 0.02
     # true: the setpoint loop runs in a process of its own (node player_stream) that holds only the publisher, so no other thread of the player delays it (the GIL); false: a thread of the player (so is it with use_sim_time: the stamps then follow the node clock) (read-only)
     stream_process: true
 
@@ -103,6 +105,10 @@
     link_timeout: 0.05
     # a setpoint further than this per tick from the one before is refused and the rig holds (a restarted player or rig never jumps the carriage) (in [1e-06, 10] m)
     max_setpoint_step: 0.005
+    # lockstep clock: while the player only holds, the rig waits this long (wall clock) for the stream's next setpoint, then runs free (in [0, 60] s; read-only)
+    hold_wait: 0.5
+    # lockstep clock: during a move the rig waits this long (wall clock) for the next setpoint while the stream's publisher is in the graph: a starved player slows the simulation down instead of losing samples (in [0, 600] s; read-only)
+    move_wait: 10.0
     # publish the true pendulum angle on rig/pendulum_truth
     publish_truth: false
     # setpoint: the player's setpoint stream | joint_trajectory: act as an axis under a JointTrajectoryController (trajectories on trajectory_topic, interpolated at each tick, JointState on joint_state_topic; needs clock realtime) (one of 'setpoint', 'joint_trajectory'; read-only)

@@ -43,7 +43,7 @@ def _nodes(context):
     nodes = list(NODES)
     if _true(context, "view"):
         nodes.append("viewer")
-        overrides["viewer"] = {"port": int(LaunchConfiguration("view_port").perform(context))}
+        overrides.setdefault("viewer", {})["port"] = int(LaunchConfiguration("view_port").perform(context))
     env = {} if os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE") else \
         {"FASTRTPS_DEFAULT_PROFILES_FILE": profile}
     return [Node(package="zvshape_ros", executable=name, namespace=namespace,

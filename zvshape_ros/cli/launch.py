@@ -54,7 +54,7 @@ def run(args):
     nodes = list(args.nodes)
     if args.view:
         nodes.append("viewer")
-        overrides["viewer"] = {"port": args.view_port}
+        overrides.setdefault("viewer", {})["port"] = args.view_port
     suite = Suite(overrides, nodes=nodes, respawn=args.respawn, namespace=args.namespace).start()
     print(f"zvshape: started {', '.join(nodes)} in {suite.namespace} on ROS_DOMAIN_ID={domain}"
           f"{' (respawned when they exit)' if args.respawn else ''}; Ctrl-C stops them",

@@ -28,6 +28,7 @@ from zvshape_ros import names
 from zvshape_ros.names import JOINT
 from zvshape_ros.nodes.parameters import ConfigError
 from zvshape_ros.nodes import trajmsg
+from zvshape_ros.nodes.suite_time import SuiteTime
 
 #: Longest a node keeps working after SIGINT/SIGTERM [s] (then it exits regardless).
 DRAIN_TIMEOUT = 2.5
@@ -117,6 +118,9 @@ class SuiteNode(Node):
     def __init__(self, node_name, **kwargs):
         kwargs.setdefault("namespace", names.DEFAULT_NAMESPACE)
         super().__init__(node_name, **kwargs)
+        #: what every wait, timeout and age of the node counts on (use_sim_time: the
+        #: simulation's time, which a busy machine slows down)
+        self.suite_time = SuiteTime(self.get_clock())
 
     def resolved(self, name):
         """The absolute name of the suite's relative ``name`` in this node's namespace (for

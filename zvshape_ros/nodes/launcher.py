@@ -87,10 +87,19 @@ def run_parameters(rig="measured", clock="lockstep", bag_root="bags/runs"):
     ``launch/rig.launch.py`` all call it). Everything else comes from the parameter table
     (:mod:`zvshape_ros.nodes.parameters`); the player's defaults never skip a sample, so
     lockstep runs are deterministic by every launch path.
+
+    On the lockstep clock the rig simulator owns the suite's time (it publishes
+    ``/clock``): every other node runs with ``use_sim_time``, so a busy machine slows the
+    whole suite down instead of making its waits trip.
     """
-    return {"rig_simulator": {"config": str(rig), "clock": clock},
-            "evaluator": {"rig_config": str(rig)},  # issue 13: modal report on a two-mode rig
-            "recorder": {"bag_root": str(bag_root)}}
+    params = {"rig_simulator": {"config": str(rig), "clock": clock},
+              "evaluator": {"rig_config": str(rig)},  # a per-mode report on a two-mode rig
+              "recorder": {"bag_root": str(bag_root)}}
+    if clock == "lockstep":
+        for name in NODES + OPTIONAL:
+            if name != "rig_simulator":
+                params.setdefault(name, {})["use_sim_time"] = True
+    return params
 
 
 class Suite:

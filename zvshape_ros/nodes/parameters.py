@@ -177,6 +177,9 @@ PLAYER = (
     Param("trajectory_rate", 1000.0, "output joint_trajectory: points per second in the message "
           "(the controller interpolates between them with its quintic spline)", 1.0, 10000.0,
           dynamic=False, unit="Hz"),
+    Param("lockstep_window", 0.02, "on use_sim_time (a lockstep rig's /clock): the stream runs "
+          "at most this far ahead of the clock, so a slow simulation slows the stream down "
+          "instead of losing setpoints", 0.001, 1.0, dynamic=False, unit="s"),
     Param("stream_process", True, "true: the setpoint loop runs in a process of its own (node "
           "player_stream) that holds only the publisher, so no other thread of the player "
           "delays it (the GIL); false: a thread of the player (so is it with use_sim_time: the "
@@ -203,6 +206,13 @@ RIG = (
     Param("max_setpoint_step", 0.005, "a setpoint further than this per tick from the one before "
           "is refused and the rig holds (a restarted player or rig never jumps the carriage)",
           1e-6, 10.0, unit="m"),
+    Param("hold_wait", 0.5, "lockstep clock: while the player only holds, the rig waits this "
+          "long (wall clock) for the stream's next setpoint, then runs free", 0.0, 60.0,
+          dynamic=False, unit="s"),
+    Param("move_wait", 10.0, "lockstep clock: during a move the rig waits this long (wall clock) "
+          "for the next setpoint while the stream's publisher is in the graph: a starved player "
+          "slows the simulation down instead of losing samples", 0.0, 600.0, dynamic=False,
+          unit="s"),
     Param("publish_truth", False, f"publish the true pendulum angle on {names.TRUTH_TOPIC}"),
     Param("input", "setpoint", "setpoint: the player's setpoint stream | joint_trajectory: act "
           "as an axis under a JointTrajectoryController (trajectories on trajectory_topic, "

@@ -42,22 +42,26 @@ SYNC_AFTER = 0.5
 #: limit-cycles by an encoder count or two (seen: +-0.3 mm/s about where the rig's own stop
 #: left it), which REST_SPEED would take for motion forever.
 SYNC_REST_SPEED = 2e-3
+#: Once shutting down, a wait for a service ends after this long [s, wall]: the goal is
+#: answered and the process gone within the few seconds launch allows.
+SHUTDOWN_WAIT = 1.0
 
 
 class _Polled:
-    """The newest message of a subscription on a node nobody spins, and when it came."""
+    """The newest message of a subscription on a node nobody spins, and when it came
+    (``now``: the player's :class:`~zvshape_ros.nodes.suite_time.SuiteTime`)."""
 
-    def __init__(self, node, msg_type, topic):
+    def __init__(self, node, msg_type, topic, now):
         self.sub = node.create_subscription(msg_type, topic, lambda m: None, qos.LATEST_QOS)
-        self.msg, self.seen = None, None
+        self.msg, self.seen, self._now = None, None, now
 
     def poll(self):
         taken = self.sub.handle.take_message(self.sub.msg_type, False)
         if taken is not None:
-            self.msg, self.seen = taken[0], time.monotonic()
+            self.msg, self.seen = taken[0], self._now()
 
     def age(self):
-        return math.inf if self.seen is None else time.monotonic() - self.seen
+        return math.inf if self.seen is None else self._now() - self.seen
 
 
 class PlayerNode(common.SuiteNode):
@@ -91,9 +95,10 @@ class PlayerNode(common.SuiteNode):
         self.carriage_topic = p["joint_state_topic"] if self.to_controller else names.CARRIAGE_TOPIC
         self.stream_topic = p["trajectory_topic"] if self.to_controller else names.SETPOINT_TOPIC
         self._joint = p["joint_names"][0] if self.to_controller else None
-        self._carriage = _Polled(self.monitor, JointState, self.carriage_topic)
-        self._theta = _Polled(self.monitor, PendulumAngle, names.THETA_TOPIC)
-        self._recorder = _Polled(self.monitor, RecorderStatus, names.RECORDER_STATUS_TOPIC)
+        now = self.suite_time.now
+        self._carriage = _Polled(self.monitor, JointState, self.carriage_topic, now)
+        self._theta = _Polled(self.monitor, PendulumAngle, names.THETA_TOPIC, now)
+        self._recorder = _Polled(self.monitor, RecorderStatus, names.RECORDER_STATUS_TOPIC, now)
         self._poll_lock = threading.Lock()
         #: set once the rig showed it stamps its own clock, not the stream's (MoveRun)
         self.rig_own_clock = False
@@ -106,19 +111,22 @@ class PlayerNode(common.SuiteNode):
         self.create_subscription(JointTrajectory, names.TRAJECTORY_IN_TOPIC, self._on_trajectory,
                                  qos.COMMAND_QOS, callback_group=self._cb)
         self._modes = [shaping.Mode.from_damped(1.42, 0.15)]
+        sim_time = self.get_parameter("use_sim_time").value
         if self.to_controller:
             self.stream = TrajectoryOutput(self, p["rate"], p["trajectory_topic"], p["joint_names"],
                                            p["trajectory_rate"], logger=self.get_logger())
-        elif p["stream_process"] and not self.get_parameter("use_sim_time").value:
+        elif p["stream_process"] and not sim_time:
             self.stream = StreamProcess(self.resolve_topic_name(names.SETPOINT_TOPIC),
                                         names.PLAYER_STREAM_NODE, self.get_namespace(),
                                         p["rate"], p["late_threshold"], p["max_catch_up"],
                                         priority=p["realtime_priority"], logger=self.get_logger())
         else:
+            # on use_sim_time (a lockstep rig's clock) the stream follows the simulation
             self.stream = SetpointStream(
                 self.create_publisher(Setpoint, names.SETPOINT_TOPIC, qos.STREAM_QOS), p["rate"],
                 p["late_threshold"], p["max_catch_up"], priority=p["realtime_priority"],
-                logger=self.get_logger(), clock_ns=lambda: self.get_clock().now().nanoseconds)
+                logger=self.get_logger(), clock_ns=lambda: self.get_clock().now().nanoseconds,
+                follow=p["lockstep_window"] if sim_time else None)
         self.stream.start()
         if not p["stream_process"]:
             realtime.tune_interpreter()
@@ -187,7 +195,7 @@ class PlayerNode(common.SuiteNode):
         if off <= self.params["sync_tolerance"] or abs(vel) > SYNC_REST_SPEED:
             self._mismatch_since = None
             return off
-        now = time.monotonic()
+        now = self.suite_time.now()
         self._mismatch_since = self._mismatch_since or now
         if now - self._mismatch_since >= SYNC_AFTER and self.stream.set_hold(pos):
             self.get_logger().warning(
@@ -238,10 +246,11 @@ class PlayerNode(common.SuiteNode):
     def _wait(self, done, timeout, on_wait=None):
         """Wait for ``done()`` for at most ``timeout`` [s] (less once shutting down),
         calling ``on_wait()`` every 50 ms (the goal's feedback goes on meanwhile)."""
-        if self._shutting_down.is_set():
-            timeout = min(timeout, 1.0)
-        deadline = time.monotonic() + timeout
-        while not done() and time.monotonic() < deadline:
+        deadline = self.suite_time.deadline(timeout)
+        wall_end = time.monotonic() + SHUTDOWN_WAIT
+        while not done() and not deadline.passed():
+            if self._shutting_down.is_set() and time.monotonic() > wall_end:
+                break
             time.sleep(0.005)
             if on_wait is not None:
                 on_wait()
@@ -254,10 +263,9 @@ class PlayerNode(common.SuiteNode):
         all): a request sent to a server that died is lost, and a killed node stays in
         the graph for the discovery lease (3 s with the shipped profile)."""
         timeout = self.params["service_timeout"]
-        deadline = time.monotonic() + self.params["service_wait"]
+        deadline = self.suite_time.deadline(self.params["service_wait"])
         for attempt in range(attempts):
-            if not self._wait(client.service_is_ready, max(deadline - time.monotonic(), 0.1),
-                              on_wait):
+            if not self._wait(client.service_is_ready, max(deadline.remaining(), 0.1), on_wait):
                 raise MoveFailed(f"{what} {client.srv_name} is not available: is its node "
                                  "running?")
             future = client.call_async(request)
@@ -272,13 +280,13 @@ class PlayerNode(common.SuiteNode):
 
     def _wait_for_rig(self, on_wait=None):
         """A fresh carriage state that agrees with the hold, within ``rig_wait``."""
-        deadline = time.monotonic() + self.params["rig_wait"]
+        deadline = self.suite_time.deadline(self.params["rig_wait"])
         while True:
             off = self._sync_hold()
             age = self.rig_age()
             if age <= self.params["rig_timeout"] and off <= self.params["sync_tolerance"]:
                 return
-            if time.monotonic() >= deadline or self._shutting_down.is_set():
+            if deadline.passed() or self._shutting_down.is_set():
                 break
             time.sleep(0.02)
             if on_wait is not None:

@@ -53,6 +53,7 @@ class MoveRun:
         self._rec_seen = False
         self.lost = {}                 # part -> what was lost, in words
         self._rig_lost = False         # the carriage state stopped coming mid-move
+        self._rig_seen_t = None        # move time the carriage state was last fresh
         self._rec_lost_at = None       # move time the recorder's status stopped coming
         self.status = "starting"
         self._next_feedback = 0.0
@@ -173,8 +174,8 @@ class MoveRun:
     def _check_evaluator(self):
         """The evaluator's angle is coming (within ``rig_wait``: a just started suite)."""
         node, limit = self.node, self.params["evaluator_timeout"]
-        deadline = time.monotonic() + self.params["rig_wait"]
-        while node._theta.age() > limit and time.monotonic() < deadline \
+        deadline = node.suite_time.deadline(self.params["rig_wait"])
+        while node._theta.age() > limit and not deadline.passed() \
                 and not node._shutting_down.is_set():
             time.sleep(0.02)
             node._poll()
@@ -195,7 +196,7 @@ class MoveRun:
         if not rec.success:
             raise MoveFailed(f"recorder refused to start: {rec.message}")
         self.bag_path, self.recording = rec.bag_path, True
-        self._rec_started = time.monotonic()
+        self._rec_started = node.suite_time.now()
         if rec.message:
             node.get_logger().warning(f"recorder: {rec.message}")
 
@@ -211,8 +212,8 @@ class MoveRun:
         self._wait_matched()
         if node.to_controller or node.rig_own_clock:
             return
-        deadline = time.monotonic() + FOLLOW_WAIT
-        while not node.rig_follows() and time.monotonic() < deadline \
+        deadline = node.suite_time.deadline(FOLLOW_WAIT)
+        while not node.rig_follows() and not deadline.passed() \
                 and not node._shutting_down.is_set():
             time.sleep(0.01)
             self.feedback()
@@ -237,8 +238,8 @@ class MoveRun:
 
         def matched():
             return node.stream.subscription_count() >= max(1, node.count_subscribers(topic))
-        deadline = time.monotonic() + self.params["service_timeout"]
-        while not matched() and time.monotonic() < deadline and not node._shutting_down.is_set():
+        deadline = node.suite_time.deadline(self.params["service_timeout"])
+        while not matched() and not deadline.passed() and not node._shutting_down.is_set():
             time.sleep(0.01)
             self.feedback()
         if not matched():
@@ -263,7 +264,8 @@ class MoveRun:
                                       f"(bag {self.bag_path})")
                 return
         timeout = self.params["recorder_timeout"]
-        age = polled.age() if self._rec_seen else time.monotonic() - self._rec_started - 1.0
+        age = polled.age() if self._rec_seen else \
+            self.node.suite_time.now() - self._rec_started - 1.0
         if self._rec_lost_at is not None and age < timeout and st is not None \
                 and st.move_id == self.move_id and st.recording:
             # the same recording is alive again: it was the network, not the recorder
@@ -374,10 +376,15 @@ class MoveRun:
         if node._shutting_down.is_set():
             return MoveEvent.STOPPED, f"shutdown requested at t = {self.t():.2f} s"
         age = node.rig_age()
-        if age > self.params["rig_timeout"]:
+        if age <= self.params["rig_timeout"]:
+            # the move's time when the rig was last heard of (on a lockstep rig the move's
+            # time stands still with the rig's clock once it is gone)
+            self._rig_seen_t = self.t() - age
+        else:
             carriage = node.resolved(node.carriage_topic)
             self._rig_lost = True
-            return MoveEvent.ABORTED, (f"link to the rig lost at t = {self.t() - age:.2f} s: no "
+            lost_t = self._rig_seen_t if self._rig_seen_t is not None else self.t() - age
+            return MoveEvent.ABORTED, (f"link to the rig lost at t = {lost_t:.2f} s: no "
                                        f"{carriage} for {age:.2f} s (the rig stopped or "
                                        "restarted, or the network to it is down)")
         return None, ""
@@ -412,9 +419,9 @@ class MoveRun:
         """The rig was lost mid-move: wait (``rig_wait``) for what the rig says of the move
         once the link is back (its watchdog's stop, on ``rig/move_stats``)."""
         node = self.node
-        deadline = time.monotonic() + self.params["rig_wait"]
+        deadline = node.suite_time.deadline(self.params["rig_wait"])
         self.status = f"{message}; waiting for the rig to say what it did"
-        while time.monotonic() < deadline and not node._shutting_down.is_set():
+        while not deadline.passed() and not node._shutting_down.is_set():
             stats = node._rig_stats.get(self.move_id)
             if stats is not None:
                 return message + (f"; the rig reports: {stats.message}" if stats.message else
@@ -429,7 +436,7 @@ class MoveRun:
     def _wait_report(self):
         """The evaluator's report for this move, or None (cancel, shutdown, lost, timeout)."""
         node = self.node
-        deadline = time.monotonic() + self.settle + 5.0
+        deadline = node.suite_time.deadline(self.settle + 5.0)
         while True:
             with node._report_cv:
                 if self.move_id in node._reports:
@@ -439,7 +446,7 @@ class MoveRun:
                 return None
             self._watch_evaluator()
             self._watch_recorder()
-            if "evaluator" in self.lost or time.monotonic() >= deadline:
+            if "evaluator" in self.lost or deadline.passed():
                 return None
             self.feedback()
 

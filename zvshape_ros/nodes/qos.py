@@ -35,6 +35,11 @@ EVENT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
 COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
+#: Simulated time on /clock: the newest only, best effort (rclcpp's ``ClockQoS``; rclpy's
+#: TimeSource subscribes so).
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                       reliability=ReliabilityPolicy.BEST_EFFORT,
+                       durability=DurabilityPolicy.VOLATILE)
 #: Heartbeats (the recorder's status): best effort, newest only.
 HEARTBEAT_QOS = LATEST_QOS
 #: Every service and action the suite serves or calls, on both sides. Server side: a

@@ -77,18 +77,18 @@ def header_stamp_ns(data):
 class _Recording:
     """One open (or just closed) bag and what was written to it."""
 
-    def __init__(self, bag, move_id, topics):
+    def __init__(self, bag, move_id, topics, now):
         self.bag, self.move_id, self.topics = bag, move_id, topics
         self.path = str(bag.path)
         self.reported = False
         self.last_stamp = {}          # stream topic -> header stamp of the last written [ns]
-        self.last_arrival = {}        # stream topic -> monotonic time it was written
+        self.last_arrival = {}        # stream topic -> suite time it was written
         self.messages = 0
         self.early = []               # (topic, data) that came before the clock started
         self.error = ""
         self.closed_why = ""
         self.stopped = None           # (success, message) of the STOP that closed it
-        self.opened = self.last_player = time.monotonic()   # last setpoint or feedback
+        self.opened = self.last_player = now   # last setpoint or feedback (suite time)
 
 
 class RecorderNode(common.SuiteNode):
@@ -190,7 +190,7 @@ class RecorderNode(common.SuiteNode):
                 return
             if self._write(rec, topic, data):
                 rec.last_stamp[topic] = header_stamp_ns(data)
-                rec.last_arrival[topic] = now = time.monotonic()
+                rec.last_arrival[topic] = now = self.suite_time.now()
                 if is_setpoint:
                     rec.last_player = now
         return self._guarded(write)
@@ -205,7 +205,7 @@ class RecorderNode(common.SuiteNode):
     def _on_feedback(self, data):
         rec = self.rec
         if rec is not None:
-            rec.last_player = time.monotonic()
+            rec.last_player = self.suite_time.now()
 
     def _move_fn(self, topic, msg_type):
         is_report = topic == self.resolved(names.REPORT_TOPIC)
@@ -232,7 +232,7 @@ class RecorderNode(common.SuiteNode):
 
     def _writer_tick(self):
         rec = self.rec
-        now = time.monotonic()
+        now = self.suite_time.now()
         if rec is not None and rec.bag is not None:
             rec.bag.flush(self.get_clock().now().nanoseconds)  # log times' clock
             silent = now - rec.last_player
@@ -296,8 +296,8 @@ class RecorderNode(common.SuiteNode):
                                                    int(sub.topic_name in essential))]
 
     def _wait(self, predicate, timeout):
-        deadline = time.monotonic() + timeout
-        while not predicate() and time.monotonic() < deadline:
+        deadline = self.suite_time.deadline(timeout)
+        while not predicate() and not deadline.passed():
             time.sleep(0.005)
         return predicate()
 
@@ -335,7 +335,7 @@ class RecorderNode(common.SuiteNode):
             self.get_logger().error(response.message)
             return response
         with self._cv:
-            self.rec = _Recording(bag, request.move_id, topics)
+            self.rec = _Recording(bag, request.move_id, topics, self.suite_time.now())
         # the streams every move has: the gyro, the carriage, the command
         essential = {self.resolved(names.GYRO_TOPIC)} | (
             set(self.commands) | (self.controller_only & set(self.streams)) if controller else
@@ -372,7 +372,7 @@ class RecorderNode(common.SuiteNode):
                 # written to this bag, and arriving still: a stream whose node died (a lost
                 # rig) is not waited for; one that paused for less than a node's loss
                 # timeout (1 s) on a loaded machine is
-                now = time.monotonic()
+                now = self.suite_time.now()
                 return [t for t in self.streams if now - rec.last_arrival.get(t, -1e9) < 1.0]
 
             def written():

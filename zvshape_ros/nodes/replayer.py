@@ -21,6 +21,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
 
 from zvshape_ros import names
+from zvshape_ros.nodes.qos import CLOCK_QOS
 
 
 #: Bag time between two /clock messages [ns]: 100 Hz (``ros2 bag play --clock`` uses 40 Hz);
@@ -103,7 +104,7 @@ class ReplayerNode(Node):
             from rosgraph_msgs.msg import Clock
 
             self._clock_msg = Clock()
-            self.clock_pub = self.create_publisher(Clock, names.CLOCK_TOPIC, QoSProfile(depth=1))
+            self.clock_pub = self.create_publisher(Clock, names.CLOCK_TOPIC, CLOCK_QOS)
         self.pubs = {t: self.create_publisher(message_class(typ), t, _deep(qos_from_bag(q)))
                      for t, (typ, q) in topics.items()}
         self.messages, self.rate, self.loop, self.start_delay = messages, rate, loop, start_delay

@@ -5,12 +5,15 @@ Publishes the gyro as ``sensor_msgs/Imu`` (rate about z, in rad/s) and the encod
 
 Two clocks:
 
-- ``lockstep`` (default): the simulator steps exactly once per setpoint, in sequence
-  order, and stamps its outputs with the setpoint's intended time. A gap in the sequence
-  is stepped with the previous setpoint held and counted as missing. The physics does
-  not depend on when messages arrive, so runs are deterministic. While no setpoint comes
-  (no player yet), the rig's time stands still and it publishes its carriage state at
-  10 Hz, so a player can take the carriage's position as its hold.
+- ``lockstep`` (default): the simulation owns the suite's clock. It steps on a grid of
+  its own and publishes that time on ``/clock`` (every other node of the suite runs with
+  ``use_sim_time``); each step applies the setpoint stamped with the step's time and
+  waits for it while the player streams, so a starved player slows the simulation down
+  instead of losing samples (:class:`~zvshape_ros.rig.lockstep.LockstepLine`). A setpoint
+  lost on the way is stepped with the previous one held and counted as missing. The
+  physics does not depend on when messages arrive, so runs are deterministic at any
+  load. Without a stream (no player yet, or a player gone) the rig runs free, holding,
+  at the wall clock's pace at most, and publishes its state at every step.
 - ``realtime``: a 1 kHz loop on the steady clock; setpoint ``seq`` is applied by tick
   ``seq + offset``, the offset set from the arrivals plus ``realtime_delay``, and the outputs
   are stamped on the setpoints' time line (:class:`~zvshape_ros.rig.link.SeqHold`): the
@@ -29,6 +32,7 @@ so the same lockstep move gives the same gyro record to the last bit.
 import threading
 import time
 
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 
 from zvshape_interfaces.msg import RigMoveStats, Setpoint
@@ -39,13 +43,18 @@ from zvshape_ros.nodes.rig_trajectory import TrajectoryInput
 from zvshape_ros.nodes.two_mode import PayloadGyro, is_two_mode
 from zvshape_ros.rig import MoveTally, SetpointGuard, load_rig_config, make_simulator, move_seed
 from zvshape_ros.rig.link import RealtimeLink
+from zvshape_ros.rig.lockstep import FREE, GAP, SETPOINT, STOPPED, LockstepLine
 from zvshape_ros.errors import InputError
 from zvshape_ros.nodes.rig_link import rig_clock_offset_ns
 
 HOLD, PREROLL = Setpoint.PHASE_HOLD, Setpoint.PHASE_PREROLL
-#: Lockstep: publish the carriage state at this period while no setpoint arrives [s].
-IDLE_PERIOD = 0.1
-IDLE_AFTER = 0.5
+#: Lockstep: /clock goes out every this many steps (200 Hz at 1 kHz: each node on
+#: use_sim_time takes a Python callback per message), and whenever the rig waits for a
+#: setpoint, so the stream, which runs a window ahead of the clock, never waits for it.
+CLOCK_EVERY = 5
+#: Lockstep, running free: a rig this far behind the wall clock's pace [ns] (the machine
+#: was busy) starts pacing from now instead of catching up in a burst.
+FREE_RESYNC_NS = 50_000_000
 
 
 class RigSimulatorNode(common.SuiteNode):
@@ -80,10 +89,8 @@ class RigSimulatorNode(common.SuiteNode):
         self._imu.angular_velocity_covariance[8] = (sigma * 0.017453292519943295) ** 2
         self._js = JointState(name=[names.JOINT])
         self._truth = JointState(name=["pendulum"])
-        self.expected_seq = None
         self.received = 0
         self.missing = 0
-        self._last_setpoint = None    # monotonic time of the last setpoint
         self._last_moving = 0.0       # ... of the last setpoint of a move
         self._lock = threading.Lock()
         rate = self.config.rate_hz
@@ -101,15 +108,20 @@ class RigSimulatorNode(common.SuiteNode):
                                   "under a trajectory controller ticks on its own clock)", "clock")
             self._traj = TrajectoryInput(self, p["start_position"])
         else:
-            self.create_subscription(Setpoint, names.SETPOINT_TOPIC, self._on_setpoint,
-                                     qos.STREAM_IN_QOS)
+            self._setpoint_sub = self.create_subscription(
+                Setpoint, names.SETPOINT_TOPIC, self._on_setpoint, qos.STREAM_IN_QOS)
         self._stop = threading.Event()
-        self._thread = None
+        self._line = None
         if self.clock_mode == "realtime":
             self._thread = threading.Thread(target=self._realtime_loop, daemon=True)
-            self._thread.start()
         else:
-            self.create_timer(IDLE_PERIOD, self._idle_tick)
+            # the grid starts at the wall time (whole periods), so stamps read as dates
+            start = time.time_ns() // self.period_ns * self.period_ns
+            self._line = LockstepLine(self.period_ns, start, p["hold_wait"], p["move_wait"])
+            self.clock_pub = self.create_publisher(Clock, names.CLOCK_TOPIC, qos.CLOCK_QOS)
+            self._clock_msg = Clock()
+            self._thread = threading.Thread(target=self._lockstep_loop, daemon=True)
+        self._thread.start()
         self.get_logger().info(
             f"rig '{self.config.name}' (f_d={self.config.fd:.3f} Hz, zeta={self.config.zeta:.3f}), "
             f"clock {self.clock_mode}, {self.config.rate_hz:g} Hz, carriage at "
@@ -142,12 +154,6 @@ class RigSimulatorNode(common.SuiteNode):
             tr.position = [sample.theta]
             tr.velocity = [sample.theta_dot]
             self.truth_pub.publish(tr)
-
-    def _idle_tick(self):
-        """Lockstep without setpoints: time stands still; say where the carriage is."""
-        last = self._last_setpoint
-        if last is None or time.monotonic() - last > IDLE_AFTER:
-            self._publish(self.sim.current(), self.get_clock().now().nanoseconds, gyro=False)
 
     # --- one setpoint, applied or refused ---
     def _publish_stats(self, done, message=""):
@@ -186,7 +192,6 @@ class RigSimulatorNode(common.SuiteNode):
 
     def _on_setpoint(self, msg):
         self.received += 1
-        self._last_setpoint = time.monotonic()
         counted = msg.move_id if msg.phase > PREROLL else 0
         setpoint = (msg.position, msg.velocity, msg.acceleration)
         if self.clock_mode == "realtime":
@@ -197,25 +202,57 @@ class RigSimulatorNode(common.SuiteNode):
                                 (setpoint, msg.move_id, msg.phase, msg.last, msg.move_sample),
                                 arrival)
             return
-        if self.expected_seq is not None and msg.seq < self.expected_seq:
-            if self.expected_seq - msg.seq > 1:
-                # the stream restarted (a new player): follow it from here
-                self.get_logger().warning(f"setpoint seq went back from {self.expected_seq} "
-                                          f"to {msg.seq}: player restarted, resynchronising")
-                self._guard.reset()
+        with self._lock:
+            self._tally.received(counted)
+        self._line.push(common.stamp_ns(msg.header.stamp),
+                        (setpoint, msg.move_id, msg.phase, msg.last, msg.move_sample),
+                        moving=msg.phase != HOLD)
+
+    def _publish_clock(self, now_ns=None):
+        now_ns = self._line.t if now_ns is None else now_ns
+        self._clock_msg.clock.sec, self._clock_msg.clock.nanosec = divmod(now_ns, 1_000_000_000)
+        self.clock_pub.publish(self._clock_msg)
+
+    def _stream_alive(self):
+        return self._setpoint_sub.get_publisher_count() > 0
+
+    def _lockstep_loop(self):
+        """Step on the rig's grid: with the stream's setpoints while it comes, free
+        otherwise (:class:`LockstepLine`); the time after each step goes on /clock."""
+        line, period = self._line, self.period_ns
+        anchor, k, free = None, 0, False
+        self._publish_clock()
+        while not self._stop.is_set():
+            kind, item = line.take(self._stream_alive, self._publish_clock, self._stop)
+            if kind == STOPPED:
+                break
+            applied = None
+            if kind == FREE:
+                now = time.perf_counter_ns()
+                if anchor is None or now - (anchor + k * period) > FREE_RESYNC_NS:
+                    anchor, k = now, 0
+                deadline = anchor + k * period
+                k += 1
+                if deadline > now:
+                    self._stop.wait((deadline - now) * 1e-9)
+                free = True
             else:
-                return  # a duplicate
-        elif self.expected_seq is not None and msg.seq > self.expected_seq:
-            gap = msg.seq - self.expected_seq
-            self.missing += gap
-            stamp = common.stamp_ns(msg.header.stamp) - gap * self.period_ns
-            for k in range(gap):
-                self._guard.tick()
-                self._publish(self.sim.step(None), stamp + (k + 1) * self.period_ns)
-        self._tally.received(counted)
-        applied = self._apply(setpoint, msg.move_id, msg.phase, msg.last)
-        self._publish(self.sim.step(applied), common.stamp_ns(msg.header.stamp) + self.period_ns)
-        self.expected_seq = msg.seq + 1
+                anchor = None
+                with self._lock:
+                    if kind == GAP:
+                        self.missing += 1
+                        self._guard.tick()
+                    else:
+                        if free:
+                            # a stream taken up after running free: its first setpoint is
+                            # checked against the carriage, not against what was held
+                            self._guard.reset()
+                            free = False
+                        applied = self._apply(*item[:4])
+            self._publish(self.sim.step(applied), line.t + period)
+            line.advance()
+            if (line.t // period) % CLOCK_EVERY == 0:
+                self._publish_clock()
 
     def _realtime_loop(self):
         from zvshape_ros.nodes.rig_link import realtime_tick
@@ -250,8 +287,9 @@ class RigSimulatorNode(common.SuiteNode):
 
     def close(self):
         self._stop.set()
-        if self._thread is not None:
-            self._thread.join(2.0)
+        if self._line is not None:
+            self._line.wake()
+        self._thread.join(2.0)
         if self.clock_mode == "realtime":
             hold = self._hold
             self.get_logger().info(
@@ -260,7 +298,7 @@ class RigSimulatorNode(common.SuiteNode):
                 f"{self._guard.refused}, watchdog stops {self._link.watchdog.trips}")
         else:
             self.get_logger().info(f"setpoints received {self.received}, missing {self.missing}, "
-                                   f"refused {self._guard.refused}")
+                                   f"late {self._line.late}, refused {self._guard.refused}")
 
 
 def main(args=None):

@@ -10,6 +10,12 @@ skipped ticks as missed (their seq numbers stay unused, so the rig sees the gap)
 
 Nothing is published until a hold position is known (:meth:`SetpointStream.set_hold`):
 a player that does not know where the carriage is never commands it.
+
+On a simulated clock (``follow``: a lockstep rig's ``/clock``) the stream follows the
+simulation: its time line starts a window ahead of the clock, a tick goes out only while
+its stamp is at most ``follow`` seconds ahead of the clock (a slow simulation slows the
+stream down, nothing is lost or skipped), and a clock that passed the time line (the rig
+ran free while the stream was silent) moves it forward.
 """
 
 import os
@@ -20,8 +26,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from zvshape_interfaces.msg import Setpoint, SetpointStats
+from zvshape_ros.nodes.suite_time import CLOCK_STALL
 
 PREROLL, MOVE, STOP = Setpoint.PHASE_PREROLL, Setpoint.PHASE_MOVE, Setpoint.PHASE_STOP
+#: Following a clock: how often a stream ahead of it looks at it again [s].
+FOLLOW_POLL = 0.0002
 
 
 @dataclass
@@ -91,12 +100,20 @@ class SetpointStream:
         The loop sleeps until this long before a deadline, then spins [s].
     priority : int
         SCHED_FIFO priority of the loop thread, 0 = normal scheduling.
+    clock_ns : callable
+        The node's clock [ns]: the stamps' epoch.
+    follow : float, optional
+        Follow ``clock_ns`` (a simulation's clock), at most this far ahead of it [s];
+        None: pace by the steady clock only.
     """
 
     def __init__(self, publisher, rate=1000.0, late_threshold=0.5e-3, max_catch_up=10.0,
-                 spin_margin=0.25e-3, priority=0, logger=None, clock_ns=time.time_ns):
+                 spin_margin=0.25e-3, priority=0, logger=None, clock_ns=time.time_ns,
+                 follow=None):
         self._pub = publisher
-        self._clock_ns = clock_ns    # the node's clock [ns]: the stamps' epoch (use_sim_time)
+        self._clock_ns = clock_ns
+        self._window_ns = None if follow is None else int(round(follow * 1e9))
+        self._clock_seen = (0, time.monotonic())   # the clock's newest value, and since when
         self._priority = int(priority)
         self._logger = logger
         self.period_ns = int(round(1e9 / rate))
@@ -179,12 +196,43 @@ class SetpointStream:
                 self._logger.warning(f"realtime_priority {self._priority} not granted ({err}); "
                                      "streaming with normal scheduling")
 
+    def _follow(self, seq):
+        """Following a clock: ``(seq, skipped, waited)`` for the next tick, once its stamp
+        is at most the window ahead of the clock; ``seq`` is None once the loop stops.
+
+        The time line starts a window ahead of the clock, on the period's grid; a clock
+        that passed it moves it ``skipped`` ticks forward (the seq numbers stay unused). A
+        clock that has stood still for :data:`~zvshape_ros.nodes.suite_time.CLOCK_STALL`
+        (the simulation is gone) is not waited for: the stream goes on at the steady
+        clock's pace, so a stop ramp still reaches its end."""
+        period, window = self.period_ns, self._window_ns
+        waited = False
+        while not self._stop.is_set():
+            clock = self._clock_ns()
+            if clock != self._clock_seen[0]:
+                self._clock_seen = (clock, time.monotonic())
+            if clock > 0:        # 0: no /clock yet
+                if not self.epoch_wall_ns:
+                    self.epoch_wall_ns = -(-(clock + window) // period) * period - seq * period
+                stamp = self.epoch_wall_ns + seq * period
+                if stamp < clock:
+                    skipped = -(-(clock + window - stamp) // period)
+                    return seq + skipped, skipped, waited
+                if stamp <= clock + window or \
+                        time.monotonic() - self._clock_seen[1] > CLOCK_STALL:
+                    return seq, 0, waited
+            waited = True
+            time.sleep(FOLLOW_POLL)
+        return None, 0, waited
+
     def _run(self):
         self._set_priority()
         msg = Setpoint()
         period = self.period_ns
+        following = self._window_ns is not None
         t0 = time.perf_counter_ns()
-        self.epoch_wall_ns = self._clock_ns() - (time.perf_counter_ns() - t0)
+        if not following:
+            self.epoch_wall_ns = self._clock_ns() - (time.perf_counter_ns() - t0)
         seq = 0
         while not self._stop.is_set():
             deadline = t0 + seq * period
@@ -195,9 +243,26 @@ class SetpointStream:
                 pass
             now = time.perf_counter_ns()
             lateness = now - deadline
+            if following:
+                with self._lock:
+                    silent = self._program is None and self._hold is None
+                if silent:       # nothing to say yet: the time line starts with the hold
+                    t0 = now - seq * period + period
+                    continue
+                seq, skipped, waited = self._follow(seq)
+                if seq is None:
+                    break
+                if waited or lateness > self._window_ns:
+                    # the simulation sets the pace: no lateness, no burst to catch up
+                    now = time.perf_counter_ns()
+                    t0, lateness = now - seq * period, 0
             with self._lock:
                 prog = self._program
-                if lateness > int(self.max_catch_up * 1e9):
+                if following:
+                    if skipped and prog is not None and prog.index > prog.preroll:
+                        # the clock ran past a move being streamed: it has a gap in time
+                        prog.missed += skipped
+                elif lateness > int(self.max_catch_up * 1e9):
                     skipped = lateness // period
                     seq += skipped
                     if prog is not None:
