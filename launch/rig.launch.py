@@ -49,6 +49,7 @@ def _nodes(context):
     return [Node(package="zvshape_ros", executable=name, namespace=namespace,
                  output="screen", respawn=respawn,
                  respawn_delay=1.0, additional_env=env,
+                 remappings=[(names.CLOCK_TOPIC, names.SUITE_CLOCK_TOPIC)],
                  parameters=[params] + ([overrides[name]] if name in overrides else []))
             for name in nodes]
 

@@ -204,7 +204,9 @@ class SuiteUnderTest:
         from zvshape_ros.nodes import qos
 
         self._start_node, self.node, self.tmp = start_node, ros_node, tmp_path
-        self.remap = [] if namespace is None else ["-r", f"__ns:={names.namespace(namespace)}"]
+        # each suite on its own clock (its lockstep rig's), in its namespace
+        self.remap = ["-r", names.CLOCK_REMAP] + (
+            [] if namespace is None else ["-r", f"__ns:={names.namespace(namespace)}"])
         self.namespace = names.namespace(namespace)
         self.bag_root = tmp_path / "bags"
         self.procs, self.args = {}, {}

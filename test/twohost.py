@@ -16,6 +16,7 @@ from pathlib import Path
 
 from helpers import ros_args
 from netns import PacketCounter
+from zvshape_ros import names
 from zvshape_ros.nodes.launcher import _die_with_parent, params_file, run_parameters, stop_processes
 
 HERE = Path(__file__).resolve().parent
@@ -149,7 +150,7 @@ class Deployment:
         log = open(path, "a")
         self.logs[name] = path
         cmd = host.command([executable(name), "--ros-args", "--params-file", params_file(),
-                            *ros_args(self.params[name])[1:]])
+                            *ros_args(self.params[name])[1:], "-r", names.CLOCK_REMAP])
         self.procs[name] = subprocess.Popen(cmd, env=self.env(host.label, name), stdout=log,
                                             stderr=subprocess.STDOUT, start_new_session=True,
                                             preexec_fn=_die_with_parent)

@@ -79,8 +79,15 @@ SHAPE_SERVICE = "shape_trajectory"
 SHAPE_IN_TOPIC = "shaper/trajectory_in"
 SHAPE_OUT_TOPIC = "shaper/trajectory_shaped"
 
-# --- issue 11 §4: simulated time (the ROS-wide name rclpy's TimeSource subscribes to: absolute) ---
+# --- simulated time ---
+#: The name rclpy's TimeSource subscribes to (absolute, as in every ROS graph).
 CLOCK_TOPIC = "/clock"
+#: Where a suite's lockstep rig keeps its clock: each suite in the graph is a simulation
+#: of its own, so the harnesses remap ``/clock`` into the suite's namespace for every
+#: node of it (:data:`CLOCK_REMAP`; ``/zvshape/clock`` by default).
+SUITE_CLOCK_TOPIC = "clock"
+#: The ``--ros-args -r`` rule that does it.
+CLOCK_REMAP = f"{CLOCK_TOPIC}:={SUITE_CLOCK_TOPIC}"
 
 # --- namespaces (issue 10 §2) ---
 #: Where the suite's nodes are unless a ``__ns`` remap moves them (bags recorded before

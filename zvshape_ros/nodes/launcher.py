@@ -136,7 +136,7 @@ class Suite:
 
     def command(self, name):
         cmd = node_command(name) + ["--ros-args", "--params-file", str(self.params),
-                                    "-r", f"__ns:={self.namespace}"]
+                                    "-r", names.CLOCK_REMAP, "-r", f"__ns:={self.namespace}"]
         for key, value in self.overrides.get(name, {}).items():
             if isinstance(value, bool):
                 value = str(value).lower()
