@@ -16,7 +16,7 @@ import pytest
 from zvshape_ros.errors import InputError, echo
 from zvshape_ros.shaping import METHODS, Mode, design_move, feasible_slope, predict
 from zvshape_ros.shaping import shapers
-from zvshape_ros.shaping.request import Defaults, Limits, Plan, plan_request
+from zvshape_ros.shaping.request import Defaults, Limits, Plan, check_names, plan_request
 
 MOVE = dict(distance=0.16, duration=2.0)  # a valid velocity move from 0 m, default modes
 
@@ -306,6 +306,30 @@ def test_wrong_types_are_refused(field, value, match):
         fields["damping_ratios"] = [0.1] * (len(value) if isinstance(value, list) else 1)
     with pytest.raises(InputError, match=match):
         plan_request(fields)
+
+
+@pytest.mark.parametrize("field", ["method", "unshaped", "use"])
+@pytest.mark.parametrize("value", ["zv\x00garbage", "\x00", "velocity\x00", "versine\x00x"])
+def test_a_name_with_a_nul_is_refused_by_its_field_before_it_is_sent(field, value):
+    # rclpy sends a string up to its first NUL: the server would see "zv" or "" (the
+    # default), so the sender's check is the only one that can refuse it
+    with pytest.raises(InputError, match=r"contains a NUL character") as info:
+        check_names({field: value})
+    assert info.value.field == field
+    assert refused(r"contains a NUL character", **{field: value}).field == field
+
+
+@pytest.mark.parametrize("value", ["ZV", " zv", "zv ", "zv\n", "z\u200bv", "zv;", "pr0posed"])
+def test_a_name_outside_the_spelling_is_refused(value):
+    with pytest.raises(InputError, match=r"method = .*: must be one of proposed") as info:
+        check_names({"method": value})
+    assert info.value.field == "method"
+
+
+def test_check_names_resolves_the_defaults():
+    assert check_names({}) == ("proposed", "versine", "velocity")
+    assert check_names(types.SimpleNamespace(method="zv", unshaped="", use="")) == (
+        "zv", "versine", "velocity")
 
 
 def test_unknown_keys_are_refused_and_objects_are_read_by_attribute():

@@ -229,9 +229,7 @@ def plan_request(fields, defaults=None, limits=None):
     defaults = Defaults() if defaults is None else defaults
     limits = Limits() if limits is None else limits
     get = _reader(fields)
-    method = _name(get, "method", tuple(METHODS), defaults.method)
-    unshaped = _name(get, "unshaped", UNSHAPED, defaults.unshaped)
-    use = _name(get, "use", USES, defaults.use)
+    method, unshaped, use = check_names(fields, defaults)
     rec = METHODS[method]
     x = {name: _number(name, get(name)) for name in FLOAT_FIELDS}
     span = limits.stroke_max - limits.stroke_min
@@ -363,10 +361,58 @@ def _name(get, field, valid, default):
     value = get(field)
     if not isinstance(value, str):
         raise InputError(field, value, "a string")
+    if "\x00" in value:
+        # A ROS string is a C string: sent as it is, "zv\x00garbage" would arrive as "zv"
+        # and "\x00" as "" (the default), so a sender must refuse it before rclpy does.
+        raise InputError(field, value, f"one of {', '.join(valid)} (or empty for "
+                         f"{default!r})", "it contains a NUL character, where a ROS "
+                         "string field ends")
     if len(value) > MAX_NAME_LENGTH or (value and value not in valid):
         raise InputError(field, value, f"one of {', '.join(valid)} (or empty for "
                          f"{default!r})")
     return value or default
+
+
+def check_names(fields, defaults=None):
+    r"""The method, unshaped and use a MoveRequest names, checked before it is sent.
+
+    ``plan_request`` checks them too, but a server never sees a NUL: rclpy sends a
+    string up to its first NUL, so ``"zv\x00garbage"`` would be served as ``"zv"`` and
+    ``"\x00"`` as the default.  A client calls this on the fields it is about to send.
+
+    Parameters
+    ----------
+    fields : mapping or object
+        MoveRequest fields by name, as for :func:`plan_request` (absent ones are "").
+    defaults : Defaults, optional
+        What an empty name means (default ``Defaults()``).
+
+    Returns
+    -------
+    tuple of str
+        (method, unshaped, use), an empty name replaced by its default.
+
+    Raises
+    ------
+    InputError
+        A name that is not a string, holds a NUL character, or is not one of the
+        spellings; ``field`` is ``"method"``, ``"unshaped"`` or ``"use"``.
+
+    Examples
+    --------
+    >>> check_names({"method": "zv"})
+    ('zv', 'versine', 'velocity')
+    >>> try:
+    ...     check_names({"method": "zv\x00garbage"})
+    ... except InputError as err:
+    ...     print(err.field, "|", err.detail)
+    method | it contains a NUL character, where a ROS string field ends
+    """
+    defaults = Defaults() if defaults is None else defaults
+    get = _reader(fields)
+    return (_name(get, "method", tuple(METHODS), defaults.method),
+            _name(get, "unshaped", UNSHAPED, defaults.unshaped),
+            _name(get, "use", USES, defaults.use))
 
 
 def _sequence(field, value, max_len):
