@@ -175,17 +175,32 @@ def test_million_sample_trajectories_are_refused():
 
 
 def test_velocity_jump_counts_as_acceleration():
-    # a pulse as velocity with ZV: two velocity steps; peak_acceleration reported 0
+    # a pulse as velocity with ZV: two velocity steps
     tr = design_move("zv", unshaped="pulse", use="velocity", modes=Mode(1.0, 0.0),
                      distance=0.113, duration=1.5, rate=1000.0)
     # (the regular part is only the smooth sampled-zero correction)
     assert float(np.max(np.abs(tr.acceleration))) < 1e-3 * tr.peak_jump * 1000.0
     assert tr.peak_jump == pytest.approx(0.113 / 1.0 / 2, rel=1e-9)  # A/2 per ZV impulse
-    assert tr.peak_acceleration == pytest.approx(tr.peak_jump * 1000.0, rel=1e-5)
+    assert tr.peak_streamed_acceleration == pytest.approx(tr.peak_jump * 1000.0, rel=1e-5)
     err = refused(r"unshaped = 'pulse': must be continuous in velocity for this move \(zv with a "
                   r"pulse as velocity steps the velocity by 0.0\d+ m/s in one sample, \d+\.?\d* "
                   r"m/s\^2 > max_acceleration 20 m/s\^2", method="zv", unshaped="pulse")
     assert err.field == "unshaped"
+
+
+def test_peak_acceleration_is_what_the_arrays_hold():
+    # PlanMove documents peak_acceleration as max |acceleration|: it reported 2.73 m/s^2
+    # (the velocity steps x rate) for arrays that peak at 0.0127 m/s^2
+    tr = design_move("zv", unshaped="pulse", use="velocity", modes=Mode.from_damped(1.42, 0.15),
+                     distance=0.005, duration=2.0, rate=1000.0)
+    assert tr.peak_acceleration == float(np.max(np.abs(tr.acceleration)))
+    assert tr.peak_streamed_acceleration > 100 * tr.peak_acceleration
+    metrics = tr.metrics()
+    assert (metrics["peak_acceleration"], metrics["peak_streamed_acceleration"]) == (
+        tr.peak_acceleration, tr.peak_streamed_acceleration)
+    smooth = design_move("proposed", modes=Mode.from_damped(1.42, 0.15), distance=0.16,
+                         duration=2.0)
+    assert smooth.peak_acceleration == smooth.peak_streamed_acceleration
 
 
 @pytest.mark.parametrize("method", ["proposed", "proposed_i", "proposed_robust", "proposed_undamped", "zv"])

@@ -81,12 +81,22 @@ class Trajectory:
 
     @property
     def peak_acceleration(self):
-        """Peak |acceleration| (m/s^2), a velocity jump counted as jump x rate.
+        """Peak |acceleration| (m/s^2) of the ``acceleration`` array, what it documents.
+
+        Acceleration impulses (velocity steps) are not in the array, so not in this figure
+        either; ``peak_streamed_acceleration`` counts them as a 1 kHz stream makes them.
+        """
+        return float(np.max(np.abs(self.acceleration)))
+
+    @property
+    def peak_streamed_acceleration(self):
+        """Peak |acceleration| (m/s^2) of the streamed samples, a velocity jump as jump x rate.
 
         A Dirac impulse J (m/s) of the acceleration -- a velocity step, as a pulse used as
         velocity or a trapezium used as displacement makes -- is streamed as a step of J in
         one sample, i.e. J x rate for one sample: impulses in one sample interval add, and
-        the larger neighbouring regular value is added to that.
+        the larger neighbouring regular value is added to that.  This is the figure held
+        to a carriage's ``max_acceleration``; without impulses it is ``peak_acceleration``.
         """
         regular = np.abs(self.acceleration)
         jump = np.abs(self._jumps())
@@ -130,6 +140,7 @@ class Trajectory:
         return {"duration": self.duration, "unshaped_duration": self.unshaped_duration,
                 "final_position": float(self.position[-1]), "final_velocity": float(self.velocity[-1]),
                 "peak_velocity": self.peak_velocity, "peak_acceleration": self.peak_acceleration,
+                "peak_streamed_acceleration": self.peak_streamed_acceleration,
                 "acceleration_sign_changes": self.acceleration_sign_changes}
 
 

@@ -17,7 +17,8 @@ Decisions
   any spacing (``statespace`` samples the kernel without partial fractions, and the
   sampled-zero correction counts poles closer than ``design.POLE_MERGE`` once).
 - A velocity jump counts as the acceleration it causes in one sample, jump x rate
-  (``Trajectory.peak_acceleration``); a move refused for its jumps names ``unshaped`` (a
+  (``Trajectory.peak_streamed_acceleration``; ``peak_acceleration``, the figure a
+  PlanMove answer reports, is max |acceleration| of the array); a move refused for its jumps names ``unshaped`` (a
   pulse used as velocity or a trapezium used as displacement makes them).
 - The carriage starts and ends at rest (``Limits.end_at_rest``): the velocity left at the
   end of a ``use="acceleration"`` move is a step to rest when the player holds the last
@@ -576,10 +577,10 @@ def _check_trajectory(traj, x, use, source, method, limits):
                          f"{traj.peak_jump:.4g} m/s in one sample, {jump:.4g} m/s^2 > "
                          f"max_acceleration {limits.max_acceleration:g} m/s^2; use versine "
                          "or double_harmonic")
-    if traj.peak_acceleration > limits.max_acceleration:
+    if traj.peak_streamed_acceleration > limits.max_acceleration:
         raise InputError(*timing, "long enough for max_acceleration "
                          f"{limits.max_acceleration:g} m/s^2", f"peak acceleration "
-                         f"{traj.peak_acceleration:.4g} m/s^2; a longer move or a shorter "
+                         f"{traj.peak_streamed_acceleration:.4g} m/s^2; a longer move or a shorter "
                          "distance")
     if limits.end_at_rest:
         step = max(abs(float(traj.velocity[0])), abs(float(traj.velocity[-1]))) * traj.rate
