@@ -207,7 +207,13 @@ class _Shape:
             if "kernel" not in self._cache:
                 self._cache["kernel"] = statespace.kernel_moments(self.kernel)
             return statespace.shape_moments(self._cache["kernel"], self.kernel.length, self.ua)
-        return quadrature.moments(self, self.breakpoints, self.length)
+        bps = self.breakpoints
+        if self.a * self.length > 1.0:
+            # input i's e^(-a t) falls e-fold per 1/a: 24 Gauss nodes per piece no longer
+            # reach rounding level beyond that (1.4e-7 off at a = 39/s over 0.9 s)
+            bps = np.concatenate([bps, np.linspace(0.0, self.length,
+                                                   int(math.ceil(self.a * self.length)) + 1)])
+        return quadrature.moments(self, bps, self.length)
 
     def form(self, k):
         """Closed form of d^k/dt^k of the shape (post-decay included), or None.
@@ -504,6 +510,16 @@ def design_move(method="proposed", *, unshaped="versine", use="velocity", modes,
             arrays[1] = arrays[1] + dv
             arrays[0] = arrays[0] + np.concatenate(
                 [[0.0], np.cumsum(h * dv[:-1] + h * h * (2 * d[:-1] + d[1:]) / 6)])
+    if use != "displacement":
+        # The end is what the player holds: make it the amount to rounding.  The moments that
+        # fixed A and the running integrals of the arrays are two quadratures, and an
+        # ill-conditioned sampled-zero correction keeps its integral only to ~1e-9; the
+        # command is linear in A, so a rescale keeps every discrete zero.
+        end = arrays[0][-1] if use == "velocity" else arrays[1][-1]
+        scale = amount / end if end else math.nan
+        if math.isfinite(scale) and scale > 0:
+            arrays = [x * scale for x in arrays]
+            A *= scale
     impulses = tuple((float(a), float(b)) for a, b in zip(imp_t, A * imp_w))
     if not (all(np.all(np.isfinite(x)) for x in arrays) and math.isfinite(A)
             and all(math.isfinite(b) for _, b in impulses)):

@@ -1,0 +1,51 @@
+"""Consistency of a design's arrays with what they claim: the end is the distance asked
+for, and the numbers stay finite without overflowing on the way."""
+
+import numpy as np
+import pytest
+
+from zvshape_ros.errors import InputError
+from zvshape_ros.shaping import Mode, design_move
+from zvshape_ros.shaping.request import plan_request
+
+# Fuzzed moves (shaping.fuzz, category high_damping) that ended off the distance: the
+# input-i moments were 1.4e-7 off for a 39 /s post-decay, and the OAT correction kept its
+# integral only to 4e-9 (ill-conditioned at zeta 0.89).
+FUZZED = [
+    {"distance": 0.08904108854689147, "unshaped_duration": 3.8795876861451544,
+     "method": "proposed_i", "unshaped": "double_harmonic",
+     "mode_frequencies": [1.1107270289527398], "damping_ratios": [0.984376985944287],
+     "start_position": 0.23084300404777203},
+    {"distance": 0.03373808997249536, "unshaped_duration": 3.661863042355174,
+     "method": "proposed_i", "unshaped": "double_harmonic",
+     "mode_frequencies": [0.9654823286614831], "damping_ratios": [0.9813145300678778],
+     "start_position": 0.2624724019985304},
+    {"distance": 0.05038972887276775, "unshaped_duration": 3.3592061045503616,
+     "method": "oat", "unshaped": "trapezium", "mode_frequencies": [2.1949594139752007],
+     "damping_ratios": [0.8855523928766607], "oat_delay": 0.037413733826363774,
+     "start_position": 0.16280343316998108},
+]
+
+
+@pytest.mark.parametrize("fields", FUZZED, ids=lambda f: f["method"])
+def test_a_move_ends_at_its_distance_to_rounding(fields):
+    plan = plan_request(fields)
+    end = float(plan.trajectory.position[-1])
+    assert abs(end - fields["distance"]) <= 1e-12 * abs(fields["distance"])
+    assert abs(float(plan.absolute_position[-1]) - (fields["start_position"] + fields["distance"])) < 1e-14
+
+
+@pytest.mark.parametrize("method", ["proposed", "proposed_i", "zv", "zvd", "ei", "oat"])
+@pytest.mark.parametrize("zeta", [0.0, 0.15, 0.6, 0.9])
+def test_the_end_is_exact_across_damping(method, zeta):
+    try:
+        tr = design_move(method, modes=Mode.from_damped(1.42, zeta), distance=0.16, duration=4.0)
+    except InputError as err:  # a method's damping limit
+        pytest.skip(str(err))
+    assert abs(float(tr.position[-1]) - 0.16) <= 1e-12 * 0.16
+
+
+def test_the_acceleration_use_ends_at_its_velocity_change():
+    tr = design_move("oat", use="acceleration", modes=Mode.from_damped(2.19, 0.88),
+                     velocity_change=0.01, unshaped_duration=3.36, oat_delay=0.0374)
+    assert abs(float(tr.velocity[-1]) - 0.01) <= 1e-12 * 0.01
