@@ -1,6 +1,8 @@
 """Consistency of a design's arrays with what they claim: the end is the distance asked
 for, and the numbers stay finite without overflowing on the way."""
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -49,3 +51,16 @@ def test_the_acceleration_use_ends_at_its_velocity_change():
     tr = design_move("oat", use="acceleration", modes=Mode.from_damped(2.19, 0.88),
                      velocity_change=0.01, unshaped_duration=3.36, oat_delay=0.0374)
     assert abs(float(tr.velocity[-1]) - 0.01) <= 1e-12 * 0.01
+
+
+@pytest.mark.parametrize("method, unshaped, use", [
+    ("proposed", "pulse", "velocity"), ("proposed", "trapezium", "displacement"),
+    ("proposed_robust", "pulse", "velocity")])
+def test_a_fast_decay_designs_without_overflow(method, unshaped, use):
+    # the kernel's R was evaluated at tau < 0 (masked afterwards), where e^(lam tau)
+    # overflows for a decay of 310 /s (f_d 10 Hz, zeta 0.98) over seconds
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        tr = design_move(method, unshaped=unshaped, use=use, modes=Mode.from_damped(10.0, 0.98),
+                         distance=0.1, duration=5.0)
+    assert all(np.all(np.isfinite(a)) for a in (tr.position, tr.velocity, tr.acceleration))

@@ -71,9 +71,12 @@ class Kernel:
     def R(self, tau):
         """R(tau) for tau >= 0 (regular kernels only)."""
         tau = np.asarray(tau, dtype=float)
+        # R is 0 before 0: evaluated there, e^(lam tau) of a fast decay overflows (tau = -3 s
+        # at 310 /s) only to be masked out
+        inside = np.where(tau >= 0.0, tau, 0.0)
         out = np.zeros(tau.shape, dtype=complex)
         for c, q, lam in self.terms:
-            out += c * tau ** q * np.exp(lam * tau) / factorial(q)
+            out += c * inside ** q * np.exp(lam * inside) / factorial(q)
         return np.where(tau >= 0.0, out.real, 0.0)
 
     def laplace(self, s):
