@@ -8,6 +8,8 @@ import numpy as np
 import pytest
 
 from zvshape_ros.cli import compare, plan
+from zvshape_ros.cli.shaper_defaults import limits as shaper_limits
+from zvshape_ros.cli.shaper_defaults import request_defaults
 from zvshape_ros.shaping import paper
 
 
@@ -99,3 +101,38 @@ def test_plan_json_is_strict_with_null_for_non_finite():
 def test_plan_rejects_infinite_options():
     with pytest.raises(SystemExit):
         _args(plan, ["--mode", "1", "0", "--duration", "inf"])
+
+
+def test_plan_without_mode_designs_for_the_shapers_mode(tmp_path, capsys):
+    # --mode was required: `zvshape plan` failed where the shaper uses its own mode
+    js = tmp_path / "move.json"
+    assert plan.run(_args(plan, ["--distance", "0.16", "--duration", "2", "--json", str(js)])) == 0
+    d = json.loads(js.read_text())
+    mode = request_defaults().modes[0]
+    assert len(d["modes"]) == 1 and d["modes"][0]["f0"] == pytest.approx(mode.f0, rel=1e-12)
+    assert round(mode.fd, 12) == 1.42 and mode.zeta == 0.15
+    assert (d["method"], d["unshaped"], d["use"], d["rate"]) == ("proposed", "versine", "velocity",
+                                                                  1000.0)
+
+
+def test_plan_holds_the_shapers_limits(capsys):
+    # a ZV trapezium move needing 22 m/s^2 was accepted, where the shaper allows 20
+    argv = ["--method", "zv", "--unshaped", "trapezium", "--distance", "0.3", "--duration", "0.6"]
+    assert plan.run(_args(plan, argv)) == 2
+    err = capsys.readouterr().err
+    assert re.search(r"^zvshape plan: error: duration = 0.6: must be long enough for "
+                     r"max_acceleration 20 m/s\^2 \(peak acceleration 22.\d+ m/s\^2", err)
+    assert plan.run(_args(plan, argv + ["--max-acceleration", "25"])) == 0
+    assert plan.run(_args(plan, ["--distance", "0.7", "--duration", "3"])) == 2
+    assert "must be a move that stays inside the stroke [-0.05, 0.6] m" in capsys.readouterr().err
+
+
+def test_plan_and_the_shaper_share_one_set_of_limits():
+    from zvshape_ros import names
+    from zvshape_ros.nodes.parameters import defaults
+
+    table = defaults(names.SHAPER_NODE)
+    lim = shaper_limits()
+    for key in ("stroke_min", "stroke_max", "max_velocity", "max_acceleration", "max_duration",
+                "max_sample_rate", "max_samples", "max_modes"):
+        assert getattr(lim, key) == table[key], key

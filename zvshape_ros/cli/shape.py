@@ -141,15 +141,13 @@ def run(args):
     from zvshape_ros.errors import InputError
     from zvshape_ros.shaping.filter import check_trajectory, shape_path
     from zvshape_ros.shaping.modes import Mode
-    from zvshape_ros.shaping.request import Limits
+    from zvshape_ros.cli.shaper_defaults import limits as shaper_limits
 
     try:
         names, points, doc = read(args.input)
-        base = Limits()
-        lo, hi = args.stroke or (base.stroke_min, base.stroke_max)
-        limits = Limits(stroke_min=lo, stroke_max=hi,
-                        max_velocity=args.max_velocity or base.max_velocity,
-                        max_acceleration=args.max_acceleration or base.max_acceleration)
+        lo, hi = args.stroke or (None, None)
+        limits = shaper_limits(stroke_min=lo, stroke_max=hi, max_velocity=args.max_velocity,
+                               max_acceleration=args.max_acceleration)
         times, pos = check_trajectory(names, points, args.joints, limits.max_samples)
         pairs = args.mode or doc.get("modes") or [[1.42, 0.15]]
         modes = [Mode.from_damped(float(f), float(z)) for f, z in pairs]
