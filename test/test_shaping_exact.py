@@ -64,3 +64,43 @@ def test_a_fast_decay_designs_without_overflow(method, unshaped, use):
         tr = design_move(method, unshaped=unshaped, use=use, modes=Mode.from_damped(10.0, 0.98),
                          distance=0.1, duration=5.0)
     assert all(np.all(np.isfinite(a)) for a in (tr.position, tr.velocity, tr.acceleration))
+
+
+def _trapezoid_miss(tr):
+    """Running trapezoid integral of the acceleration (impulses added) minus the velocity."""
+    h = 1.0 / tr.rate
+    a = tr.acceleration
+    run = np.concatenate([[0.0], np.cumsum(0.5 * h * (a[1:] + a[:-1]))])
+    return run + np.cumsum(tr._jumps()) - tr.velocity
+
+
+@pytest.mark.parametrize("use", ["velocity", "displacement"])
+@pytest.mark.parametrize("unshaped", ["versine", "double_harmonic", "trapezium", "pulse"])
+@pytest.mark.parametrize("method", ["proposed", "proposed_i", "proposed_robust", "proposed_undamped",
+                                    "zv", "zv_negative", "zv_negative_unity", "zvd", "ei", "oat",
+                                    "unshaped"])
+def test_the_trapezoid_integral_of_the_acceleration_is_the_velocity(method, unshaped, use):
+    # point values of a stepping acceleration put each step half a sample wrong on average
+    # and the errors added up: 1.25e-2 of the peak velocity at the end of a ZV trapezium
+    if use == "displacement" and unshaped == "pulse":
+        pytest.skip("a position pulse is refused")
+    tr = design_move(method, unshaped=unshaped, use=use, modes=Mode.from_damped(1.42, 0.15),
+                     distance=0.16, duration=2.0)
+    miss = np.abs(_trapezoid_miss(tr)) / tr.peak_velocity
+    # the end: no error left over (displacement use: its velocity and acceleration take
+    # the sampled-zero correction by finite differences, 2-3e-6 of the peak velocity)
+    assert miss[-1] < (1e-6 if use == "velocity" else 5e-6)
+    # elsewhere about a quarter sample of the largest step, h / (4 x 0.04 s slope) = 6.25e-3
+    assert np.max(miss) < 7e-3
+
+
+def test_zv_with_a_trapezium_is_corrected_for_large_swings():
+    # the Newton Jacobian broke on acceleration steps that jumped from sample to sample
+    # with the design mode: "9.69 deg left after 12 steps"
+    from zvshape_ros.rig import load_rig_config
+    from zvshape_ros.shaping.large_swing import design_large_swing
+
+    d = design_large_swing("zv", mode=Mode.from_damped(1.42, 0.15),
+                           length=load_rig_config("measured").length_equivalent,
+                           distance=0.16, duration=0.76, unshaped="trapezium")
+    assert d.residual < 1e-7 < d.linear_residual and d.iterations <= 4

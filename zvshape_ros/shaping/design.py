@@ -12,6 +12,7 @@ from zvshape_ros.errors import InputError
 from . import closedform, evaluation, quadrature, statespace
 from ._numeric import brentq
 from .foh import foh_integral_rows, foh_row
+from .foh import trapezoid_consistent as foh_trapezoid
 from .kernels import BASES
 from .modes import Mode, as_modes, finite_positive  # noqa: F401 - Mode: the doctests
 from .shapers import METHODS, build_kernel
@@ -49,7 +50,10 @@ class Trajectory:
     carry an exact discrete zero at every pole under that interpolation (see
     ``design_move``).  The other two arrays are the analytic integrals/derivatives of the
     continuous design (integrals by Gauss quadrature between breakpoints, derivatives on
-    u_a, Sec. 3.1).  Where the acceleration contains Dirac impulses (an impulse shaper
+    u_a, Sec. 3.1); where a derived acceleration steps between two samples, those samples
+    are its cell means (``foh.trapezoid_consistent``), so the trapezoid rule over
+    ``acceleration`` gives ``velocity`` back (to a quarter sample of a step locally,
+    exactly at the end).  Where the acceleration contains Dirac impulses (an impulse shaper
     with a trapezium used as displacement, or a pulse used as velocity) ``acceleration``
     holds the regular part and ``acceleration_impulses`` the (time, m/s) impulses.
     """
@@ -488,6 +492,10 @@ def design_move(method="proposed", *, unshaped="versine", use="velocity", modes,
             arrays[0] = v
         else:
             arrays[1], arrays[0] = v, p
+    if use != "acceleration":  # (use="acceleration": the samples are the designed command)
+        kv = 0 if use == "velocity" else 1
+        arrays[2] = foh_trapezoid(arrays[2], arrays[1], t, lambda x: A * shape(x, kv),
+                                  shape.breakpoints, imp_t, A * imp_w)
     slot = {"displacement": 0, "velocity": 1, "acceleration": 2}[use]
     if exact_sampled_zero and (rec.zero_vibration or (method == "proposed_undamped"
                                                        and all(m.zeta == 0 for m in modes))):

@@ -88,3 +88,73 @@ def foh_integral_rows(t, first_moment=False):
         r1[-1] = h * h / 6
         out.append((r1, t))
     return out
+
+
+def trapezoid_consistent(acceleration, velocity, t, velocity_at, breakpoints,
+                         impulse_times=(), impulse_weights=(), rel_tol=1e-3):
+    """Acceleration samples whose trapezoid-rule integral follows the velocity samples.
+
+    Point values of an acceleration that steps between two samples (the trapezium's
+    slopes through an impulse shaper, a base pulse's ends) make the trapezoid rule place
+    the step half a sample wrong on average, and the error adds up from step to step.
+    Each sample of an interval where the rule misses the velocity increment by more than
+    ``rel_tol`` x h x peak |acceleration| is replaced by the mean acceleration over its
+    cell [t_k - h/2, t_k + h/2] (a half cell at either end, so nothing before 0 or after
+    t_N is counted).  With cell means the running trapezoid integral at t_n is the mean
+    of the velocity at t_n +- h/2 (the exact velocity at the end): its error is local, at
+    most h |step| / 4 next to a step, and it moves continuously with the steps.
+
+    Parameters
+    ----------
+    acceleration, velocity : ndarray
+        The regular acceleration (m/s^2) and the velocity (m/s) at ``t``.
+    t : ndarray
+        Sample times t_k = k h (s).
+    velocity_at : callable
+        The velocity at any times in [0, t_N] (its regular part, as ``velocity``).
+    breakpoints : array_like
+        Times where the acceleration may step (s).
+    impulse_times, impulse_weights : array_like
+        Dirac impulses of the acceleration (s, m/s), not part of the samples.
+
+    Returns
+    -------
+    ndarray
+        A copy of ``acceleration``, changed in the cells of its steps only.
+
+    Examples
+    --------
+    >>> t = np.arange(5) * 0.1
+    >>> v_at = lambda x: np.maximum(np.asarray(x) - 0.22, 0.0)  # a step of 1 m/s^2 at 0.22 s
+    >>> a = trapezoid_consistent(np.array([0., 0, 0, 1, 1]), v_at(t), t, v_at, [0.22])
+    >>> np.round(a, 12).tolist()
+    [0.0, 0.0, 0.3, 1.0, 1.0]
+    """
+    a = np.array(acceleration, dtype=float)
+    h = t[1] - t[0]
+    n = len(t) - 1
+    imp_t = np.asarray(impulse_times, dtype=float)
+    imp_w = np.asarray(impulse_weights, dtype=float)
+    steps = np.zeros(n + 1)  # impulses in (t_{k-1}, t_k], at k
+    if len(imp_t):
+        np.add.at(steps, np.clip(np.searchsorted(t, imp_t, side="left"), 0, n), imp_w)
+    miss = 0.5 * h * (a[1:] + a[:-1]) - (np.diff(velocity) - steps[1:])
+    scale = max(float(np.max(np.abs(a))), float(np.max(np.abs(steps))) / h, 1e-300)
+    bad = np.abs(miss) > rel_tol * h * scale
+    bp = np.asarray(breakpoints, dtype=float)
+    bp = bp[(bp >= 0.0) & (bp <= t[-1])]
+    if not np.any(bad) or not len(bp):
+        return a
+    near = np.unique(np.clip(np.rint(bp / h).astype(np.int64)[:, None] + np.arange(-1, 2), 0, n))
+    # only the cells next to an interval the rule misses
+    near = near[bad[np.clip(near, 0, n - 1)] | bad[np.clip(near - 1, 0, n - 1)]]
+    if not len(near):
+        return a
+    lo = np.maximum(t[near] - 0.5 * h, 0.0)
+    hi = np.minimum(t[near] + 0.5 * h, t[-1])
+    v = np.asarray(velocity_at(np.concatenate([lo, hi])), dtype=float)
+    jump = np.zeros(len(near))
+    for tau, w in zip(imp_t, imp_w):
+        jump += np.where((lo < tau) & (tau <= hi), w, 0.0)
+    a[near] = (v[len(near):] - v[:len(near)] - jump) / (hi - lo)
+    return a

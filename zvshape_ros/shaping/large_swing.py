@@ -128,6 +128,17 @@ def design_large_swing(method="proposed", *, mode, length, tolerance=TOLERANCE,
     -------
     LargeSwingDesign
 
+    Notes
+    -----
+    ``residual`` (and ``tolerance``) hold for the pendulum driven by a zero-order hold of
+    the ``acceleration`` samples, as ``end_state`` simulates it (the rig's ideal carriage).
+    A replay that interpolates the velocity instead (the player's stream) drives it a
+    little differently: there the Experiment 2 move keeps ~9.3e-6 deg (proposed) and
+    3.2e-5 deg (ZV), far below the linear design's 0.1-0.2 deg.  The acceleration samples
+    are cell means where the command steps (``foh.trapezoid_consistent``), so a step moves
+    the end state continuously with the design mode and Newton converges for a trapezium
+    through an impulse shaper too.
+
     Raises
     ------
     InputError
