@@ -16,7 +16,7 @@ import pytest
 from zvshape_ros.errors import InputError, echo
 from zvshape_ros.shaping import METHODS, Mode, design_move, feasible_slope, predict
 from zvshape_ros.shaping import shapers
-from zvshape_ros.shaping.request import Defaults, Limits, Plan, plan_request
+from zvshape_ros.shaping.request import Defaults, Limits, Plan, check_names, plan_request
 
 MOVE = dict(distance=0.16, duration=2.0)  # a valid velocity move from 0 m, default modes
 
@@ -175,17 +175,32 @@ def test_million_sample_trajectories_are_refused():
 
 
 def test_velocity_jump_counts_as_acceleration():
-    # a pulse as velocity with ZV: two velocity steps; peak_acceleration reported 0
+    # a pulse as velocity with ZV: two velocity steps
     tr = design_move("zv", unshaped="pulse", use="velocity", modes=Mode(1.0, 0.0),
                      distance=0.113, duration=1.5, rate=1000.0)
     # (the regular part is only the smooth sampled-zero correction)
     assert float(np.max(np.abs(tr.acceleration))) < 1e-3 * tr.peak_jump * 1000.0
     assert tr.peak_jump == pytest.approx(0.113 / 1.0 / 2, rel=1e-9)  # A/2 per ZV impulse
-    assert tr.peak_acceleration == pytest.approx(tr.peak_jump * 1000.0, rel=1e-5)
+    assert tr.peak_streamed_acceleration == pytest.approx(tr.peak_jump * 1000.0, rel=1e-5)
     err = refused(r"unshaped = 'pulse': must be continuous in velocity for this move \(zv with a "
                   r"pulse as velocity steps the velocity by 0.0\d+ m/s in one sample, \d+\.?\d* "
                   r"m/s\^2 > max_acceleration 20 m/s\^2", method="zv", unshaped="pulse")
     assert err.field == "unshaped"
+
+
+def test_peak_acceleration_is_what_the_arrays_hold():
+    # PlanMove documents peak_acceleration as max |acceleration|: it reported 2.73 m/s^2
+    # (the velocity steps x rate) for arrays that peak at 0.0127 m/s^2
+    tr = design_move("zv", unshaped="pulse", use="velocity", modes=Mode.from_damped(1.42, 0.15),
+                     distance=0.005, duration=2.0, rate=1000.0)
+    assert tr.peak_acceleration == float(np.max(np.abs(tr.acceleration)))
+    assert tr.peak_streamed_acceleration > 100 * tr.peak_acceleration
+    metrics = tr.metrics()
+    assert (metrics["peak_acceleration"], metrics["peak_streamed_acceleration"]) == (
+        tr.peak_acceleration, tr.peak_streamed_acceleration)
+    smooth = design_move("proposed", modes=Mode.from_damped(1.42, 0.15), distance=0.16,
+                         duration=2.0)
+    assert smooth.peak_acceleration == smooth.peak_streamed_acceleration
 
 
 @pytest.mark.parametrize("method", ["proposed", "proposed_i", "proposed_robust", "proposed_undamped", "zv"])
@@ -306,6 +321,30 @@ def test_wrong_types_are_refused(field, value, match):
         fields["damping_ratios"] = [0.1] * (len(value) if isinstance(value, list) else 1)
     with pytest.raises(InputError, match=match):
         plan_request(fields)
+
+
+@pytest.mark.parametrize("field", ["method", "unshaped", "use"])
+@pytest.mark.parametrize("value", ["zv\x00garbage", "\x00", "velocity\x00", "versine\x00x"])
+def test_a_name_with_a_nul_is_refused_by_its_field_before_it_is_sent(field, value):
+    # rclpy sends a string up to its first NUL: the server would see "zv" or "" (the
+    # default), so the sender's check is the only one that can refuse it
+    with pytest.raises(InputError, match=r"contains a NUL character") as info:
+        check_names({field: value})
+    assert info.value.field == field
+    assert refused(r"contains a NUL character", **{field: value}).field == field
+
+
+@pytest.mark.parametrize("value", ["ZV", " zv", "zv ", "zv\n", "z\u200bv", "zv;", "pr0posed"])
+def test_a_name_outside_the_spelling_is_refused(value):
+    with pytest.raises(InputError, match=r"method = .*: must be one of proposed") as info:
+        check_names({"method": value})
+    assert info.value.field == "method"
+
+
+def test_check_names_resolves_the_defaults():
+    assert check_names({}) == ("proposed", "versine", "velocity")
+    assert check_names(types.SimpleNamespace(method="zv", unshaped="", use="")) == (
+        "zv", "versine", "velocity")
 
 
 def test_unknown_keys_are_refused_and_objects_are_read_by_attribute():

@@ -12,6 +12,7 @@ from zvshape_ros.errors import InputError
 from . import closedform, evaluation, quadrature, statespace
 from ._numeric import brentq
 from .foh import foh_integral_rows, foh_row
+from .foh import trapezoid_consistent as foh_trapezoid
 from .kernels import BASES
 from .modes import Mode, as_modes, finite_positive  # noqa: F401 - Mode: the doctests
 from .shapers import METHODS, build_kernel
@@ -49,7 +50,10 @@ class Trajectory:
     carry an exact discrete zero at every pole under that interpolation (see
     ``design_move``).  The other two arrays are the analytic integrals/derivatives of the
     continuous design (integrals by Gauss quadrature between breakpoints, derivatives on
-    u_a, Sec. 3.1).  Where the acceleration contains Dirac impulses (an impulse shaper
+    u_a, Sec. 3.1); where a derived acceleration steps between two samples, those samples
+    are its cell means (``foh.trapezoid_consistent``), so the trapezoid rule over
+    ``acceleration`` gives ``velocity`` back (to a quarter sample of a step locally,
+    exactly at the end).  Where the acceleration contains Dirac impulses (an impulse shaper
     with a trapezium used as displacement, or a pulse used as velocity) ``acceleration``
     holds the regular part and ``acceleration_impulses`` the (time, m/s) impulses.
     """
@@ -81,12 +85,22 @@ class Trajectory:
 
     @property
     def peak_acceleration(self):
-        """Peak |acceleration| (m/s^2), a velocity jump counted as jump x rate.
+        """Peak |acceleration| (m/s^2) of the ``acceleration`` array, what it documents.
+
+        Acceleration impulses (velocity steps) are not in the array, so not in this figure
+        either; ``peak_streamed_acceleration`` counts them as a 1 kHz stream makes them.
+        """
+        return float(np.max(np.abs(self.acceleration)))
+
+    @property
+    def peak_streamed_acceleration(self):
+        """Peak |acceleration| (m/s^2) of the streamed samples, a velocity jump as jump x rate.
 
         A Dirac impulse J (m/s) of the acceleration -- a velocity step, as a pulse used as
         velocity or a trapezium used as displacement makes -- is streamed as a step of J in
         one sample, i.e. J x rate for one sample: impulses in one sample interval add, and
-        the larger neighbouring regular value is added to that.
+        the larger neighbouring regular value is added to that.  This is the figure held
+        to a carriage's ``max_acceleration``; without impulses it is ``peak_acceleration``.
         """
         regular = np.abs(self.acceleration)
         jump = np.abs(self._jumps())
@@ -130,6 +144,7 @@ class Trajectory:
         return {"duration": self.duration, "unshaped_duration": self.unshaped_duration,
                 "final_position": float(self.position[-1]), "final_velocity": float(self.velocity[-1]),
                 "peak_velocity": self.peak_velocity, "peak_acceleration": self.peak_acceleration,
+                "peak_streamed_acceleration": self.peak_streamed_acceleration,
                 "acceleration_sign_changes": self.acceleration_sign_changes}
 
 
@@ -196,7 +211,13 @@ class _Shape:
             if "kernel" not in self._cache:
                 self._cache["kernel"] = statespace.kernel_moments(self.kernel)
             return statespace.shape_moments(self._cache["kernel"], self.kernel.length, self.ua)
-        return quadrature.moments(self, self.breakpoints, self.length)
+        bps = self.breakpoints
+        if self.a * self.length > 1.0:
+            # input i's e^(-a t) falls e-fold per 1/a: 24 Gauss nodes per piece no longer
+            # reach rounding level beyond that (1.4e-7 off at a = 39/s over 0.9 s)
+            bps = np.concatenate([bps, np.linspace(0.0, self.length,
+                                                   int(math.ceil(self.a * self.length)) + 1)])
+        return quadrature.moments(self, bps, self.length)
 
     def form(self, k):
         """Closed form of d^k/dt^k of the shape (post-decay included), or None.
@@ -471,6 +492,10 @@ def design_move(method="proposed", *, unshaped="versine", use="velocity", modes,
             arrays[0] = v
         else:
             arrays[1], arrays[0] = v, p
+    if use != "acceleration":  # (use="acceleration": the samples are the designed command)
+        kv = 0 if use == "velocity" else 1
+        arrays[2] = foh_trapezoid(arrays[2], arrays[1], t, lambda x: A * shape(x, kv),
+                                  shape.breakpoints, imp_t, A * imp_w)
     slot = {"displacement": 0, "velocity": 1, "acceleration": 2}[use]
     if exact_sampled_zero and (rec.zero_vibration or (method == "proposed_undamped"
                                                        and all(m.zeta == 0 for m in modes))):
@@ -493,6 +518,16 @@ def design_move(method="proposed", *, unshaped="versine", use="velocity", modes,
             arrays[1] = arrays[1] + dv
             arrays[0] = arrays[0] + np.concatenate(
                 [[0.0], np.cumsum(h * dv[:-1] + h * h * (2 * d[:-1] + d[1:]) / 6)])
+    if use != "displacement":
+        # The end is what the player holds: make it the amount to rounding.  The moments that
+        # fixed A and the running integrals of the arrays are two quadratures, and an
+        # ill-conditioned sampled-zero correction keeps its integral only to ~1e-9; the
+        # command is linear in A, so a rescale keeps every discrete zero.
+        end = arrays[0][-1] if use == "velocity" else arrays[1][-1]
+        scale = amount / end if end else math.nan
+        if math.isfinite(scale) and scale > 0:
+            arrays = [x * scale for x in arrays]
+            A *= scale
     impulses = tuple((float(a), float(b)) for a, b in zip(imp_t, A * imp_w))
     if not (all(np.all(np.isfinite(x)) for x in arrays) and math.isfinite(A)
             and all(math.isfinite(b) for _, b in impulses)):

@@ -17,7 +17,8 @@ Decisions
   any spacing (``statespace`` samples the kernel without partial fractions, and the
   sampled-zero correction counts poles closer than ``design.POLE_MERGE`` once).
 - A velocity jump counts as the acceleration it causes in one sample, jump x rate
-  (``Trajectory.peak_acceleration``); a move refused for its jumps names ``unshaped`` (a
+  (``Trajectory.peak_streamed_acceleration``; ``peak_acceleration``, the figure a
+  PlanMove answer reports, is max |acceleration| of the array); a move refused for its jumps names ``unshaped`` (a
   pulse used as velocity or a trapezium used as displacement makes them).
 - The carriage starts and ends at rest (``Limits.end_at_rest``): the velocity left at the
   end of a ``use="acceleration"`` move is a step to rest when the player holds the last
@@ -33,12 +34,10 @@ import math
 import numbers
 from collections.abc import Mapping
 
-import numpy as np
-
 from zvshape_ros.errors import InputError
 
-from . import design as _design
 from .design import RATE_FACTOR, USES, Trajectory, design_move
+from .limits import Limits, check_limits, check_trajectory  # noqa: F401 - check_limits: re-exported
 from .modes import Mode
 from .response import predict
 from .shapers import METHODS, oat_delay
@@ -59,68 +58,6 @@ MAX_REQUEST_IMPULSES = 256
 #: Design-library argument -> MoveRequest field, for errors raised inside design_move.
 _LIBRARY_FIELDS = {"rate": "sample_rate", "zeta": "damping_ratios", "fd": "mode_frequencies",
                    "f0": "mode_frequencies", "modes": "mode_frequencies"}
-
-
-@dataclasses.dataclass(frozen=True)
-class Limits:
-    """What the carriage and the shaper accept (the shaper node's parameters).
-
-    Attributes
-    ----------
-    stroke_min, stroke_max : float
-        Carriage stroke (m), stroke_min < stroke_max.
-    max_velocity : float
-        Peak |velocity| allowed (m/s), > 0.
-    max_acceleration : float
-        Peak |acceleration| allowed (m/s^2), > 0; a velocity jump counts as jump x rate.
-    max_duration : float
-        Longest move (s), given or derived, > 0.
-    max_sample_rate : float
-        Highest sample rate a request may ask for (Hz): 10 kHz is ten times the 1 kHz
-        player and keeps a 10 s move within ``max_samples``.
-    max_samples : int
-        Most samples in one trajectory: 100,001 = 100 s at 1 kHz or 10 s at 10 kHz, about
-        5 MB of arrays and a design well within 2 s on the slowest path.
-    max_modes : int
-        Most modes in one request: 4 keeps the largest kernel (robust) at 256 impulses.
-    end_at_rest : bool
-        The carriage starts and ends at rest: the velocity at the first and last sample,
-        a step from and to rest, counts as velocity x rate against max_acceleration.
-
-    Raises
-    ------
-    InputError
-        If the limits are inconsistent (named by the offending attribute).
-    """
-
-    stroke_min: float = -0.05
-    stroke_max: float = 0.60
-    max_velocity: float = 1.5
-    max_acceleration: float = 20.0
-    max_duration: float = 30.0
-    max_sample_rate: float = 10_000.0
-    max_samples: int = 100_001
-    max_modes: int = 4
-    end_at_rest: bool = True
-
-    def __post_init__(self):
-        for name in ("stroke_min", "stroke_max", "max_velocity", "max_acceleration",
-                     "max_duration", "max_sample_rate"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v):
-                raise InputError(name, v, "a finite number")
-            object.__setattr__(self, name, float(v))
-        if not self.stroke_min < self.stroke_max:
-            raise InputError("stroke_min", self.stroke_min, f"< stroke_max = {self.stroke_max!r}")
-        for name in ("max_velocity", "max_acceleration", "max_duration", "max_sample_rate"):
-            if not getattr(self, name) > 0:
-                raise InputError(name, getattr(self, name), "> 0")
-        for name, low, high in (("max_samples", 2, _design.MAX_SAMPLES), ("max_modes", 1, 16)):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, numbers.Integral) or not low <= v <= high:
-                raise InputError(name, v, f"an integer in [{low}, {high}]")
-            object.__setattr__(self, name, int(v))
-        object.__setattr__(self, "end_at_rest", bool(self.end_at_rest))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -229,9 +166,7 @@ def plan_request(fields, defaults=None, limits=None):
     defaults = Defaults() if defaults is None else defaults
     limits = Limits() if limits is None else limits
     get = _reader(fields)
-    method = _name(get, "method", tuple(METHODS), defaults.method)
-    unshaped = _name(get, "unshaped", UNSHAPED, defaults.unshaped)
-    use = _name(get, "use", USES, defaults.use)
+    method, unshaped, use = check_names(fields, defaults)
     rec = METHODS[method]
     x = {name: _number(name, get(name)) for name in FLOAT_FIELDS}
     span = limits.stroke_max - limits.stroke_min
@@ -330,7 +265,7 @@ def plan_request(fields, defaults=None, limits=None):
         traj = design_move(method, **kwargs)
     except InputError as err:
         raise _as_request_error(err, x) from None
-    _check_trajectory(traj, x, use, source, method, limits)
+    check_trajectory(traj, x, use, source, method, limits)
     predicted = predict(traj, modes)
     if not all(math.isfinite(v) for v in (predicted["peak_transient"], predicted["residual"])):
         raise InputError("damping_ratios", [m.zeta for m in modes], "ratios whose predicted "
@@ -363,10 +298,58 @@ def _name(get, field, valid, default):
     value = get(field)
     if not isinstance(value, str):
         raise InputError(field, value, "a string")
+    if "\x00" in value:
+        # A ROS string is a C string: sent as it is, "zv\x00garbage" would arrive as "zv"
+        # and "\x00" as "" (the default), so a sender must refuse it before rclpy does.
+        raise InputError(field, value, f"one of {', '.join(valid)} (or empty for "
+                         f"{default!r})", "it contains a NUL character, where a ROS "
+                         "string field ends")
     if len(value) > MAX_NAME_LENGTH or (value and value not in valid):
         raise InputError(field, value, f"one of {', '.join(valid)} (or empty for "
                          f"{default!r})")
     return value or default
+
+
+def check_names(fields, defaults=None):
+    r"""The method, unshaped and use a MoveRequest names, checked before it is sent.
+
+    ``plan_request`` checks them too, but a server never sees a NUL: rclpy sends a
+    string up to its first NUL, so ``"zv\x00garbage"`` would be served as ``"zv"`` and
+    ``"\x00"`` as the default.  A client calls this on the fields it is about to send.
+
+    Parameters
+    ----------
+    fields : mapping or object
+        MoveRequest fields by name, as for :func:`plan_request` (absent ones are "").
+    defaults : Defaults, optional
+        What an empty name means (default ``Defaults()``).
+
+    Returns
+    -------
+    tuple of str
+        (method, unshaped, use), an empty name replaced by its default.
+
+    Raises
+    ------
+    InputError
+        A name that is not a string, holds a NUL character, or is not one of the
+        spellings; ``field`` is ``"method"``, ``"unshaped"`` or ``"use"``.
+
+    Examples
+    --------
+    >>> check_names({"method": "zv"})
+    ('zv', 'versine', 'velocity')
+    >>> try:
+    ...     check_names({"method": "zv\x00garbage"})
+    ... except InputError as err:
+    ...     print(err.field, "|", err.detail)
+    method | it contains a NUL character, where a ROS string field ends
+    """
+    defaults = Defaults() if defaults is None else defaults
+    get = _reader(fields)
+    return (_name(get, "method", tuple(METHODS), defaults.method),
+            _name(get, "unshaped", UNSHAPED, defaults.unshaped),
+            _name(get, "use", USES, defaults.use))
 
 
 def _sequence(field, value, max_len):
@@ -500,45 +483,3 @@ def _as_request_error(err, x):
                  "unshaped_duration" if x["unshaped_duration"] else "distance")
         value = x[field]
     return InputError(field, value, err.limit, err.detail)
-
-
-def _check_trajectory(traj, x, use, source, method, limits):
-    """The designed arrays: finite, within the stroke, velocity and acceleration limits."""
-    arrays = (traj.t, traj.position, traj.velocity, traj.acceleration)
-    if not all(np.all(np.isfinite(a)) for a in arrays):  # pragma: no cover - design_move checks
-        raise InputError("damping_ratios", [m.zeta for m in traj.modes],
-                         "ratios the design stays finite for")
-    if len(traj.t) > limits.max_samples or traj.duration > limits.max_duration + 1e-9:
-        raise InputError(source, x[source], "a shorter move",  # pragma: no cover
-                         f"{len(traj.t)} samples, {traj.duration:.6g} s")
-    timing = (source, x[source])
-    absolute = x["start_position"] + traj.position
-    low, high = float(np.min(absolute)), float(np.max(absolute))
-    if low < limits.stroke_min - 1e-12 or high > limits.stroke_max + 1e-12:
-        raise InputError("distance", x["distance"], "a move that stays inside the stroke "
-                         f"[{limits.stroke_min:g}, {limits.stroke_max:g}] m",
-                         f"{method} would reach [{low:.4g}, {high:.4g}] m from start_position "
-                         f"{x['start_position']:g} m")
-    if traj.peak_velocity > limits.max_velocity:
-        raise InputError(*timing, "long enough for max_velocity "
-                         f"{limits.max_velocity:g} m/s", f"peak velocity "
-                         f"{traj.peak_velocity:.4g} m/s; a longer move or a shorter distance")
-    jump = traj.peak_jump * traj.rate
-    if jump > limits.max_acceleration:
-        raise InputError("unshaped", traj.unshaped, "continuous in velocity for this move",
-                         f"{method} with a {traj.unshaped} as {use} steps the velocity by "
-                         f"{traj.peak_jump:.4g} m/s in one sample, {jump:.4g} m/s^2 > "
-                         f"max_acceleration {limits.max_acceleration:g} m/s^2; use versine "
-                         "or double_harmonic")
-    if traj.peak_acceleration > limits.max_acceleration:
-        raise InputError(*timing, "long enough for max_acceleration "
-                         f"{limits.max_acceleration:g} m/s^2", f"peak acceleration "
-                         f"{traj.peak_acceleration:.4g} m/s^2; a longer move or a shorter "
-                         "distance")
-    if limits.end_at_rest:
-        step = max(abs(float(traj.velocity[0])), abs(float(traj.velocity[-1]))) * traj.rate
-        if step > limits.max_acceleration:
-            field = "velocity_change" if use == "acceleration" else "unshaped"
-            raise InputError(field, x[field] if field in x else traj.unshaped,
-                             "a move that starts and ends at rest", f"the velocity steps "
-                             f"from or to rest by {step:.4g} m/s^2 in one sample")
