@@ -249,7 +249,8 @@ PLANS = [["--method", m, "--distance", "0.16", "--duration", "2.5", "--mode", "1
 PLANS += [["--method", "proposed", "--distance", "0.16", "--duration", "2.5", "--mode", "1.42",
            "0.15", "--mode", "3.1", "0.05"],  # two modes
           ["--method", "zvd", "--base", "versine", "--unshaped", "trapezium", "--use",
-           "displacement", "--distance", "0.05", "--duration", "3", "--mode", "1.0", "0.1"],
+           "displacement", "--distance", "0.05", "--duration", "3", "--mode", "1.0", "0.1",
+           "--max-acceleration", "1000"],  # it steps the velocity: past the shaper's 20 m/s^2
           ["--method", "proposed", "--use", "acceleration", "--distance", "0.16",
            "--velocity-change", "0.2", "--mode", "1.42", "0.15"]]  # the Fig. 6 design (brentq)
 

@@ -94,9 +94,11 @@ def _design(args):
 
     defaults = request_defaults()
     lo, hi = args.stroke or (None, None)
-    limits = shaper_limits(stroke_min=lo, stroke_max=hi, max_velocity=args.max_velocity,
-                           max_acceleration=args.max_acceleration)
     use = args.use or defaults.use
+    # a design of the acceleration (Fig. 6) changes the velocity: it need not end at rest
+    limits = shaper_limits(stroke_min=lo, stroke_max=hi, max_velocity=args.max_velocity,
+                           max_acceleration=args.max_acceleration,
+                           end_at_rest=use != "acceleration")
     rate = args.rate or defaults.sample_rate
     if rate > limits.max_sample_rate:
         raise InputError("rate", rate, f"<= {limits.max_sample_rate:g} Hz (max_sample_rate)")
