@@ -15,6 +15,7 @@ import pytest
 
 from helpers import ALL_NODES, CARRIAGE, spin_until, tmpfs, wait_for, wait_future
 from zvshape_ros import names, rosenv
+from zvshape_ros.nodes.suite_time import CLOCK_STALL
 
 
 pytestmark = pytest.mark.ros
@@ -77,9 +78,13 @@ def test_a_restarted_rig_is_brought_to_agreement_before_the_next_move(suite):
     rig = suite.launch("rig_simulator")
     assert spin_until(suite.node, lambda: len(truth) > 1000, 30.0), rig.output()
     assert max(abs(p) for p in truth) < 1e-9, "the restarted rig moved toward the old hold"
-    assert wait_for(lambda: "refused, holding" in rig.output(), 10.0), rig.output()
+    # the player retakes its hold from the restarted rig's carriage; if the old hold's
+    # setpoints reach the rig first, its guard refuses them (which comes first depends on
+    # how long the player's stream waited for the dead rig's clock)
     assert wait_for(lambda: "holding the measured position" in suite.procs["player"].output(),
                     10.0)
+    refused = rig.output().count("refused, holding")
+    assert refused <= 1, rig.output()
     _, clean, _ = suite.execute(method="proposed", distance=0.1, duration=0.8)
     assert clean.success, clean.message
     _, unshaped, _ = suite.execute(method="unshaped", distance=-0.1, duration=0.8)
@@ -147,7 +152,9 @@ def test_kill_9_of_a_node_mid_move_is_a_clear_failure_and_the_suite_heals(suite,
         assert status == GoalStatus.STATUS_SUCCEEDED, result.message
     elif name == "rig_simulator":
         assert status == GoalStatus.STATUS_ABORTED and "rig lost at t = 1." in result.message
-        assert said is not None and said < SAID_WITHIN, said
+        # the lockstep rig is the suite's clock: its clock is taken for stopped (rather
+        # than slowed down by a busy machine) after CLOCK_STALL, then rig_timeout counts
+        assert said is not None and said < CLOCK_STALL + SAID_WITHIN, said
     elif name == "evaluator":
         assert status == GoalStatus.STATUS_ABORTED, result.message
         assert "the evaluator was lost at t = " in result.message and "not evaluated" in \

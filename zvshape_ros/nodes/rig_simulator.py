@@ -29,6 +29,7 @@ moves the carriage in one step. The noise restarts from ``seed`` at each move's 
 so the same lockstep move gives the same gyro record to the last bit.
 """
 
+import collections
 import threading
 import time
 
@@ -42,7 +43,7 @@ from zvshape_ros.nodes.parameters import ConfigError, Parameters
 from zvshape_ros.nodes.rig_trajectory import TrajectoryInput
 from zvshape_ros.nodes.two_mode import PayloadGyro, is_two_mode
 from zvshape_ros.rig import MoveTally, SetpointGuard, load_rig_config, make_simulator, move_seed
-from zvshape_ros.rig.link import RealtimeLink
+from zvshape_ros.rig.link import RealtimeLink, shaped_stop
 from zvshape_ros.rig.lockstep import FREE, GAP, SETPOINT, STOPPED, LockstepLine
 from zvshape_ros.errors import InputError
 from zvshape_ros.nodes.rig_link import rig_clock_offset_ns
@@ -221,6 +222,7 @@ class RigSimulatorNode(common.SuiteNode):
         otherwise (:class:`LockstepLine`); the time after each step goes on /clock."""
         line, period = self._line, self.period_ns
         anchor, k, free = None, 0, False
+        last, stop = None, collections.deque()     # the last setpoint applied; own stop
         self._publish_clock()
         while not self._stop.is_set():
             kind, item = line.take(self._stream_alive, self._publish_clock, self._stop)
@@ -235,7 +237,16 @@ class RigSimulatorNode(common.SuiteNode):
                 k += 1
                 if deadline > now:
                     self._stop.wait((deadline - now) * 1e-9)
+                if not free and last is not None:
+                    stop.extend(self._own_stop(*last))
+                    last = None
                 free = True
+                if stop:
+                    # the stream stopped mid-move (a killed player): the rig's own shaped
+                    # stop, as the realtime rig's watchdog does; then the first setpoint
+                    # taken must lie within a step of where the carriage came to rest
+                    applied = tuple(stop.popleft())
+                    self._guard.reset()
             else:
                 anchor = None
                 with self._lock:
@@ -249,10 +260,31 @@ class RigSimulatorNode(common.SuiteNode):
                             self._guard.reset()
                             free = False
                         applied = self._apply(*item[:4])
+                        if applied is not None:
+                            last = (item, applied)
             self._publish(self.sim.step(applied), line.t + period)
             line.advance()
             if (line.t // period) % CLOCK_EVERY == 0:
                 self._publish_clock()
+
+    def _own_stop(self, item, held):
+        """Rows (position, velocity, acceleration) of the rig's own ZV-shaped stop from the
+        setpoint ``held`` of ``item``'s move, if it moves; reported on rig/move_stats."""
+        p, v, a = held
+        if abs(v) < 1e-9 and abs(a) < 1e-9:
+            return []
+        rate = self.config.rate_hz
+        rows = shaped_stop(p, v, a, self.config.fd, self.config.zeta, rate)
+        move_id = item[1]
+        message = (f"the setpoint stream stopped at t = {item[4] / rate:.2f} s of the move (no "
+                   "setpoint within move_wait, or its publisher left the graph); the rig "
+                   f"brought the carriage to rest itself with a ZV-shaped stop from {v:.3f} "
+                   f"m/s at {p:.4f} m")
+        with self._lock:
+            done = self._tally.applied(0, False)
+            self._publish_stats(done or (move_id, 0, 0), message)
+        self.get_logger().warning(f"move {move_id}: {message}")
+        return rows
 
     def _realtime_loop(self):
         from zvshape_ros.nodes.rig_link import realtime_tick

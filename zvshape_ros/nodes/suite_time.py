@@ -27,6 +27,9 @@ Examples
 >>> wall[0] += 3.0                               # the clock stopped: 1 s beyond the stall
 >>> st.now() - t0
 1.25
+>>> clock.ns += 60_000_000_000; wall[0] += 1.0   # a restarted rig's clock, far ahead
+>>> round(st.now() - t0, 9)                      # counted as the wall's 1 s (+ slack)
+2.35
 >>> clock.ns = 0; st = SuiteTime(clock, stall=2.0, wall=lambda: wall[0]); t0 = st.now()
 >>> clock.ns = 1_800_000_000_000_000_000; wall[0] += 0.5   # the first /clock: no step
 >>> st.now() - t0
@@ -40,6 +43,8 @@ import time
 #: clock counts from then on. Long enough that a starved simulation (3 suites on 2 cores)
 #: is never taken for a stopped one; a lost lockstep rig is seen this much later.
 CLOCK_STALL = 2.0
+#: A simulated clock counts no faster than the wall clock plus this [s] per look at it.
+JUMP_SLACK = 0.1
 
 
 class SuiteTime:
@@ -63,6 +68,7 @@ class SuiteTime:
         self._wall = 0.0              # wall time it was first seen
         self._base = 0.0              # suite time then
         self._out = 0.0               # the latest time handed out (never goes back)
+        self._looked = 0.0            # wall time of the latest look at the clock
 
     @property
     def simulated(self):
@@ -76,13 +82,18 @@ class SuiteTime:
             return wall
         c = self._clock.now().nanoseconds * 1e-9
         with self._lock:
+            looked, self._looked = self._looked, wall
             if self._c is None or (self._c <= 0.0 < c):
                 # the first time (0 until the first /clock: a start, not a step forward)
                 if self._c is None:
                     self._base = self._out = max(self._out, wall)
                 self._c, self._wall = c, wall
             elif c > self._c:
-                self._base = max(self._out, self._base) + (c - self._c)
+                # never faster than the wall clock (plus a little): a clock that jumps
+                # ahead (a restarted rig starts at the wall time) is a new origin, not
+                # seconds gone by for every age and deadline
+                step = min(c - self._c, wall - looked + JUMP_SLACK)
+                self._base = max(self._out, self._base) + step
                 self._c, self._wall = c, wall
                 self._out = self._base
             else:
