@@ -105,8 +105,8 @@
     link_timeout: 0.05
     # a setpoint further than this per tick from the one before is refused and the rig holds (a restarted player or rig never jumps the carriage) (in [1e-06, 10] m)
     max_setpoint_step: 0.005
-    # lockstep clock: while the player only holds, the rig waits this long (wall clock) for the stream's next setpoint, then runs free (in [0, 60] s; read-only)
-    hold_wait: 0.5
+    # lockstep clock: while the player only holds, the rig waits this long (wall clock) for the stream's next setpoint while the stream's publisher is in the graph, then runs free (in [0, 60] s; read-only)
+    hold_wait: 5.0
     # lockstep clock: during a move the rig waits this long (wall clock) for the next setpoint while the stream's publisher is in the graph: a starved player slows the simulation down instead of losing samples (in [0, 600] s; read-only)
     move_wait: 10.0
     # publish the true pendulum angle on rig/pendulum_truth

@@ -227,3 +227,23 @@ def test_three_simulated_suites_at_once_give_the_idle_move_to_the_last_bit(tmp_p
     print("wall time of one suite's start and move [s]: idle "
           f"{idle['wall']:.1f}, three at once "
           + ", ".join(f"{results[ns]['wall']:.1f}" for ns in ("crane_a", "crane_b", "crane_c")))
+
+
+@pytest.mark.ros
+def test_a_goal_sent_while_the_rig_starts_waits_for_it(suite):
+    """The player waits for the rig (rig_wait) as it waits for the shaper: a goal sent
+    before the rig simulator is up is executed once the rig is there."""
+    from helpers import ALL_NODES, spin_until
+
+    suite.start(nodes=tuple(n for n in ALL_NODES if n != "rig_simulator"))
+    feedback = []
+    handle = suite.send(feedback, distance=0.1, duration=0.8)
+    assert handle.accepted
+    result = handle.get_result_async()
+    assert spin_until(suite.node, lambda: feedback and "waiting for the rig" in feedback[-1].status,
+                      30.0)
+    time.sleep(2.0)
+    suite.start(nodes=("rig_simulator",))
+    assert spin_until(suite.node, result.done, 120.0), "no result"
+    res = result.result().result
+    assert res.success, res.message

@@ -206,9 +206,9 @@ RIG = (
     Param("max_setpoint_step", 0.005, "a setpoint further than this per tick from the one before "
           "is refused and the rig holds (a restarted player or rig never jumps the carriage)",
           1e-6, 10.0, unit="m"),
-    Param("hold_wait", 0.5, "lockstep clock: while the player only holds, the rig waits this "
-          "long (wall clock) for the stream's next setpoint, then runs free", 0.0, 60.0,
-          dynamic=False, unit="s"),
+    Param("hold_wait", 5.0, "lockstep clock: while the player only holds, the rig waits this "
+          "long (wall clock) for the stream's next setpoint while the stream's publisher is in "
+          "the graph, then runs free", 0.0, 60.0, dynamic=False, unit="s"),
     Param("move_wait", 10.0, "lockstep clock: during a move the rig waits this long (wall clock) "
           "for the next setpoint while the stream's publisher is in the graph: a starved player "
           "slows the simulation down instead of losing samples", 0.0, 600.0, dynamic=False,

@@ -41,8 +41,9 @@ import time
 
 #: A simulated clock that has not moved for this long [s, wall] has stopped: the wall
 #: clock counts from then on. Long enough that a starved simulation (3 suites on 2 cores)
-#: is never taken for a stopped one; a lost lockstep rig is seen this much later.
-CLOCK_STALL = 2.0
+#: or a rig whose writers Fast DDS holds up for a reader that died (seen: 1-3 s) is not
+#: taken for a stopped one; a lost lockstep rig is seen this much later.
+CLOCK_STALL = 5.0
 #: A simulated clock counts no faster than the wall clock plus this [s] per look at it.
 JUMP_SLACK = 0.1
 
