@@ -46,6 +46,10 @@
   ros__parameters:
     # setpoint rate (in [50, 10000] Hz; read-only)
     rate: 1000.0
+    # the axis' speed limit between two setpoints: a retaken hold is a ramp within it and max_acceleration, and a setpoint further from the one before than it allows is clamped (default: the shaper's) (in [0.001, 100] m/s; read-only)
+    max_velocity: 1.5
+    # the axis' acceleration limit for a ramp to a retaken hold (default: the shaper's) (in [0.001, 1000] m/s^2; read-only)
+    max_acceleration: 20.0
     # observation after t_f when the goal gives 0 (in [0, 60] s)
     settle_time: 3.0
     # rest streamed before a move (the evaluator's bias window) (in [0, 10] s)

@@ -131,7 +131,7 @@ def test_a_clock_that_ran_past_the_stream_moves_its_time_line_forward():
         ticking.set()
         stream.close()
     later = [stamp for _, stamp in got[n + 2:]]
-    assert later and min(later) >= jump
+    assert len(later) >= 8 and min(later) >= jump     # at the clock's pace again
     assert all((stamp - first) % PERIOD == 0 for _, stamp in got)   # on one grid
     assert all(b[0] > a[0] for a, b in zip(got, got[1:]))             # seq never goes back
 
@@ -247,3 +247,50 @@ def test_a_goal_sent_while_the_rig_starts_waits_for_it(suite):
     assert spin_until(suite.node, result.done, 120.0), "no result"
     res = result.result().result
     assert res.success, res.message
+
+
+class _Recorder:
+    def __init__(self):
+        self.positions = []
+
+    def publish(self, msg):
+        self.positions.append(msg.position)
+
+    def get_subscription_count(self):
+        return 1
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_two_consecutive_setpoints_never_differ_by_more_than_the_axis_allows(seed):
+    """Whatever the player believes (random retaken holds: a restarted rig, a lagging one,
+    a disagreement), whatever a program says (jumps a design would never make, a splice
+    that starts elsewhere), no setpoint goes out further than max_velocity / rate from the
+    one before; a retaken hold is a ramp within the limits, not a step."""
+    rng = np.random.default_rng(seed)
+    pub = _Recorder()
+    vmax, amax, rate = 1.5, 20.0, 1000.0
+    stream = SetpointStream(pub, rate=rate, max_velocity=vmax, max_acceleration=amax)
+    stream.start()
+    try:
+        assert stream.set_hold(0.0)
+        for _ in range(6):
+            time.sleep(rng.uniform(0.0, 0.05))
+            kind = rng.integers(3)
+            if kind == 0:                                   # the player retakes its hold
+                stream.set_hold(float(rng.uniform(-0.3, 0.3)))
+            else:                                           # a program, maybe jumping
+                n = int(rng.integers(20, 200))
+                start = stream.hold_position
+                pos = start + np.cumsum(rng.normal(0.0, 0.004 if kind == 1 else 0.0005, n))
+                prog = stream.play(MoveProgram.with_preroll(1, start, 10, pos, np.zeros(n),
+                                                            np.zeros(n)))
+                if kind == 2:                               # a splice 0.5 m away
+                    stream.replace(prog, 30, (np.full(20, pos[0] + 0.5), np.zeros(20),
+                                              np.zeros(20)))
+                assert prog.done.wait(10.0)
+        time.sleep(0.5)                                     # the last ramp ends
+    finally:
+        stream.close()
+    steps = np.abs(np.diff(pub.positions))
+    assert steps.max() <= vmax / rate * (1 + 1e-6), steps.max()
+    assert len(pub.positions) > 100

@@ -133,8 +133,19 @@ SHAPER = (
           "held to the stroke, velocity and acceleration limits above)"),
 )
 
+def _shaper_default(name):
+    return next(p.default for p in SHAPER if p.name == name)
+
+
 PLAYER = (
     Param("rate", 1000.0, "setpoint rate", 50.0, 10000.0, dynamic=False, unit="Hz"),
+    Param("max_velocity", _shaper_default("max_velocity"), "the axis' speed limit between two "
+          "setpoints: a retaken hold is a ramp within it and max_acceleration, and a setpoint "
+          "further from the one before than it allows is clamped (default: the shaper's)",
+          0.001, 100.0, dynamic=False, unit="m/s"),
+    Param("max_acceleration", _shaper_default("max_acceleration"), "the axis' acceleration "
+          "limit for a ramp to a retaken hold (default: the shaper's)", 0.001, 1000.0,
+          dynamic=False, unit="m/s^2"),
     Param("settle_time", 3.0, "observation after t_f when the goal gives 0", 0.0, 60.0, unit="s"),
     Param("pre_roll", 0.6, "rest streamed before a move (the evaluator's bias window)", 0.0, 10.0,
           unit="s"),

@@ -119,14 +119,16 @@ class PlayerNode(common.SuiteNode):
             self.stream = StreamProcess(self.resolve_topic_name(names.SETPOINT_TOPIC),
                                         names.PLAYER_STREAM_NODE, self.get_namespace(),
                                         p["rate"], p["late_threshold"], p["max_catch_up"],
-                                        priority=p["realtime_priority"], logger=self.get_logger())
+                                        priority=p["realtime_priority"], logger=self.get_logger(),
+                                        limits=(p["max_velocity"], p["max_acceleration"]))
         else:
             # on use_sim_time (a lockstep rig's clock) the stream follows the simulation
             self.stream = SetpointStream(
                 self.create_publisher(Setpoint, names.SETPOINT_TOPIC, qos.STREAM_QOS), p["rate"],
                 p["late_threshold"], p["max_catch_up"], priority=p["realtime_priority"],
                 logger=self.get_logger(), clock_ns=lambda: self.get_clock().now().nanoseconds,
-                follow=p["lockstep_window"] if sim_time else None)
+                follow=p["lockstep_window"] if sim_time else None,
+                max_velocity=p["max_velocity"], max_acceleration=p["max_acceleration"])
         self.stream.start()
         if not p["stream_process"]:
             realtime.tune_interpreter()

@@ -18,6 +18,7 @@ stream down, nothing is lost or skipped), and a clock that passed the time line 
 ran free while the stream was silent) moves it forward.
 """
 
+import math
 import os
 import threading
 import time
@@ -29,6 +30,8 @@ from zvshape_interfaces.msg import Setpoint, SetpointStats
 from zvshape_ros.nodes.suite_time import CLOCK_STALL
 
 PREROLL, MOVE, STOP = Setpoint.PHASE_PREROLL, Setpoint.PHASE_MOVE, Setpoint.PHASE_STOP
+#: A move waits at most this long [s] for a ramp to a retaken hold to end.
+RAMP_WAIT = 5.0
 #: Following a clock: how often a stream ahead of it looks at it again [s].
 FOLLOW_POLL = 0.0002
 
@@ -105,11 +108,16 @@ class SetpointStream:
     follow : float, optional
         Follow ``clock_ns`` (a simulation's clock), at most this far ahead of it [s];
         None: pace by the steady clock only.
+    max_velocity, max_acceleration : float, optional
+        The axis' limits [m/s], [m/s^2]: a new hold is reached by a ramp within them
+        (:func:`retake_ramp`), and no setpoint goes out further than ``max_velocity`` /
+        ``rate`` from the one before, whatever the program says (it is clamped and
+        counted in :attr:`clamped`). None: no limit.
     """
 
     def __init__(self, publisher, rate=1000.0, late_threshold=0.5e-3, max_catch_up=10.0,
                  spin_margin=0.25e-3, priority=0, logger=None, clock_ns=time.time_ns,
-                 follow=None):
+                 follow=None, max_velocity=None, max_acceleration=None):
         self._pub = publisher
         self._clock_ns = clock_ns
         self._window_ns = None if follow is None else int(round(follow * 1e9))
@@ -124,6 +132,12 @@ class SetpointStream:
         self._lock = threading.Lock()
         self._program = None
         self._hold = None            # (position, velocity, acceleration) or None: silent
+        self._vmax, self._amax = max_velocity, max_acceleration
+        self._ramp = None            # positions of a ramp to a new hold, streamed first
+        self._ramp_done = threading.Event()
+        self._ramp_done.set()
+        self.clamped = 0             # setpoints clamped to the axis' speed limit
+        self._last_position = None   # the position of the setpoint sent last
         self._stop = threading.Event()
         self.seq = 0
         self.epoch_wall_ns = 0
@@ -154,7 +168,17 @@ class SetpointStream:
         with self._lock:
             if self._program is not None:
                 return False
+            old = None if self._hold is None else self._hold[0]
+            if self._ramp is not None:
+                old = float(self._ramp[-1])   # a ramp under way ends where it was going
             self._hold = (float(position), 0.0, 0.0)
+            if old is not None and self._vmax and self._amax \
+                    and abs(position - old) * self.rate > self._vmax:
+                # never a step: the new hold is reached by a ramp within the limits
+                start = old if self._ramp is None else self._last_position
+                self._ramp = retake_ramp(start, float(position), self._vmax, self._amax,
+                                         self.rate)
+                self._ramp_done.clear()
             return True
 
     @property
@@ -164,11 +188,15 @@ class SetpointStream:
 
     def play(self, program):
         """Stream ``program`` from the next tick on; returns it (wait on ``program.done``)."""
+        # a ramp to a retaken hold (a fraction of a second) ends first
+        self._ramp_done.wait(RAMP_WAIT)
         with self._lock:
             if self._hold is None:
                 raise RuntimeError("no hold position yet: the stream has not started")
             if self._program is not None:
                 raise RuntimeError(f"move {self._program.move_id} is still streaming")
+            if self._ramp is not None:
+                raise RuntimeError("the stream is still ramping to its new hold")
             self._program = program
         return program
 
@@ -195,6 +223,22 @@ class SetpointStream:
             if self._logger is not None:
                 self._logger.warning(f"realtime_priority {self._priority} not granted ({err}); "
                                      "streaming with normal scheduling")
+
+    def _limited(self, p):
+        """``p`` [m], or the nearest position within ``max_velocity`` / ``rate`` of the
+        setpoint before (under the lock)."""
+        last = self._last_position
+        if self._vmax and last is not None:
+            step = self._vmax / self.rate * (1.0 + 1e-9)
+            if abs(p - last) > step:
+                if not self.clamped and self._logger is not None:
+                    self._logger.error(f"setpoint {p:.5f} m is {abs(p - last) * 1e3:.2f} mm from "
+                                       f"the one before: clamped to max_velocity "
+                                       f"{self._vmax:g} m/s")
+                self.clamped += 1
+                p = last + step if p > last else last - step
+        self._last_position = p
+        return p
 
     def _follow(self, seq):
         """Following a clock: ``(seq, skipped, waited)`` for the next tick, once its stamp
@@ -252,7 +296,7 @@ class SetpointStream:
                 seq, skipped, waited = self._follow(seq)
                 if seq is None:
                     break
-                if waited or lateness > self._window_ns:
+                if waited or skipped or lateness > self._window_ns:
                     # the simulation sets the pace: no lateness, no burst to catch up
                     now = time.perf_counter_ns()
                     t0, lateness = now - seq * period, 0
@@ -278,6 +322,12 @@ class SetpointStream:
                         seq += 1
                         continue
                     p, v, a = self._hold
+                    if self._ramp is not None:
+                        p, self._ramp = float(self._ramp[0]), self._ramp[1:]
+                        v = (p - self._last_position) * self.rate
+                        if not len(self._ramp):
+                            self._ramp = None
+                            self._ramp_done.set()
                     move_id, sample, phase, last = 0, 0, Setpoint.PHASE_HOLD, False
                 else:
                     k = prog.index
@@ -291,6 +341,7 @@ class SetpointStream:
                     phase = (PREROLL if k < prog.preroll else
                              STOP if 0 <= prog.stop_index <= k else MOVE)
                     move_id, sample, last = prog.move_id, max(k - prog.preroll, 0), k == prog.length - 1
+                p = self._limited(p)
             stamp = self.epoch_wall_ns + seq * period
             msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
             msg.seq = seq
@@ -316,6 +367,25 @@ class SetpointStream:
                         self._hold = (p, 0.0, 0.0)
                         self._program = None
                         prog.done.set()
+
+
+def retake_ramp(start, end, max_velocity, max_acceleration, rate):
+    """Positions from ``start`` to ``end`` [m], one per tick after ``start``: a cycloid
+    (velocity a versine, acceleration a full sine) as short as the limits allow.
+
+    Examples
+    --------
+    >>> r = retake_ramp(0.0, 0.1, 1.5, 20.0, 1000.0)
+    >>> len(r), float(r[-1]), bool(np.max(np.abs(np.diff(r))) * 1000 <= 1.5)
+    (178, 0.1, True)
+    """
+    d = end - start
+    duration = max(2.0 * abs(d) / max_velocity, math.sqrt(2.0 * math.pi * abs(d) / max_acceleration))
+    n = max(1, int(math.ceil(duration * rate)))
+    tau = np.arange(1, n + 1) / n
+    ramp = start + d * (tau - np.sin(2.0 * math.pi * tau) / (2.0 * math.pi))
+    ramp[-1] = end
+    return ramp
 
 
 def splice(program, at, stop):

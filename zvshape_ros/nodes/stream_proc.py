@@ -120,11 +120,13 @@ class StreamProcess:
     """The loop in a child process; the interface of ``SetpointStream`` for the player.
 
     Parameters are those of ``SetpointStream``, with the topic (its resolved name) and the
-    node name and namespace of the child instead of a publisher.
+    node name and namespace of the child instead of a publisher, and ``limits`` as
+    ``(max_velocity, max_acceleration)``.
     """
 
     def __init__(self, topic, node_name, namespace="/", rate=1000.0, late_threshold=0.5e-3,
-                 max_catch_up=10.0, spin_margin=0.25e-3, priority=0, logger=None):
+                 max_catch_up=10.0, spin_margin=0.25e-3, priority=0, logger=None,
+                 limits=(None, None)):
         self.rate = rate
         self.period_ns = int(round(1e9 / rate))
         self._late, self._catch_up = late_threshold, max_catch_up
@@ -136,7 +138,8 @@ class StreamProcess:
         parent, child = socket.socketpair()
         self._args = [sys.executable, "-m", __name__, str(child.fileno()), path, topic,
                       node_name, namespace, repr(rate), repr(late_threshold),
-                      repr(max_catch_up), repr(spin_margin), str(int(priority))]
+                      repr(max_catch_up), repr(spin_margin), str(int(priority)),
+                      repr(limits[0]), repr(limits[1])]
         self._child_sock = child
         self.conn = Connection(parent.detach())
         self.proc = None
@@ -317,6 +320,7 @@ def _child_main(argv):
     fd, path, topic, node_name, namespace = int(argv[0]), argv[1], argv[2], argv[3], argv[4]
     rate, late, catch_up, margin = (float(a) for a in argv[5:9])
     priority = int(argv[9])
+    vmax, amax = (None if a == "None" else float(a) for a in argv[10:12])
     signal.signal(signal.SIGINT, signal.SIG_IGN)     # the player stops us, after its ramp
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     ctypes.CDLL(None).prctl(1, signal.SIGKILL)       # PR_SET_PDEATHSIG
@@ -346,7 +350,8 @@ def _child_main(argv):
     node = rclpy.create_node(node_name, namespace=namespace)
     status = _Status(path)
     mirror = _Mirror(node.create_publisher(Setpoint, topic, qos.STREAM_QOS), status)
-    stream = SetpointStream(mirror, rate, late, catch_up, margin, priority=priority)
+    stream = SetpointStream(mirror, rate, late, catch_up, margin, priority=priority,
+                            max_velocity=vmax, max_acceleration=amax)
     mirror.stream = stream
     stream.start()
     while not stream.epoch_wall_ns:
