@@ -42,6 +42,9 @@ SYNC_AFTER = 0.5
 #: limit-cycles by an encoder count or two (seen: +-0.3 mm/s about where the rig's own stop
 #: left it), which REST_SPEED would take for motion forever.
 SYNC_REST_SPEED = 2e-3
+#: A stream whose newest tick went out later than this [s] is catching up a backlog (a
+#: machine too busy for the realtime rig): no move starts until it is on time again.
+ON_TIME = 0.01
 #: Once shutting down, a wait for a service ends after this long [s, wall]: the goal is
 #: answered and the process gone within the few seconds launch allows.
 SHUTDOWN_WAIT = 1.0
@@ -280,13 +283,21 @@ class PlayerNode(common.SuiteNode):
         raise MoveFailed(f"{what} {client.srv_name} did not answer within {timeout:g} s"
                          + (f" ({attempts} calls)" if attempts > 1 else ""))
 
+    def _stream_late(self):
+        """How late the stream's newest tick went out [s] (0 on a simulated clock, which
+        sets the pace itself, and for a trajectory controller)."""
+        return getattr(self.stream, "lateness_ns", 0) * 1e-9
+
     def _wait_for_rig(self, on_wait=None):
-        """A fresh carriage state that agrees with the hold, within ``rig_wait``."""
+        """A fresh carriage state at rest that agrees with the hold, and a stream on time
+        (not catching up: the machine keeps up with the realtime rig again), within
+        ``rig_wait``."""
         deadline = self.suite_time.deadline(self.params["rig_wait"])
         while True:
             off = self._sync_hold()
-            age = self.rig_age()
-            if age <= self.params["rig_timeout"] and off <= self.params["sync_tolerance"]:
+            age, _, vel = self._carriage_state()
+            if age <= self.params["rig_timeout"] and off <= self.params["sync_tolerance"] \
+                    and abs(vel) <= SYNC_REST_SPEED and self._stream_late() <= ON_TIME:
                 return
             if deadline.passed() or self._shutting_down.is_set():
                 break
@@ -300,7 +311,15 @@ class PlayerNode(common.SuiteNode):
                                 " (the player streams nothing before it knows where the "
                                 "carriage is)")
                              + "; start the rig simulator (or the rig driver) first")
-        _, pos, _ = self._carriage_state()
+        _, pos, vel = self._carriage_state()
+        if abs(vel) > SYNC_REST_SPEED:
+            raise MoveFailed(f"the carriage still moves at {vel:.4f} m/s {self.params['rig_wait']:g} "
+                             "s (rig_wait) after the goal came: not starting a move from motion")
+        if self._stream_late() > ON_TIME:
+            raise MoveFailed(f"the setpoint stream runs {self._stream_late() * 1e3:.0f} ms behind "
+                             f"its deadlines (more than {ON_TIME * 1e3:g} ms) {self.params['rig_wait']:g} s "
+                             "(rig_wait) after the goal came: the machine is too busy for the "
+                             "realtime rig; not moving until the stream is on time")
         raise MoveFailed(f"the carriage is at {pos:.5f} m but the player holds "
                          f"{self.stream.hold_position:.5f} m (more than sync_tolerance "
                          f"{self.params['sync_tolerance']:g} m apart, and not at rest): not "

@@ -140,6 +140,7 @@ class SetpointStream:
         self._last_position = None   # the position of the setpoint sent last
         self._stop = threading.Event()
         self.seq = 0
+        self.lateness_ns = 0         # how late the newest tick went out [ns]
         self.epoch_wall_ns = 0
         self._thread = threading.Thread(target=self._run, name="setpoint-stream", daemon=True)
 
@@ -350,6 +351,7 @@ class SetpointStream:
             msg.phase = phase
             msg.position, msg.velocity, msg.acceleration = p, v, a
             msg.last = last
+            self.lateness_ns = lateness
             self._pub.publish(msg)
             seq += 1
             self.seq = seq

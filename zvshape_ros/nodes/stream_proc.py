@@ -33,8 +33,8 @@ from zvshape_ros.nodes.stream import PREROLL as _PREROLL
 from zvshape_ros.nodes.stream import splice
 
 # status block: int64 slots
-SEQ, INDEX, START_SEQ, START_STAMP, SENT, PROG_ID, SUBS, EPOCH = range(8)
-SLOTS = 8
+SEQ, INDEX, START_SEQ, START_STAMP, SENT, PROG_ID, SUBS, EPOCH, LATENESS = range(9)
+SLOTS = 9
 #: Longest the child may take to start streaming (imports, DDS) [s].
 START_TIMEOUT = 60.0
 
@@ -233,6 +233,10 @@ class StreamProcess:
     def epoch_wall_ns(self):
         return int(self._status.a[EPOCH])
 
+    @property
+    def lateness_ns(self):
+        return int(self._status.a[LATENESS])
+
     def subscription_count(self):
         return int(self._status.a[SUBS])
 
@@ -301,6 +305,7 @@ class _Mirror:
         self._pub.publish(msg)
         st, prog = self._st, self.stream._program
         st[SEQ] = msg.seq + 1
+        st[LATENESS] = self.stream.lateness_ns
         if prog is not None:
             if int(st[PROG_ID]) != prog.move_id:
                 st[PROG_ID] = prog.move_id
