@@ -10,7 +10,7 @@ VPY    := $(VENV)/bin/python
 RUN    := env -u _ROS_WHEELS_BOOTSTRAP_COMPLETE -u PYTHONPATH
 PYTEST_ARGS ?=
 
-.PHONY: setup test test-fast soak demo bench lock clean distclean colcon-check
+.PHONY: setup test test-fast soak soak-beside demo bench lock clean distclean colcon-check
 
 setup:
 	@$(PYTHON) tools/bootstrap.py
@@ -26,6 +26,11 @@ test-fast: setup
 # The node and fuzz tests (long versions) with two busy loops on the cores.
 soak: setup
 	@$(RUN) $(VPY) tools/soak.py $(PYTEST_ARGS)
+
+# The whole suite while a second `make test` runs beside it in a fresh clone (a shared CI
+# machine): both must pass.
+soak-beside: setup
+	@$(RUN) $(VPY) tools/soak.py --beside $(PYTEST_ARGS)
 
 demo: setup
 	@$(RUN) $(VENV)/bin/zvshape demo
