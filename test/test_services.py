@@ -80,3 +80,21 @@ def test_beyond_max_pending_the_client_hears_busy(suite):
     busy = [a for a in answers if not a.success]
     assert busy and all("busy" in a.message and "max_pending = 2" in a.message for a in busy)
     assert any(a.success for a in answers)
+
+
+@pytest.mark.parametrize("field, value", [("method", "zv\x00garbage"), ("method", "\x00"),
+                                          ("unshaped", "versine\x00"), ("use", "\x00x")])
+def test_the_client_refuses_a_name_rclpy_would_cut_at_a_nul(ros_domain, field, value):
+    """rclpy sends a string up to its first NUL, so the shaper would serve "zv\\x00garbage"
+    as zv: the client refuses it, naming the field, before anything is sent."""
+    from zvshape_ros.errors import InputError
+    from zvshape_ros.nodes.client import MoveClient
+
+    with MoveClient("nul_client") as client:
+        with pytest.raises(InputError, match="NUL") as err:
+            client.execute(**{field: value, "distance": 0.1, "duration": 0.8})
+        assert err.value.field == field
+        with pytest.raises(InputError, match="NUL"):
+            move = client.ExecuteMove.Goal().move
+            setattr(move, field, value)
+            client.plan(move)

@@ -33,6 +33,13 @@ PLAYER_SILENT_AFTER = 1.0
 PLAYER_LOST_AFTER = 3.0
 
 
+def _check_names(move):
+    """Refuse the names rclpy would send cut at a NUL (the server cannot see it)."""
+    from zvshape_ros.shaping.request import check_names
+
+    check_names({f: getattr(move, f) for f in ("method", "unshaped", "use")})
+
+
 class NoAnswer(RuntimeError):
     """A service or action did not answer in time; the message names it."""
 
@@ -133,7 +140,10 @@ class MoveClient:
         """``PlanMove`` response for a ``MoveRequest``; called once more if unanswered.
 
         ``arrays_only``: the samples only as arrays (``positions`` ...), no
-        ``trajectory.points`` (much faster for long moves)."""
+        ``trajectory.points`` (much faster for long moves). A method, unshaped or use name
+        that rclpy would cut (a NUL) or that is no spelling raises
+        :class:`~zvshape_ros.errors.InputError` before anything is sent."""
+        _check_names(move)
         for attempt in (1, 2):
             future = self.plan_client.call_async(self.PlanMove.Request(move=move,
                                                                        arrays_only=arrays_only))
@@ -164,12 +174,16 @@ class MoveClient:
             The player stopped sending feedback mid-goal (within ``PLAYER_LOST_AFTER``).
         RuntimeError
             The player rejected the goal (one goal at a time; see its log for why).
+        InputError
+            A method, unshaped or use name with a NUL (rclpy would send it cut there) or
+            that is no spelling: nothing is sent.
         """
         if goal is None:
             goal = self.ExecuteMove.Goal()
             for key, value in move.items():
                 target = goal if key in ("settle_time", "skip_recording", "bag_name") else goal.move
                 setattr(target, key, value)
+        _check_names(goal.move)
         self.feedback = []
         seen = [None]
 
