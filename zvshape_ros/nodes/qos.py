@@ -35,10 +35,11 @@ EVENT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
 COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
-#: Simulated time on /clock: the newest only, best effort (rclcpp's ``ClockQoS``; rclpy's
-#: TimeSource subscribes so).
+#: Simulated time on /clock, publisher side: the newest only, offered reliable, so both a
+#: best-effort subscriber (rclpy's TimeSource, rclcpp's ``ClockQoS``) and a reliable one
+#: (a tool's default profile) match it.
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                       reliability=ReliabilityPolicy.BEST_EFFORT,
+                       reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)
 #: Heartbeats (the recorder's status): best effort, newest only.
 HEARTBEAT_QOS = LATEST_QOS
