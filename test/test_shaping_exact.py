@@ -37,14 +37,19 @@ def test_a_move_ends_at_its_distance_to_rounding(fields):
     assert abs(float(plan.absolute_position[-1]) - (fields["start_position"] + fields["distance"])) < 1e-14
 
 
-@pytest.mark.parametrize("method", ["proposed", "proposed_i", "zv", "zvd", "ei", "oat"])
-@pytest.mark.parametrize("zeta", [0.0, 0.15, 0.6, 0.9])
+@pytest.mark.parametrize("method, zeta", [
+    (m, z) for m in ("proposed", "proposed_i", "zv", "zvd", "ei", "oat")
+    for z in (0.0, 0.15, 0.6, 0.9) if (m, z) != ("ei", 0.9)])
 def test_the_end_is_exact_across_damping(method, zeta):
-    try:
-        tr = design_move(method, modes=Mode.from_damped(1.42, zeta), distance=0.16, duration=4.0)
-    except InputError as err:  # a method's damping limit
-        pytest.skip(str(err))
+    tr = design_move(method, modes=Mode.from_damped(1.42, zeta), distance=0.16, duration=4.0)
     assert abs(float(tr.position[-1]) - 0.16) <= 1e-12 * 0.16
+
+
+def test_ei_beyond_its_damping_limit_is_refused_by_name():
+    # the EI conditions stop being solvable from zeta ~ 0.67 on
+    with pytest.raises(InputError, match="zeta") as err:
+        design_move("ei", modes=Mode.from_damped(1.42, 0.9), distance=0.16, duration=4.0)
+    assert err.value.field
 
 
 def test_the_acceleration_use_ends_at_its_velocity_change():
@@ -74,16 +79,16 @@ def _trapezoid_miss(tr):
     return run + np.cumsum(tr._jumps()) - tr.velocity
 
 
-@pytest.mark.parametrize("use", ["velocity", "displacement"])
-@pytest.mark.parametrize("unshaped", ["versine", "double_harmonic", "trapezium", "pulse"])
-@pytest.mark.parametrize("method", ["proposed", "proposed_i", "proposed_robust", "proposed_undamped",
-                                    "zv", "zv_negative", "zv_negative_unity", "zvd", "ei", "oat",
-                                    "unshaped"])
+METHODS = ("proposed", "proposed_i", "proposed_robust", "proposed_undamped", "zv",
+           "zv_negative", "zv_negative_unity", "zvd", "ei", "oat", "unshaped")
+
+
+@pytest.mark.parametrize("method, unshaped, use", [
+    (m, u, use) for m in METHODS for u in ("versine", "double_harmonic", "trapezium", "pulse")
+    for use in ("velocity", "displacement") if (u, use) != ("pulse", "displacement")])
 def test_the_trapezoid_integral_of_the_acceleration_is_the_velocity(method, unshaped, use):
     # point values of a stepping acceleration put each step half a sample wrong on average
     # and the errors added up: 1.25e-2 of the peak velocity at the end of a ZV trapezium
-    if use == "displacement" and unshaped == "pulse":
-        pytest.skip("a position pulse is refused")
     tr = design_move(method, unshaped=unshaped, use=use, modes=Mode.from_damped(1.42, 0.15),
                      distance=0.16, duration=2.0)
     miss = np.abs(_trapezoid_miss(tr)) / tr.peak_velocity
@@ -92,6 +97,13 @@ def test_the_trapezoid_integral_of_the_acceleration_is_the_velocity(method, unsh
     assert miss[-1] < (1e-6 if use == "velocity" else 5e-6)
     # elsewhere about a quarter sample of the largest step, h / (4 x 0.04 s slope) = 6.25e-3
     assert np.max(miss) < 7e-3
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_a_position_pulse_is_refused(method):
+    with pytest.raises(InputError):
+        design_move(method, unshaped="pulse", use="displacement",
+                    modes=Mode.from_damped(1.42, 0.15), distance=0.16, duration=2.0)
 
 
 def test_zv_with_a_trapezium_is_corrected_for_large_swings():
