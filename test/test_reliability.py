@@ -165,12 +165,16 @@ def test_a_restarted_player_never_executes_a_stale_trajectory(suite):
 
     suite.start("ideal")
     node = suite.node
-    events, samples, restart_ns = [], [], [None]
+    events, samples, restart_ns, old_ns = [], [], [None], [0]
 
     def on_setpoint(sample):
         # only the new player's (the old one's may still be in our reader): counted as they
-        # come, so the wait below costs O(1) per callback on a loaded machine
-        if restart_ns[0] is not None and stamp_ns(sample.header.stamp) > restart_ns[0]:
+        # come, so the wait below costs O(1) per callback on a loaded machine. The stamps
+        # are on the rig's clock: the new player's time line starts past the old one's end
+        stamp = stamp_ns(sample.header.stamp)
+        if restart_ns[0] is None:
+            old_ns[0] = max(old_ns[0], stamp)
+        elif stamp > restart_ns[0]:
             samples.append(sample)
     node.create_subscription(MoveEvent, names.EVENT_TOPIC, events.append, qos.EVENT_QOS)
     node.create_subscription(Setpoint, names.SETPOINT_TOPIC, on_setpoint, qos.STREAM_IN_QOS)
@@ -181,7 +185,8 @@ def test_a_restarted_player_never_executes_a_stale_trajectory(suite):
     pub.publish(ready.trajectory)
     assert spin_until(node, lambda: any(e.event == MoveEvent.FINISHED for e in events), 20.0)
     suite.procs["player"].stop()
-    restart_ns[0] = time.time_ns()
+    spin_until(node, lambda: False, 0.5)        # the old player's last samples arrive
+    restart_ns[0] = old_ns[0]
     suite.launch("player")
     assert spin_until(node, lambda: len(samples) > 3000, 30.0), "the new player never streamed"
     moving = [(s.seq, s.move_id, s.phase, s.move_sample) for s in samples if s.move_id]

@@ -53,7 +53,6 @@ class MoveRun:
         self._rec_seen = False
         self.lost = {}                 # part -> what was lost, in words
         self._rig_lost = False         # the carriage state stopped coming mid-move
-        self._rig_seen_t = None        # move time the carriage state was last fresh
         self._rec_lost_at = None       # move time the recorder's status stopped coming
         self.status = "starting"
         self._next_feedback = 0.0
@@ -376,18 +375,25 @@ class MoveRun:
         if node._shutting_down.is_set():
             return MoveEvent.STOPPED, f"shutdown requested at t = {self.t():.2f} s"
         age = node.rig_age()
-        if age <= self.params["rig_timeout"]:
-            # the move's time when the rig was last heard of (on a lockstep rig the move's
-            # time stands still with the rig's clock once it is gone)
-            self._rig_seen_t = self.t() - age
-        else:
+        if age > self.params["rig_timeout"]:
             carriage = node.resolved(node.carriage_topic)
             self._rig_lost = True
-            lost_t = self._rig_seen_t if self._rig_seen_t is not None else self.t() - age
-            return MoveEvent.ABORTED, (f"link to the rig lost at t = {lost_t:.2f} s: no "
+            return MoveEvent.ABORTED, (f"link to the rig lost at t = {self._rig_last_t(age):.2f} s: no "
                                        f"{carriage} for {age:.2f} s (the rig stopped or "
                                        "restarted, or the network to it is down)")
         return None, ""
+
+    def _rig_last_t(self, age):
+        """The move's time of the rig's newest state: from its stamp where the rig stamps
+        on the stream's time line (the setpoint it applied, stamped a period later), else
+        the move's time ``age`` ago (a lockstep rig's clock stands still once it is gone,
+        and with it the move's time)."""
+        node, prog = self.node, self.prog
+        msg = node._carriage.msg
+        if msg is not None and prog is not None and prog.started and node.rig_follows():
+            stamp = common.stamp_ns(msg.header.stamp)
+            return (stamp - prog.start_stamp_ns - node.stream.period_ns) * 1e-9
+        return self.t() - age
 
     def _splice_stop(self):
         """Splice a ramp to rest a little ahead of the loop (no jump in position or velocity).
