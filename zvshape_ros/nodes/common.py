@@ -31,7 +31,7 @@ from zvshape_ros.nodes import trajmsg
 from zvshape_ros.nodes.suite_time import SuiteTime
 
 #: Longest a node keeps working after SIGINT/SIGTERM [s] (then it exits regardless).
-DRAIN_TIMEOUT = 2.5
+DRAIN_TIMEOUT = 4.0
 
 
 def to_time_msg(seconds):

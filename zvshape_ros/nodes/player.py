@@ -45,9 +45,10 @@ SYNC_REST_SPEED = 2e-3
 #: A stream whose newest tick went out later than this [s] is catching up a backlog (a
 #: machine too busy for the realtime rig): no move starts until it is on time again.
 ON_TIME = 0.01
-#: Once shutting down, a wait for a service ends after this long [s, wall]: the goal is
-#: answered and the process gone within the few seconds launch allows.
-SHUTDOWN_WAIT = 1.0
+#: Once shutdown is requested, every wait of the move ends this long after the request
+#: [s, wall], whatever the simulation's pace: the goal is answered and the process gone
+#: within common.DRAIN_TIMEOUT, below the 5 s after which launch escalates.
+SHUTDOWN_WAIT = 2.5
 
 
 class _Polled:
@@ -85,6 +86,7 @@ class PlayerNode(common.SuiteNode):
         self._lock = threading.Lock()
         self._reserved = False        # a goal (or topic trajectory) holds the stream
         self._shutting_down = threading.Event()
+        self._shutdown_at = math.inf  # monotonic time shutdown was requested
         self._last_id = 0
         self._mismatch_since = None
         self._reports = {}
@@ -180,6 +182,13 @@ class PlayerNode(common.SuiteNode):
         if msg is None or not epoch:
             return False
         stamp = common.stamp_ns(msg.header.stamp)
+        sent = getattr(self.stream, "sent_stamps", None)
+        if sent is not None:
+            # following a clock, the rig's own steps lie on the same grid: it follows us
+            # when the setpoint its state comes from (stamped a period earlier) is one of
+            # the stream's present time line, not one it ran past while running free
+            first, last = sent()
+            return first is not None and first <= stamp - self.stream.period_ns <= last
         return stamp > epoch and (stamp - epoch) % self.stream.period_ns == 0
 
     def _sync_hold(self):
@@ -252,9 +261,9 @@ class PlayerNode(common.SuiteNode):
         """Wait for ``done()`` for at most ``timeout`` [s] (less once shutting down),
         calling ``on_wait()`` every 50 ms (the goal's feedback goes on meanwhile)."""
         deadline = self.suite_time.deadline(timeout)
-        wall_end = time.monotonic() + SHUTDOWN_WAIT
         while not done() and not deadline.passed():
-            if self._shutting_down.is_set() and time.monotonic() > wall_end:
+            if self._shutting_down.is_set() and \
+                    time.monotonic() > self._shutdown_at + SHUTDOWN_WAIT:
                 break
             time.sleep(0.005)
             if on_wait is not None:
@@ -396,7 +405,12 @@ class PlayerNode(common.SuiteNode):
         common.spin(self, MultiThreadedExecutor(num_threads=4, context=self.context))
 
     def begin_shutdown(self):
+        self._shutdown_at = time.monotonic()
         self._shutting_down.set()
+        # the stop ramp goes out at the wall clock's pace, whatever the simulation's: the
+        # goal is answered and the process gone within launch's few seconds at any load
+        # (the rig, draining too, steps what it got)
+        getattr(self.stream, "stop_following", lambda: None)()
         with self._lock:
             if self._reserved:
                 self.get_logger().warning("shutdown requested: bringing the move to rest and "

@@ -63,6 +63,8 @@ PER_MOVE = {
     names.MODAL_REPORT_TOPIC: (ModalReport, "zvshape_interfaces/msg/ModalReport", qos.STATE_QOS),
 }
 _STAMP = struct.Struct("<iI")
+#: Shutting down, a STOP waits at most this long [s, wall] for the streams' end.
+SHUTDOWN_WAIT = 1.0
 #: On use_sim_time before the first /clock: at most this many messages wait for its time.
 EARLY_LIMIT = 60_000
 
@@ -297,7 +299,10 @@ class RecorderNode(common.SuiteNode):
 
     def _wait(self, predicate, timeout):
         deadline = self.suite_time.deadline(timeout)
+        wall_end = time.monotonic() + SHUTDOWN_WAIT
         while not predicate() and not deadline.passed():
+            if self._shutting_down and time.monotonic() > wall_end:
+                break      # closing on shutdown: what came is in the bag
             time.sleep(0.005)
         return predicate()
 

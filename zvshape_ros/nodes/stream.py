@@ -138,6 +138,7 @@ class SetpointStream:
         self._ramp_done.set()
         self.clamped = 0             # setpoints clamped to the axis' speed limit
         self._last_position = None   # the position of the setpoint sent last
+        self._line_first = self._line_last = None   # stamps of the present time line
         self._stop = threading.Event()
         self.seq = 0
         self.lateness_ns = 0         # how late the newest tick went out [ns]
@@ -152,6 +153,17 @@ class SetpointStream:
         self._stop.set()
         if self._thread.is_alive():
             self._thread.join(2.0)
+
+    def sent_stamps(self):
+        """``(first, last)`` stamps [ns] of the present time line (since the start or the
+        newest move forward past a clock), ``(None, None)`` before the first tick."""
+        with self._lock:
+            return self._line_first, self._line_last
+
+    def stop_following(self):
+        """From now on pace by the steady clock only (a shutdown: the stop ramp must go
+        out whatever the simulation's pace)."""
+        self._window_ns = None
 
     def subscription_count(self):
         """Subscriptions matched by the setpoint publisher."""
@@ -241,7 +253,7 @@ class SetpointStream:
         self._last_position = p
         return p
 
-    def _follow(self, seq):
+    def _follow(self, seq, window):
         """Following a clock: ``(seq, skipped, waited)`` for the next tick, once its stamp
         is at most the window ahead of the clock; ``seq`` is None once the loop stops.
 
@@ -250,7 +262,7 @@ class SetpointStream:
         clock that has stood still for :data:`~zvshape_ros.nodes.suite_time.CLOCK_STALL`
         (the simulation is gone) is not waited for: the stream goes on at the steady
         clock's pace, so a stop ramp still reaches its end."""
-        period, window = self.period_ns, self._window_ns
+        period = self.period_ns
         waited = False
         while not self._stop.is_set():
             clock = self._clock_ns()
@@ -274,12 +286,13 @@ class SetpointStream:
         self._set_priority()
         msg = Setpoint()
         period = self.period_ns
-        following = self._window_ns is not None
         t0 = time.perf_counter_ns()
-        if not following:
+        if self._window_ns is None:
             self.epoch_wall_ns = self._clock_ns() - (time.perf_counter_ns() - t0)
         seq = 0
         while not self._stop.is_set():
+            window = self._window_ns        # None once stop_following() was called
+            following, skipped = window is not None, 0
             deadline = t0 + seq * period
             now = time.perf_counter_ns()
             if deadline - now > self._margin_ns:
@@ -294,10 +307,10 @@ class SetpointStream:
                 if silent:       # nothing to say yet: the time line starts with the hold
                     t0 = now - seq * period + period
                     continue
-                seq, skipped, waited = self._follow(seq)
+                seq, skipped, waited = self._follow(seq, window)
                 if seq is None:
                     break
-                if waited or skipped or lateness > self._window_ns:
+                if waited or skipped or lateness > window:
                     # the simulation sets the pace: no lateness, no burst to catch up
                     now = time.perf_counter_ns()
                     t0, lateness = now - seq * period, 0
@@ -343,7 +356,10 @@ class SetpointStream:
                              STOP if 0 <= prog.stop_index <= k else MOVE)
                     move_id, sample, last = prog.move_id, max(k - prog.preroll, 0), k == prog.length - 1
                 p = self._limited(p)
-            stamp = self.epoch_wall_ns + seq * period
+                stamp = self.epoch_wall_ns + seq * period
+                if self._line_first is None or skipped:
+                    self._line_first = stamp
+                self._line_last = stamp
             msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
             msg.seq = seq
             msg.move_id = move_id
