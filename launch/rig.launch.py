@@ -9,7 +9,8 @@ the action under /zvshape/...; ``namespace:=crane_a`` moves the whole suite to
 default 8765). The per-node parameters
 come from the same function as ``zvshape launch`` uses (:func:`zvshape_ros.nodes.launcher.run_parameters`), on top of
 the installed ``config/zvshape.yaml``. Ctrl-C: each node stops in a controlled way
-within 3 s (a move in progress is brought to rest and its goal answered), below the
+within 3 s idle and 5 s with three simulated suites on two cores (a move in progress
+is brought to rest and its goal answered), below the
 5 s after which ``ros2 launch`` escalates to SIGTERM. The nodes obey the ROS environment
 the launch runs in (ROS_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE, ROS_STATIC_PEERS,
 RMW_IMPLEMENTATION), as every ROS node does: set it before launching.
