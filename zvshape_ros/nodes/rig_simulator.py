@@ -209,9 +209,10 @@ class RigSimulatorNode(common.SuiteNode):
                         (setpoint, msg.move_id, msg.phase, msg.last, msg.move_sample),
                         moving=msg.phase != HOLD)
 
-    def _publish_clock(self, now_ns=None):
-        now_ns = self._line.t if now_ns is None else now_ns
-        self._clock_msg.clock.sec, self._clock_msg.clock.nanosec = divmod(now_ns, 1_000_000_000)
+    def _publish_clock(self):
+        """The rig's time (the end of the newest step) on /clock."""
+        self._clock_msg.clock.sec, self._clock_msg.clock.nanosec = divmod(self._line.t,
+                                                                          1_000_000_000)
         self.clock_pub.publish(self._clock_msg)
 
     def _stream_alive(self):
