@@ -66,8 +66,12 @@ class LoopbackCapture:
             port, = struct.unpack_from("!H", udp, 2)
             self.packets.append((port, udp[8:12] == b"RTPS"))
 
-    def rtps(self):
-        return [p for p in self.packets if p[1]]
+    def rtps(self, domain=None):
+        """The RTPS datagrams; of ``domain``'s ports only (7400 + 250 d ..., RTPS 9.6.1.1)
+        if given: a second test run beside this one announces to the same peer on its own
+        domain."""
+        lo = None if domain is None else 7400 + 250 * int(domain)
+        return [p for p in self.packets if p[1] and (lo is None or lo <= p[0] < lo + 250)]
 
     def __exit__(self, *exc):
         self._stop.set()
@@ -107,12 +111,13 @@ def test_a_node_keeps_the_static_peers_it_is_started_with(start_node, ros_domain
         node = start_node("shaper", env={"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
                                          "ROS_STATIC_PEERS": PEER})
         assert wait_for(lambda: "serving" in node.output(), 120.0), node.output()
-        assert wait_for(lambda: cap.rtps(), 15.0), (
+        assert wait_for(lambda: cap.rtps(ros_domain), 15.0), (
             f"no RTPS datagram to the static peer {PEER} (ROS_STATIC_PEERS dropped?); "
             f"seen {cap.packets[:5]}")
     # the participant announcements of domain d go to 7400 + 250 d + 10 + 2 i (RTPS 9.6.1.1)
     base = 7400 + 250 * ros_domain + 10
-    assert all(p >= base and (p - base) % 2 == 0 for p, _ in cap.rtps()), cap.rtps()[:5]
+    assert all(p >= base and (p - base) % 2 == 0 for p, _ in cap.rtps(ros_domain)), \
+        cap.rtps(ros_domain)[:5]
 
 
 def test_zvshape_launch_confines_what_it_starts_whatever_the_environment(ros_node, ros_domain,
@@ -135,4 +140,5 @@ def test_zvshape_launch_confines_what_it_starts_whatever_the_environment(ros_nod
             os.killpg(launch.pid, signal.SIGINT)
             output, _ = launch.communicate(timeout=30)
     assert "in /crane_a on ROS_DOMAIN_ID=" in output, output
-    assert not cap.rtps(), f"the launched node announced itself to {PEER}: {cap.rtps()[:5]}"
+    assert not cap.rtps(ros_domain), \
+        f"the launched node announced itself to {PEER}: {cap.rtps(ros_domain)[:5]}"
