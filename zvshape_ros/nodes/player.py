@@ -119,7 +119,9 @@ class PlayerNode(common.SuiteNode):
         sim_time = self.get_parameter("use_sim_time").value
         if self.to_controller:
             self.stream = TrajectoryOutput(self, p["rate"], p["trajectory_topic"], p["joint_names"],
-                                           p["trajectory_rate"], logger=self.get_logger())
+                                           p["trajectory_rate"], logger=self.get_logger(),
+                                           max_velocity=p["max_velocity"],
+                                           max_acceleration=p["max_acceleration"])
         elif p["stream_process"] and not sim_time:
             self.stream = StreamProcess(self.resolve_topic_name(names.SETPOINT_TOPIC),
                                         names.PLAYER_STREAM_NODE, self.get_namespace(),

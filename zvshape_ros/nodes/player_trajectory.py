@@ -13,6 +13,13 @@ that the move sequence (:mod:`zvshape_ros.nodes.player_move`) uses: its thread o
 time (which sample the controller is at, in the same ``seq`` numbers the stream would
 use), so progress, events, the evaluator's time line and the stop splice work unchanged.
 Nothing is published while no move runs: the controller holds its last point.
+
+The axis' limits hold on what the controller gets, whatever the player believes: no two
+points of a trajectory differ by more than ``max_velocity`` per second (a program that
+would is clamped, as the stream clamps), and a move that starts away from the last point
+sent (a retaken hold: a restarted controller, or a disagreement) starts late enough that
+the controller's own spline from its state to the first point stays within the speed and
+acceleration limits (:func:`approach_time`).
 """
 
 import math
@@ -24,6 +31,7 @@ from builtin_interfaces.msg import Duration
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from zvshape_ros.nodes import common, qos
+from zvshape_ros.nodes.stream import splice
 
 #: The trajectory is stamped at least this far ahead of its publication [s]: the
 #: controller must have it before its first point is due.
@@ -32,6 +40,51 @@ MIN_LEAD = 0.05
 SPLICE_MARGIN = 0.01
 #: The bookkeeping thread wakes this often [s].
 TICK = 0.002
+#: Peak speed and acceleration of the rest-to-rest quintic over a distance d in a time T,
+#: in units of d / T and d / T^2 (the controller's spline from rest to a point at rest).
+QUINTIC_PEAK_VELOCITY = 15.0 / 8.0
+QUINTIC_PEAK_ACCELERATION = 10.0 / math.sqrt(3.0)
+
+
+def approach_time(distance, max_velocity, max_acceleration):
+    """The shortest time [s] in which the controller's rest-to-rest quintic spans
+    ``distance`` [m] within ``max_velocity`` [m/s] and ``max_acceleration`` [m/s^2].
+
+    Examples
+    --------
+    >>> round(approach_time(0.1, 1.5, 20.0), 4)      # acceleration-bound
+    0.1699
+    >>> approach_time(0.0, 1.5, 20.0)
+    0.0
+    """
+    d = abs(float(distance))
+    return max(QUINTIC_PEAK_VELOCITY * d / max_velocity,
+               math.sqrt(QUINTIC_PEAK_ACCELERATION * d / max_acceleration))
+
+
+def limited(position, velocity, acceleration, start, max_velocity, max_acceleration, rate):
+    """The arrays with every position within ``max_velocity`` / ``rate`` of the one before
+    (``start`` before the first), and the number of positions clamped; where any was, the
+    velocities and accelerations are the clamped path's own differences (within the
+    limits), so the controller's spline through the points stays on it."""
+    if not max_velocity or start is None:
+        return position, velocity, acceleration, 0
+    step = max_velocity / rate * (1.0 + 1e-9)
+    d = np.diff(np.r_[start, position])
+    if np.all(np.abs(d) <= step):
+        return position, velocity, acceleration, 0
+    out = np.empty(len(position))
+    last = start
+    for k, p in enumerate(position.tolist()):
+        last = min(max(p, last - step), last + step)
+        out[k] = last
+    clamped = int(np.count_nonzero(np.abs(out - position) > 0.0))
+    v = np.diff(np.r_[start, out]) * rate
+    a = np.diff(np.r_[0.0, v]) * rate
+    if max_acceleration:
+        a = np.clip(a, -max_acceleration, max_acceleration)
+    v[-1] = a[-1] = 0.0              # the controller holds the end at rest
+    return out, v, a, clamped
 
 
 def joint_index(msg, name):
@@ -76,9 +129,14 @@ class TrajectoryOutput:
         Joint names of the message.
     point_rate : float
         Points per second in the message [Hz] (at most ``rate``).
+    max_velocity, max_acceleration : float, optional
+        The axis' limits [m/s], [m/s^2]: points are clamped to ``max_velocity`` /
+        ``rate`` from the one before, and a move away from the last point sent waits
+        :func:`approach_time` for the controller's approach. None: no limit.
     """
 
-    def __init__(self, node, rate, topic, joints, point_rate, logger=None):
+    def __init__(self, node, rate, topic, joints, point_rate, logger=None, max_velocity=None,
+                 max_acceleration=None):
         self._pub = node.create_publisher(JointTrajectory, topic, qos.COMMAND_QOS)
         self.topic = topic
         self.joints = list(joints)
@@ -91,6 +149,11 @@ class TrajectoryOutput:
         self._program = None
         self._first_seq = 0          # seq of the program's sample 0
         self._hold = None
+        self._vmax, self._amax = max_velocity, max_acceleration
+        self._last = None            # the last position sent to the controller [m]
+        self._sent = None            # the move's (position, velocity, acceleration) as sent
+        self._first_sent = 0         # the sample its first trajectory starts at
+        self.clamped = 0             # points clamped to the axis' speed limit
         self._stop = threading.Event()
         self.seq = 0
         self._t0 = time.perf_counter_ns()
@@ -121,6 +184,8 @@ class TrajectoryOutput:
             if self._program is not None:
                 return False
             self._hold = float(position)
+            if self._last is None:       # the controller holds its state: the first hold
+                self._last = self._hold
             return True
 
     @property
@@ -138,7 +203,13 @@ class TrajectoryOutput:
                 raise RuntimeError("no hold position yet")
             if self._program is not None:
                 raise RuntimeError(f"move {self._program.move_id} is still running")
-            lead = max(0, int(math.ceil(MIN_LEAD * self.rate)) - program.preroll)
+            lead_time = MIN_LEAD
+            if self._vmax and self._amax and self._last is not None:
+                # the controller may still be at the last point sent, or already at the
+                # retaken hold: either way its spline to the first point keeps the limits
+                lead_time += approach_time(program.position[0] - self._last, self._vmax,
+                                           self._amax)
+            lead = max(0, int(math.ceil(lead_time * self.rate)) - program.preroll)
             self._first_seq = self._now_seq() + 1 + lead
             program.start_seq = -1
             start_seq = self._first_seq + program.preroll
@@ -147,24 +218,49 @@ class TrajectoryOutput:
         return program
 
     def replace(self, program, at, stop):
-        """Replace the program from sample ``at`` on by ``stop`` and send that part."""
+        """Replace the program from sample ``at`` on by ``stop`` and send the rest of the
+        move: from a sample just ahead of the controller's (the points up to ``at``
+        unchanged), so the controller's spline from its state joins the same path."""
         with self._lock:
             if self._program is not program:
                 return False
-            if self._now_seq() - self._first_seq > at - SPLICE_MARGIN * self.rate:
+            now = self._now_seq() - self._first_seq
+            if now > at - SPLICE_MARGIN * self.rate:
                 return False
-            program.position = np.concatenate([program.position[:at], stop[0]])
-            program.velocity = np.concatenate([program.velocity[:at], stop[1]])
-            program.acceleration = np.concatenate([program.acceleration[:at], stop[2]])
-            program.stop_index = at
-        self._send(program, at, self._first_seq + at)
+            splice(program, at, stop)
+            first = max(self._first_sent, min(at, now + int(math.ceil(SPLICE_MARGIN * self.rate))))
+        self._send(program, first, self._first_seq + first, at)
         return True
 
-    def _send(self, program, first, seq):
-        msg = trajectory_message(
-            self.joints, self.epoch_wall_ns + seq * self.period_ns, self.rate,
-            program.position[first:], program.velocity[first:], program.acceleration[first:],
-            self.every)
+    def _send(self, program, first, seq, at=None):
+        """Send the program from sample ``first`` (stamped at ``seq``); ``at``: the sample
+        a splice starts at (None: the move's first trajectory)."""
+        if at is None:
+            # from the pre-roll (the hold); the way from the last point sent to it is
+            # the controller's approach (play's lead)
+            k, before = program.preroll, program.position[max(program.preroll - 1, 0)]
+            old = (program.position[:k], program.velocity[:k], program.acceleration[:k])
+        else:
+            k, before = at, self._sent[0][at - 1]
+            old = tuple(arr[:at] for arr in self._sent)
+        pos, vel, acc, clamped = limited(program.position[k:], program.velocity[k:],
+                                         program.acceleration[k:], before, self._vmax,
+                                         self._amax, self.rate)
+        self._sent = tuple(np.concatenate([o, n]) for o, n in zip(old, (pos, vel, acc)))
+        if clamped:
+            if not self.clamped and self._logger is not None:
+                self._logger.error(f"move {program.move_id}: {clamped} points further than "
+                                   f"max_velocity {self._vmax:g} m/s from the one before: "
+                                   "clamped")
+            self.clamped += clamped
+        self._last = float(self._sent[0][-1])
+        if at is None and k > 0 and (self._sent[1][k] or self._sent[2][k]):
+            # a program that starts moving: the controller approaches the hold at rest
+            first, seq = k - 1, seq - 1
+        if at is None:
+            self._first_sent = first
+        msg = trajectory_message(self.joints, self.epoch_wall_ns + seq * self.period_ns,
+                                 self.rate, *(arr[first:] for arr in self._sent), self.every)
         self._pub.publish(msg)
         self.published += 1
 
@@ -187,6 +283,7 @@ class TrajectoryOutput:
                 prog.sent = max(index - prog.preroll, 0)
                 prog.index = index
                 if index >= prog.length:
-                    self._hold = float(prog.position[-1])
+                    self._hold = self._last if self._last is not None else \
+                        float(prog.position[-1])
                     self._program = None
                     prog.done.set()
