@@ -67,8 +67,8 @@ def start_node(request, tmp_path, ros_domain):
     """
     started = []
 
-    def start(name, *args, env=None):
-        node = NodeProcess(name, *args, log_dir=tmp_path, env=env)
+    def start(name, *args, env=None, nice=0):
+        node = NodeProcess(name, *args, log_dir=tmp_path, env=env, nice=nice)
         started.append(node)
         return node
 

@@ -79,7 +79,7 @@ class NodeProcess:
     ``env``: variables to set (a value None removes one) on top of the test's environment.
     """
 
-    def __init__(self, name, *args, log_dir, env=None):
+    def __init__(self, name, *args, log_dir, env=None, nice=0):
         self.name, self.args = name, args
         self.log_path = Path(log_dir) / f"{name}-{time.monotonic_ns()}.log"
         self._log = open(self.log_path, "w")
@@ -89,7 +89,7 @@ class NodeProcess:
                 environ.pop(key, None)
             else:
                 environ[key] = value
-        self.proc = spawn([str(executable(name)), *map(str, args)], self._log, environ)
+        self.proc = spawn([str(executable(name)), *map(str, args)], self._log, environ, nice)
 
     @property
     def pid(self):
@@ -210,6 +210,7 @@ class SuiteUnderTest:
         self.namespace = names.namespace(namespace)
         self.bag_root = tmp_path / "bags"
         self.procs, self.args = {}, {}
+        self.clock = "lockstep"
         self.action = ActionClient(ros_node, ExecuteMove, self.name(names.EXECUTE_ACTION),
                                    **qos.action_client_profiles())
         self.plan_client = ros_node.create_client(PlanMove, self.name(names.PLAN_SERVICE),
@@ -227,6 +228,7 @@ class SuiteUnderTest:
         to ``serve_timeout`` [s] for each to serve."""
         from zvshape_ros.nodes.launcher import params_file, run_parameters
 
+        self.clock = clock
         base = run_parameters(rig, clock, self.bag_root)
         base.setdefault("rig_simulator", {})["publish_truth"] = True
         base.setdefault("player", {})["settle_time"] = 1.5
@@ -240,7 +242,10 @@ class SuiteUnderTest:
         return self
 
     def launch(self, name, *extra):
-        self.procs[name] = self._start_node(name, *self.args[name], *extra)
+        from zvshape_ros.nodes.launcher import nice_for
+
+        self.procs[name] = self._start_node(name, *self.args[name], *extra,
+                                            nice=nice_for(name, self.clock))
         return self.procs[name]
 
     def wait_serving(self, name, timeout=30.0):

@@ -362,3 +362,74 @@ def test_a_slow_design_does_not_block_other_clients(suite):
     answer = wait_future(suite.node, pending, 20.0)
     assert answer.success or "must be" in answer.message or "design_timeout" in answer.message, \
         answer.message
+
+
+def _stream_child(player_pid):
+    """The pid of the player's stream process (a child running stream_proc)."""
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+            cmdline = (entry / "cmdline").read_bytes()
+        except OSError:
+            continue
+        ppid = int(stat.rsplit(")", 1)[1].split()[1])
+        if ppid == player_pid and b"stream_proc" in cmdline:
+            return int(entry.name)
+    return None
+
+
+def test_a_host_too_slow_for_the_realtime_rig_fails_the_move_safely_and_waits_to_be_on_time(suite):
+    """The realtime clock cannot slow down. A stream starved for 1 s (its process stopped,
+    as a machine too busy to run it would) ends the move with the rig's own stop, said in
+    the result; on a machine too busy to run the realtime rig at all, the player sees the
+    rig's state fall behind the stream and fails the move before anything moves, saying
+    so. Either way no other reason is given, and the next move starts only once the
+    carriage rests and the stream and the rig are on time again: then it runs cleanly,
+    or it is refused with that reason and nothing moves."""
+    import os
+    import signal
+
+    from action_msgs.msg import GoalStatus
+
+    too_slow = ("behind the stream", "behind its deadlines", "too slow for the realtime rig")
+    suite.start("ideal", clock="realtime")
+    child = _stream_child(suite.procs["player"].pid)
+    assert child is not None, "the player streams from a process of its own on realtime"
+    feedback = []
+    handle = suite.send(feedback, distance=0.2, duration=2.0)
+    assert handle.accepted
+    result = handle.get_result_async()
+    assert spin_until(suite.node, lambda: result.done() or (
+        feedback and feedback[-1].progress >= 0.3), 60.0), "neither moving nor ended"
+    known = [f.carriage_position for f in feedback if np.isfinite(f.carriage_position)]
+    stopped = not result.done()
+    if stopped:
+        os.kill(child, signal.SIGSTOP)
+        try:
+            time.sleep(1.0)
+        finally:
+            os.kill(child, signal.SIGCONT)
+    response = wait_future(suite.node, result, 60.0)
+    first = response.result
+    print(f"stream stopped: {stopped}; first move: {first.message}")
+    assert response.status == GoalStatus.STATUS_ABORTED and not first.success, first.message
+    assert "is the evaluator running" not in first.message, first.message
+    if stopped:
+        # the rig stopped the carriage itself (its watchdog saw the stream stop), or the
+        # player saw the rig fall behind and stopped it
+        assert "brought the carriage to rest itself" in first.message \
+            or any(w in first.message for w in too_slow), first.message
+        assert known[0] <= feedback[-1].carriage_position < known[0] + 0.2
+    else:
+        assert any(w in first.message for w in too_slow), first.message
+        assert "nothing moved" in first.message or "not moving" in first.message, first.message
+    # the next move waits for rest and an on-time stream and rig
+    status, second, _ = suite.execute(distance=0.05, duration=1.0)
+    print(f"second move: {second.message}")
+    if status == GoalStatus.STATUS_SUCCEEDED:
+        assert second.setpoint_stats.missed == 0 and second.setpoint_stats.missing == 0
+    else:
+        assert any(w in second.message for w in too_slow + ("behind its deadlines",)), \
+            second.message

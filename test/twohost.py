@@ -17,7 +17,8 @@ from pathlib import Path
 from helpers import ros_args
 from netns import PacketCounter
 from zvshape_ros import names
-from zvshape_ros.nodes.launcher import _die_with_parent, params_file, run_parameters, stop_processes
+from zvshape_ros.nodes.launcher import (_die_with_parent, child_setup, nice_for, params_file,
+                                        run_parameters, stop_processes)
 
 HERE = Path(__file__).resolve().parent
 #: The two splits of the suite a user would choose (node -> host); the client runs on the
@@ -105,6 +106,7 @@ class Deployment:
         self.hosts, self.domain, self.tmp = hosts, domain, Path(tmp)
         self.placement = SPLITS[split] if isinstance(split, str) else dict(split)
         self.bag_root = self.tmp / "bags"
+        self.clock = clock
         base = run_parameters(rig, clock, self.bag_root)
         base.setdefault("rig_simulator", {})["publish_truth"] = True
         base.setdefault("player", {})["settle_time"] = 1.5
@@ -153,7 +155,7 @@ class Deployment:
                             *ros_args(self.params[name])[1:], "-r", names.CLOCK_REMAP])
         self.procs[name] = subprocess.Popen(cmd, env=self.env(host.label, name), stdout=log,
                                             stderr=subprocess.STDOUT, start_new_session=True,
-                                            preexec_fn=_die_with_parent)
+                                            preexec_fn=child_setup(nice_for(name, self.clock)))
         log.close()
         return self.procs[name]
 

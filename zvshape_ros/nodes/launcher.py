@@ -41,21 +41,47 @@ def node_command(name):
     return [sys.executable, "-m", MODULES[name]]
 
 
+#: The nice value of the nodes that keep a realtime clock's pace (:data:`REALTIME_NODES`):
+#: the realtime rig cannot slow down, so on a shared machine its loop, the stream and what
+#: reads the 1 kHz topics take the CPU before normal work, as a rig computer's realtime
+#: processes do. Needs CAP_SYS_NICE (root); without it they run at the normal priority.
+REALTIME_NICE = -10
+REALTIME_NODES = ("rig_simulator", "player", "evaluator", "recorder")
+
+
+def nice_for(name, clock):
+    """The nice increment node ``name`` is started with on ``clock``."""
+    return REALTIME_NICE if clock == "realtime" and name in REALTIME_NODES else 0
+
+
 def _die_with_parent():
     libc = ctypes.CDLL(None, use_errno=True)
     libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
-def spawn(cmd, log=None, env=None):
+def child_setup(nice=0):
+    """A ``preexec_fn``: die with the parent, and ``os.nice(nice)`` where permitted."""
+    def setup():
+        _die_with_parent()
+        if nice:
+            try:
+                os.nice(nice)
+            except OSError:
+                pass              # not permitted: the normal priority
+    return setup
+
+
+def spawn(cmd, log=None, env=None, nice=0):
     """Start ``cmd`` in a session of its own that dies with this process.
 
     ``log`` is an open file for its stdout and stderr (default: inherit the terminal).
     ``env`` (default this process's environment) is the child's environment; the wheels'
     bootstrap marker is removed from it, so the child sets its own library paths up.
+    ``nice``: the child's nice increment (:func:`nice_for`), where permitted.
     """
     return subprocess.Popen(cmd, env=rosenv.child_env(env), stdout=log,
                             stderr=subprocess.STDOUT if log else None,
-                            start_new_session=True, preexec_fn=_die_with_parent)
+                            start_new_session=True, preexec_fn=child_setup(nice))
 
 
 def stop_processes(procs, timeout=8.0):
@@ -149,7 +175,8 @@ class Suite:
             if self.log_dir is not None:
                 self.log_dir.mkdir(parents=True, exist_ok=True)
                 out = open(self.log_dir / f"{n}.log", "a")
-            self.procs[n] = spawn(self.command(n), out)
+            clock = self.overrides.get("rig_simulator", {}).get("clock", "lockstep")
+            self.procs[n] = spawn(self.command(n), out, nice=nice_for(n, clock))
             if out is not None:
                 out.close()
         return self

@@ -116,7 +116,7 @@ class PlayerNode(common.SuiteNode):
         self.create_subscription(JointTrajectory, names.TRAJECTORY_IN_TOPIC, self._on_trajectory,
                                  qos.COMMAND_QOS, callback_group=self._cb)
         self._modes = [shaping.Mode.from_damped(1.42, 0.15)]
-        sim_time = self.get_parameter("use_sim_time").value
+        sim_time = self._sim_time = self.get_parameter("use_sim_time").value
         if self.to_controller:
             self.stream = TrajectoryOutput(self, p["rate"], p["trajectory_topic"], p["joint_names"],
                                            p["trajectory_rate"], logger=self.get_logger(),
@@ -193,12 +193,24 @@ class PlayerNode(common.SuiteNode):
             return first is not None and first <= stamp - self.stream.period_ns <= last
         return stamp > epoch and (stamp - epoch) % self.stream.period_ns == 0
 
+    def rig_lag(self):
+        """How far [s] the rig's newest state lags the stream's present tick, where the
+        rig stamps on the stream's time line on the wall clock (a realtime rig); 0
+        otherwise. A lockstep rig sets the pace itself (the stream waits for it); a
+        realtime rig on a host too slow for it falls behind and applies setpoints late."""
+        if self._sim_time or not self.rig_follows():
+            return 0.0
+        stamp = common.stamp_ns(self._carriage.msg.header.stamp)
+        now = self.stream.epoch_wall_ns + self.stream.seq * self.stream.period_ns
+        return max(0.0, (now - stamp) * 1e-9)
+
     def _sync_hold(self):
         """Take the measured position as the hold when there is none, or when the rig at
         rest has disagreed with it for SYNC_AFTER (a restarted rig, a refused step).
         Only while nothing streams. Returns the disagreement [m] (NaN without a state)."""
         age, pos, vel = self._carriage_state()
-        if age > self.params["rig_timeout"] or self.stream.busy:
+        if age > self.params["rig_timeout"] or self.stream.busy \
+                or self.rig_lag() > self.params["rig_timeout"]:   # stale: not where it is
             self._mismatch_since = None
             return math.nan
         hold = self.stream.hold_position
@@ -307,8 +319,10 @@ class PlayerNode(common.SuiteNode):
         while True:
             off = self._sync_hold()
             age, _, vel = self._carriage_state()
+            lag = self.rig_lag()
             if age <= self.params["rig_timeout"] and off <= self.params["sync_tolerance"] \
-                    and abs(vel) <= SYNC_REST_SPEED and self._stream_late() <= ON_TIME:
+                    and abs(vel) <= SYNC_REST_SPEED and self._stream_late() <= ON_TIME \
+                    and lag <= self.params["rig_timeout"]:
                 return
             if deadline.passed() or self._shutting_down.is_set():
                 break
@@ -322,6 +336,12 @@ class PlayerNode(common.SuiteNode):
                                 " (the player streams nothing before it knows where the "
                                 "carriage is)")
                              + "; start the rig simulator (or the rig driver) first")
+        if lag > self.params["rig_timeout"]:
+            raise MoveFailed(f"the rig's state is {lag:.2f} s behind the stream (more than "
+                             f"rig_timeout {self.params['rig_timeout']:g} s) "
+                             f"{self.params['rig_wait']:g} s (rig_wait) after the goal came: the "
+                             "machine is too slow for the realtime rig; not moving until it "
+                             "keeps up")
         _, pos, vel = self._carriage_state()
         if abs(vel) > SYNC_REST_SPEED:
             raise MoveFailed(f"the carriage still moves at {vel:.4f} m/s {self.params['rig_wait']:g} "

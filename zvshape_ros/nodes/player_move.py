@@ -381,6 +381,13 @@ class MoveRun:
             return MoveEvent.ABORTED, (f"link to the rig lost at t = {self._rig_last_t(age):.2f} s: no "
                                        f"{carriage} for {age:.2f} s (the rig stopped or "
                                        "restarted, or the network to it is down)")
+        lag = node.rig_lag()
+        if lag > self.params["rig_timeout"]:
+            return MoveEvent.ABORTED, (f"the rig's state is {lag:.2f} s behind the stream at "
+                                       f"t = {self.t():.2f} s (more than rig_timeout "
+                                       f"{self.params['rig_timeout']:g} s): the machine is too "
+                                       "slow for the realtime rig, which applies the setpoints "
+                                       "late")
         return None, ""
 
     def _rig_last_t(self, age):

@@ -58,6 +58,10 @@ CLOCK_EVERY = 5
 FREE_RESYNC_NS = 50_000_000
 
 
+
+#: The realtime loop says so when it runs this far behind its deadlines [ns].
+BEHIND_WARNING = 100_000_000
+
 class RigSimulatorNode(common.SuiteNode):
     def __init__(self):
         super().__init__(names.RIG_NODE)
@@ -301,6 +305,11 @@ class RigSimulatorNode(common.SuiteNode):
                 time.sleep((deadline - now - 250_000) * 1e-9)
             while time.perf_counter_ns() < deadline:
                 pass
+            if now - deadline > BEHIND_WARNING and not k % 1000:
+                self.get_logger().warning(
+                    f"the realtime loop runs {(now - deadline) * 1e-9:.2f} s behind its "
+                    "deadlines: the machine is too slow for the realtime rig (the lockstep "
+                    "clock slows down instead)", throttle_duration_sec=5.0)
             tick_wall = wall0 + k * period
             if self._traj is None:
                 realtime_tick(self, k, tick_wall)
