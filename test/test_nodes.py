@@ -146,17 +146,25 @@ def _setpoints(bag):
 def test_cancel_mid_move_brings_the_carriage_to_rest_smoothly(suite):
     from action_msgs.msg import GoalStatus
 
+    # the cancel goes out when the test sees 25 % progress in the feedback; the move runs
+    # on the rig's clock meanwhile, so the move is long enough (3 s) that a starved test
+    # process's round trip still lands in it
     suite.start("ideal")
-    status, result, _ = suite.execute(cancel_after=0.4, distance=0.3, duration=1.5)
+    status, result, _ = suite.execute(cancel_after=0.25, distance=0.3, duration=3.0)
     assert status == GoalStatus.STATUS_CANCELED, result.message
-    assert "cancel" in result.message
+    assert "cancel requested at t = " in result.message, result.message
+    said = float(result.message.split("cancel requested at t = ")[1].split(" s")[0])
     bag = Path(result.bag_path)
     assert wait_for(lambda: (bag / "metadata.yaml").is_file(), 10.0)
     run, sp = _setpoints(bag)
     moving = (sp["move_id"] == result.move_id) & (sp["phase"] >= 2)   # MOVE and STOP
     pos, vel, acc = sp["position"][moving], sp["velocity"][moving], sp["acceleration"][moving]
     assert abs(vel[-1]) < 1e-9 and abs(acc[-1]) < 1e-6        # at rest at the end
-    assert pos.size < 1501                                   # ended before the plan
+    phase = sp["phase"][moving]
+    stop = int(np.argmax(phase == 3))                        # the stop ramp's first sample
+    assert phase[stop] == 3 and stop < 3001                  # spliced before the plan's end
+    assert abs(stop * 1e-3 - said) < 0.05, (stop, said)      # where the cancel came
+    assert pos.size < 3001                                   # ended before the plan
     assert np.max(np.abs(np.diff(pos))) < 1e-3 * np.max(np.abs(vel)) * 1.01  # no jump
     assert np.max(np.abs(np.diff(vel))) < 1e-3 * 20.0        # nor in velocity (a < 20 m/s^2)
     assert [e["event"] for e in run.events][-1] == 3         # CANCELLED was recorded

@@ -55,6 +55,7 @@ class MoveRun:
         self._rig_lost = False         # the carriage state stopped coming mid-move
         self._rec_lost_at = None       # move time the recorder's status stopped coming
         self.status = "starting"
+        self._stop_ramp = None         # the unit stop ramp (_unit_stop)
         self._next_feedback = 0.0
 
     # --- helpers ---
@@ -330,6 +331,7 @@ class MoveRun:
     def _stream_and_watch(self):
         """Stream the program; returns (terminal event kind or NOT_STARTED, message)."""
         node = self.node
+        self._unit_stop()
         # the stream's view of the program (another process's, with stream_process)
         prog = self.prog = node.stream.play(self.prog)
         self.status = "pre-roll" if prog.preroll else "moving"
@@ -409,24 +411,33 @@ class MoveRun:
         sample being sent; if the design took longer than that, try again further ahead.
         """
         prog, stream = self.prog, self.node.stream
+        ramp = self._unit_stop()
         for lead in (0.02, 0.1, 0.5):
             at = min(prog.index + int(lead * stream.rate), prog.length - 1)
             p, v = float(prog.position[at]), float(prog.velocity[at])
             if abs(v) < 1e-9:
                 stop = (np.array([p]), np.array([0.0]), np.array([0.0]))
             else:
-                # A ZV-shaped versine deceleration: as short as zero vibration allows
-                # (1/(2 f_d) plus 0.2 s of versine), smooth in velocity, no swing after it.
-                modes = self.node._modes
-                duration = self.params["stop_time"] or 0.2 + sum(0.5 / m.fd for m in modes)
-                duration = math.ceil(duration * stream.rate) / stream.rate
-                ramp = shaping.design_move("zv", unshaped="versine", use="acceleration",
-                                           modes=modes, velocity_change=-v, duration=duration,
-                                           rate=stream.rate)
-                stop = (p + v * ramp.t + ramp.position, v + ramp.velocity, ramp.acceleration)
+                stop = (p + v * (ramp.t + ramp.position), v * (1.0 + ramp.velocity),
+                        v * ramp.acceleration)
             if stream.replace(prog, at, stop):
                 return True
         return False
+
+    def _unit_stop(self):
+        """The stop ramp from 1 m/s to rest: a ZV-shaped versine deceleration, as short as
+        zero vibration allows (1/(2 f_d) per mode plus 0.2 s of versine), smooth in
+        velocity, no swing after it. A stop from v is v times it (the design is linear in
+        the velocity change), so it is designed once per move, before it streams: a
+        cancel on a busy machine is spliced at once, not after a design."""
+        if self._stop_ramp is None:
+            modes, rate = self.node._modes, self.node.stream.rate
+            duration = self.params["stop_time"] or 0.2 + sum(0.5 / m.fd for m in modes)
+            duration = math.ceil(duration * rate) / rate
+            self._stop_ramp = shaping.design_move("zv", unshaped="versine", use="acceleration",
+                                                  modes=modes, velocity_change=-1.0,
+                                                  duration=duration, rate=rate)
+        return self._stop_ramp
 
     def _rig_word(self, message):
         """The rig was lost mid-move: wait (``rig_wait``) for what the rig says of the move
