@@ -298,6 +298,39 @@ def defaults(node_name):
     return {p.name: p.default for p in TABLE[node_name]}
 
 
+def load_rig(config):
+    """The rig the rig simulator's parameter ``config`` names (a name in
+    :data:`~zvshape_ros.rig.config.RIG_NAMES` or a YAML path), loaded.
+
+    Raises
+    ------
+    ConfigError
+        The rig cannot be loaded: one line naming the field and its limit, e.g.
+        ``config = 'nosuchrig': must be a YAML file or one of measured, ...``, or for a
+        field of the file ``config = 'my.yaml': rig.pendulum.mass = -1: must be > 0``.
+    """
+    from zvshape_ros.rig import load_rig_config
+
+    try:
+        return load_rig_config(config)
+    except InputError as err:
+        # the file's own fields are named with the file; the config's refusal names itself
+        text = str(err) if err.field == "config" else f"config = {str(config)!r}: {err}"
+        raise ConfigError(text.splitlines()[0], "config", config) from None
+    except (OSError, ValueError) as err:
+        raise ConfigError(f"config = {str(config)!r}: {err}".splitlines()[0], "config",
+                          config) from None
+
+
+def _rclpy_reason(err, name):
+    """rclpy's refusal of parameter ``name`` as one line that names it once (rclpy appends
+    ``": <name>"`` to a sentence that may name it already)."""
+    text = str(err).splitlines()[0]
+    if text.endswith(f": {name}"):
+        text = text[:-len(name) - 2]
+    return text if f"'{name}'" in text or text.startswith(name) else f"{name}: {text}"
+
+
 class Parameters:
     """The declared parameters of one node, kept current by an on-set callback.
 
@@ -331,15 +364,21 @@ class Parameters:
             elif p.low is not None and isinstance(p.default, int) and not isinstance(p.default, bool):
                 desc.integer_range = [IntegerRange(from_value=int(p.low), to_value=int(p.high),
                                                    step=1)]
+            # declared without its range and writable first, so that a value out of range
+            # is refused by the table's check (naming value and limit) rather than by
+            # rclpy's ("Invalid parameter value (-1.0) for parameter...: max_velocity")
             try:
-                value = node.declare_parameter(p.name, p.default, desc).value
+                value = node.declare_parameter(p.name, p.default,
+                                               ParameterDescriptor(description=text)).value
+                if isinstance(p.default, list):
+                    value = list(value)
+                why = p.check(value)
+                if why:
+                    raise ConfigError(why, p.name, value)
+                desc.type = node.describe_parameter(p.name).type   # the declared value's
+                node.set_descriptor(p.name, desc)
             except ParameterException as err:
-                raise ConfigError(f"{p.name}: {err}".splitlines()[0], p.name) from None
-            if isinstance(p.default, list):
-                value = list(value)
-            why = p.check(value)
-            if why:
-                raise ConfigError(why, p.name, value)
+                raise ConfigError(_rclpy_reason(err, p.name), p.name) from None
             self._values[p.name] = value
         why = check(self._values) if check else ""
         if why:

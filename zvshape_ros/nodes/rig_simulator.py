@@ -39,13 +39,12 @@ from sensor_msgs.msg import Imu, JointState
 from zvshape_interfaces.msg import RigMoveStats, Setpoint
 from zvshape_ros import names
 from zvshape_ros.nodes import common, qos
-from zvshape_ros.nodes.parameters import ConfigError, Parameters
+from zvshape_ros.nodes.parameters import ConfigError, Parameters, load_rig
 from zvshape_ros.nodes.rig_trajectory import TrajectoryInput
 from zvshape_ros.nodes.two_mode import PayloadGyro, is_two_mode
-from zvshape_ros.rig import MoveTally, SetpointGuard, load_rig_config, make_simulator, move_seed
+from zvshape_ros.rig import MoveTally, SetpointGuard, make_simulator, move_seed
 from zvshape_ros.rig.link import RealtimeLink, shaped_stop
 from zvshape_ros.rig.lockstep import FREE, GAP, SETPOINT, STOPPED, LockstepLine
-from zvshape_ros.errors import InputError
 from zvshape_ros.nodes.rig_link import rig_clock_offset_ns
 
 HOLD, PREROLL = Setpoint.PHASE_HOLD, Setpoint.PHASE_PREROLL
@@ -63,11 +62,7 @@ class RigSimulatorNode(common.SuiteNode):
         super().__init__(names.RIG_NODE)
         self.params = p = Parameters(self, on_change=self._on_change)
         self.clock_mode = p["clock"]
-        try:
-            self.config = load_rig_config(p["config"])
-        except (InputError, OSError, ValueError) as err:
-            raise ConfigError(f"config = {p['config']!r}: {err}".splitlines()[0], "config",
-                              p["config"]) from None
+        self.config = load_rig(p["config"])
         self.sim = make_simulator(self.config, seed=p["seed"])
         self.sim.reset(position=p["start_position"])
         self.period_ns = int(round(1e9 / self.config.rate_hz))

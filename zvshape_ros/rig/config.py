@@ -398,9 +398,12 @@ def check_substeps(rate, sub, w_max, carriage):
 
 # ----------------------------------------------------------------------------- files
 def config_dirs():
-    """Folders searched for config files: the source checkout's, then the installed share."""
-    here = Path(__file__).resolve()
-    yield here.parents[2] / "config"  # source checkout: <repo>/config
+    """Folders searched for config files: the source checkout's (when this module is one's),
+    then the installed share."""
+    root = Path(__file__).resolve().parents[2]
+    # installed, that is site-packages: no config there, and no folder to name as searched
+    if (root / "package.xml").is_file() and (root / "config").is_dir():
+        yield root / "config"
     yield Path(sys.prefix) / "share" / "zvshape_ros" / "config"  # installed (data_files)
 
 
@@ -425,8 +428,9 @@ def find_config(name):
         cand = d / f"rig_{name}.yaml"
         if cand.is_file():
             return cand
-        tried.append(str(cand))
-    raise InputError("config", name, f"a YAML path or one of {RIG_NAMES}", "searched " + ", ".join(tried))
+        tried.append(str(d))
+    raise InputError("config", name, "a YAML file or one of " + ", ".join(RIG_NAMES),
+                     f"no rig_{name}.yaml in " + " or ".join(tried))
 
 
 def load_rig_config(path_or_name="measured"):

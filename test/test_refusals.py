@@ -1,0 +1,58 @@
+"""What the user reads when something is refused: each refusal says once what was given
+and what is allowed (real node executables in processes of their own)."""
+
+import pytest
+
+from helpers import executable, ros_args, wait_for
+from zvshape_ros.rig.config import RIG_NAMES
+
+
+def _refusal(start_node, node, params):
+    """The one error line node ``node`` stops with for ``params`` (and its exit code 2)."""
+    proc = start_node(node, *ros_args(params))
+    assert wait_for(lambda: not proc.alive(), 60.0), proc.output()
+    out = proc.output()
+    assert proc.proc.returncode == 2, out
+    lines = [line for line in out.splitlines() if "error" in line.lower()]
+    assert len(lines) == 1 and "Traceback" not in out, out
+    return lines[0]
+
+
+def _bad_rig(tmp_path):
+    path = tmp_path / "rig_heavy.yaml"
+    path.write_text("rig:\n  pendulum:\n    mass: -1.0\n")
+    return str(path)
+
+
+@pytest.mark.ros
+def test_an_unknown_rig_is_named_once_with_the_rigs_there_are(start_node):
+    line = _refusal(start_node, "rig_simulator", {"config": "nosuchrig"})
+    share = executable("rig_simulator").parents[2] / "share" / "zvshape_ros" / "config"
+    assert line == ("rig_simulator: error: config = 'nosuchrig': must be a YAML file or one "
+                    f"of {', '.join(RIG_NAMES)} (no rig_nosuchrig.yaml in {share})"), line
+
+
+@pytest.mark.ros
+def test_a_bad_field_of_a_rig_file_is_named_with_the_file(start_node, tmp_path):
+    path = _bad_rig(tmp_path)
+    line = _refusal(start_node, "rig_simulator", {"config": path})
+    assert line.startswith(f"rig_simulator: error: config = '{path}': rig.pendulum.mass = "), line
+    assert line.count("config = ") == 1, line
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("node, params, says", [
+    ("player", {"max_velocity": -1.0}, "max_velocity = -1.0: must be in [0.001, 100] m/s"),
+    ("shaper", {"max_velocity": -1.0}, "max_velocity = -1.0: must be in [0.001, 100] m/s"),
+    ("player", {"pre_roll": 11.0}, "pre_roll = 11.0: must be in [0, 10] s"),
+    ("rig_simulator", {"seed": -1}, "seed = -1: must be in [0, 2147483647]"),
+])
+def test_a_value_out_of_range_is_refused_with_the_value_and_the_range(start_node, node,
+                                                                       params, says):
+    assert _refusal(start_node, node, params) == f"{node}: error: {says}"
+
+
+@pytest.mark.ros
+def test_a_value_of_the_wrong_type_names_the_parameter_once(start_node):
+    line = _refusal(start_node, "player", {"max_velocity": "fast"})
+    assert line.count("max_velocity") == 1 and "'fast'" in line, line
