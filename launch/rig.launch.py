@@ -8,10 +8,12 @@ the action under /zvshape/...; ``namespace:=crane_a`` moves the whole suite to
 (default false: the live view, a Foxglove WebSocket server on 127.0.0.1:``view_port``,
 default 8765). The per-node parameters
 come from the same function as ``zvshape launch`` uses (:func:`zvshape_ros.nodes.launcher.run_parameters`), on top of
-the installed ``config/zvshape.yaml``. Ctrl-C: each node stops in a controlled way
-within 3 s idle and 5 s with three simulated suites on two cores (a move in progress
-is brought to rest and its goal answered), below the
-5 s after which ``ros2 launch`` escalates to SIGTERM. The nodes obey the ROS environment
+the installed ``config/zvshape.yaml``. A bad argument (``rig:=bogus``, ``clock:=fast``)
+is refused before any node starts, with the line the node would stop with
+(:func:`zvshape_ros.nodes.launcher.check_parameters`; launch prints it and exits 1).
+Ctrl-C: each node stops in a controlled way within 3 s idle and 5 s with three
+simulated suites on two cores (a move in progress is brought to rest and its goal
+answered), below the 5 s after which ``ros2 launch`` escalates to SIGTERM. The nodes obey the ROS environment
 the launch runs in (ROS_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE, ROS_STATIC_PEERS,
 RMW_IMPLEMENTATION), as every ROS node does: set it before launching.
 """
@@ -25,26 +27,30 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 from zvshape_ros import names
-from zvshape_ros.nodes.launcher import NODES, run_parameters
+from zvshape_ros.nodes.launcher import NODES, check_parameters, launch_flag, launch_port, run_parameters
 
 
-def _true(context, name):
-    return LaunchConfiguration(name).perform(context).lower() in ("true", "1", "yes")
+def _arg(context, name):
+    return LaunchConfiguration(name).perform(context)
 
 
 def _nodes(context):
+    # every argument is checked, by the nodes' own start-up checks, before any node is
+    # started (a refused node would be respawned forever beside the others); launch
+    # prints the ConfigError as one line and exits 1
+    respawn = launch_flag("respawn", _arg(context, "respawn"))
+    view = launch_flag("view", _arg(context, "view"))
+    namespace = names.namespace(_arg(context, "namespace"))
+    overrides = run_parameters(_arg(context, "rig"), _arg(context, "clock"),
+                               _arg(context, "bag_root"))
+    nodes = list(NODES)
+    if view:
+        nodes.append("viewer")
+        overrides.setdefault("viewer", {})["port"] = launch_port(_arg(context, "view_port"))
+    check_parameters(overrides)
     share = get_package_share_directory("zvshape_ros")
     params = os.path.join(share, "config", "zvshape.yaml")
     profile = os.path.join(share, "config", "fastdds_profiles.xml")
-    overrides = run_parameters(LaunchConfiguration("rig").perform(context),
-                               LaunchConfiguration("clock").perform(context),
-                               LaunchConfiguration("bag_root").perform(context))
-    respawn = _true(context, "respawn")
-    namespace = names.namespace(LaunchConfiguration("namespace").perform(context))
-    nodes = list(NODES)
-    if _true(context, "view"):
-        nodes.append("viewer")
-        overrides.setdefault("viewer", {})["port"] = int(LaunchConfiguration("view_port").perform(context))
     env = {} if os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE") else \
         {"FASTRTPS_DEFAULT_PROFILES_FILE": profile}
     return [Node(package="zvshape_ros", executable=name, namespace=namespace,

@@ -1,11 +1,17 @@
 """What the user reads when something is refused: each refusal says once what was given
-and what is allowed (real node executables in processes of their own)."""
+and what is allowed, and a launcher refuses what a node would stop with before it starts
+any node (real node executables and ``zvshape launch`` in processes of their own)."""
+
+import os
+import signal
+import subprocess
+from pathlib import Path
 
 import pytest
 
-from helpers import executable, ros_args, wait_for
+from helpers import executable, install_prefix, ros_args, wait_for
+from zvshape_ros import rosenv
 from zvshape_ros.rig.config import RIG_NAMES
-
 
 def _refusal(start_node, node, params):
     """The one error line node ``node`` stops with for ``params`` (and its exit code 2)."""
@@ -56,3 +62,50 @@ def test_a_value_out_of_range_is_refused_with_the_value_and_the_range(start_node
 def test_a_value_of_the_wrong_type_names_the_parameter_once(start_node):
     line = _refusal(start_node, "player", {"max_velocity": "fast"})
     assert line.count("max_velocity") == 1 and "'fast'" in line, line
+
+
+def _zvshape_launch(tmp_path, *args):
+    """The installed ``zvshape launch ARGS`` (which, like the nodes, reads the installed
+    package): (exit code, stdout, stderr); stopped after 60 s."""
+    proc = subprocess.Popen([str(install_prefix() / "bin" / "zvshape"), "launch", "--bag-root",
+                             str(tmp_path / "bags"), *args], env=rosenv.child_env(),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    try:
+        out, err = proc.communicate(timeout=60)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGINT)
+        out, err = proc.communicate(timeout=30)
+    return proc.returncode, out, err
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("case", ["unknown rig", "bad rig file"])
+def test_zvshape_launch_refuses_a_rig_the_simulator_would_stop_with_and_starts_nothing(
+        start_node, tmp_path, case):
+    rig = "bogus" if case == "unknown rig" else _bad_rig(tmp_path)
+    node_says = _refusal(start_node, "rig_simulator", {"config": rig}).split(": error: ", 1)[1]
+    code, out, err = _zvshape_launch(tmp_path, "--rig", rig)
+    assert code == 2, (code, out, err)
+    assert err.strip() == f"zvshape launch: error: rig_simulator: {node_says}", err
+    assert out == "", out                     # no node started (each would print its start)
+
+
+def test_launch_arguments_are_checked_by_the_nodes_own_rules():
+    """What ``launch/rig.launch.py`` calls before it starts a node (the ``launch``
+    package is not on PyPI)."""
+    from zvshape_ros.nodes.launcher import check_parameters, launch_flag, launch_port, run_parameters
+    from zvshape_ros.nodes.parameters import ConfigError
+
+    with pytest.raises(ConfigError, match=r"^rig_simulator: clock = 'fast': must be one of "
+                                          r"'lockstep', 'realtime'$"):
+        check_parameters(run_parameters("ideal", "fast"))
+    with pytest.raises(ConfigError, match=r"^rig_simulator: config = 'bogus': must be a YAML "
+                                          r"file or one of measured, "):
+        check_parameters(run_parameters("bogus", "lockstep"))
+    with pytest.raises(ConfigError, match=r"^viewer: port = 'abc': must be in \[0, 65535\]$"):
+        check_parameters({"viewer": {"port": launch_port("abc")}})
+    with pytest.raises(ConfigError, match=r"^respawn = 'maybe': must be true or false$"):
+        launch_flag("respawn", "maybe")
+    check_parameters(run_parameters("ideal", "realtime", Path("bags")))
+    assert launch_flag("view", "True") is True and launch_flag("respawn", "false") is False

@@ -9,11 +9,13 @@ rig.launch.py`` does the same.
 
 import os
 import signal
+import sys
 import time
 
 from zvshape_ros import names, rosenv
 from zvshape_ros.cli.analyze import add_namespace_argument
-from zvshape_ros.nodes.launcher import NODES, Suite, run_parameters
+from zvshape_ros.nodes.launcher import NODES, Suite, check_parameters, run_parameters
+from zvshape_ros.nodes.parameters import ConfigError
 
 
 def add_arguments(parser):
@@ -38,6 +40,18 @@ def add_arguments(parser):
 
 
 def run(args):
+    overrides = run_parameters(args.rig, args.clock, args.bag_root)
+    nodes = list(args.nodes)
+    if args.view:
+        nodes.append("viewer")
+        overrides.setdefault("viewer", {})["port"] = args.view_port
+    try:
+        # what a node would stop with is refused before any starts (else it is respawned
+        # forever beside the others)
+        check_parameters({name: overrides[name] for name in nodes if name in overrides})
+    except ConfigError as err:
+        print(f"zvshape launch: error: {err}", file=sys.stderr, flush=True)
+        return 2
     if args.domain is None:
         domain = rosenv.claim_domain()
     else:
@@ -50,11 +64,6 @@ def run(args):
     # SIGINT ignored, and Python then leaves it ignored (the suite would not stop)
     signal.signal(signal.SIGINT, interrupt)
     signal.signal(signal.SIGTERM, interrupt)
-    overrides = run_parameters(args.rig, args.clock, args.bag_root)
-    nodes = list(args.nodes)
-    if args.view:
-        nodes.append("viewer")
-        overrides.setdefault("viewer", {})["port"] = args.view_port
     suite = Suite(overrides, nodes=nodes, respawn=args.respawn, namespace=args.namespace).start()
     print(f"zvshape: started {', '.join(nodes)} in {suite.namespace} on ROS_DOMAIN_ID={domain}"
           f"{' (respawned when they exit)' if args.respawn else ''}; Ctrl-C stops them",

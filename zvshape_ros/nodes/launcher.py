@@ -22,6 +22,10 @@ NODES = ("shaper", "player", "rig_simulator", "evaluator", "recorder")
 #: started only on request (``zvshape launch --view``)
 OPTIONAL = ("viewer",)
 MODULES = {name: f"zvshape_ros.nodes.{name}" for name in NODES + OPTIONAL}
+#: executable -> node name (the parameter table's key)
+NODE_NAMES = {"shaper": names.SHAPER_NODE, "player": names.PLAYER_NODE,
+              "rig_simulator": names.RIG_NODE, "evaluator": names.EVALUATOR_NODE,
+              "recorder": names.RECORDER_NODE, "viewer": names.VIEWER_NODE}
 _PR_SET_PDEATHSIG = 1
 
 
@@ -100,6 +104,53 @@ def run_parameters(rig="measured", clock="lockstep", bag_root="bags/runs"):
             if name != "rig_simulator":
                 params.setdefault(name, {})["use_sim_time"] = True
     return params
+
+
+def check_parameters(overrides):
+    """Refuse, before anything starts, the parameters a node would stop with.
+
+    ``overrides`` maps a node (executable) name to its parameters, as
+    :func:`run_parameters` builds them. Each node's own start-up checks decide
+    (:func:`zvshape_ros.nodes.parameters.start_refusal`): a launcher that checks first does
+    not start the other nodes and then respawn the refusing one forever.
+
+    Raises
+    ------
+    ConfigError
+        ``"<node>: <the node's one line>"``, e.g. ``rig_simulator: clock = 'fast': must
+        be one of 'lockstep', 'realtime'``.
+    """
+    from zvshape_ros.nodes.parameters import ConfigError, start_refusal
+
+    for name, values in overrides.items():
+        why = start_refusal(NODE_NAMES[name], values)
+        if why:
+            raise ConfigError(f"{name}: {why}", name)
+
+
+def launch_flag(name, text):
+    """A true/false launch argument ``name`` given as ``text``.
+
+    Raises
+    ------
+    ConfigError
+        For anything but true/false (also 1/0, yes/no; any case).
+    """
+    from zvshape_ros.nodes.parameters import ConfigError
+
+    value = str(text).strip().lower()
+    if value not in ("true", "false", "1", "0", "yes", "no"):
+        raise ConfigError(f"{name} = {text!r}: must be true or false", name, text)
+    return value in ("true", "1", "yes")
+
+
+def launch_port(text):
+    """The launch argument ``view_port``: the viewer's parameter ``port`` as a number
+    where it is one (the viewer's check names a value that is not)."""
+    try:
+        return int(text)
+    except ValueError:
+        return str(text)
 
 
 class Suite:

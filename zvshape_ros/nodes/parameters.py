@@ -298,6 +298,31 @@ def defaults(node_name):
     return {p.name: p.default for p in TABLE[node_name]}
 
 
+def start_refusal(node_name, values):
+    """The one line node ``node_name`` stops with at start-up for the parameters ``values``
+    (``{name: value}``, as a launcher passes them), or "" if it would start with them.
+
+    The table's checks, and for the rig simulator's ``config`` the loading of that rig
+    (:func:`load_rig`); parameters the table does not hold (``use_sim_time``) are rclpy's.
+
+    >>> start_refusal("zvshape_rig_simulator", {"clock": "fast", "use_sim_time": True})
+    "clock = 'fast': must be one of 'lockstep', 'realtime'"
+    >>> start_refusal("zvshape_rig_simulator", {"config": "ideal", "clock": "realtime"})
+    ''
+    """
+    specs = {p.name: p for p in TABLE[node_name]}
+    for name, value in values.items():
+        why = specs[name].check(value) if name in specs else ""
+        if why:
+            return why
+    if node_name == names.RIG_NODE and "config" in values:
+        try:
+            load_rig(values["config"])
+        except ConfigError as err:
+            return str(err)
+    return ""
+
+
 def load_rig(config):
     """The rig the rig simulator's parameter ``config`` names (a name in
     :data:`~zvshape_ros.rig.config.RIG_NAMES` or a YAML path), loaded.
