@@ -27,7 +27,8 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 from zvshape_ros import names
-from zvshape_ros.nodes.launcher import NODES, check_parameters, launch_flag, launch_port, run_parameters
+from zvshape_ros.nodes.launcher import (LAUNCH_ARGUMENTS, NODES, check_parameters, launch_flag,
+                                        launch_port, run_parameters)
 
 
 def _arg(context, name):
@@ -63,12 +64,7 @@ def _nodes(context):
 
 def generate_launch_description():
     return LaunchDescription([
-        DeclareLaunchArgument("rig", default_value="measured"),
-        DeclareLaunchArgument("clock", default_value="lockstep"),
-        DeclareLaunchArgument("bag_root", default_value="bags/runs"),
-        DeclareLaunchArgument("respawn", default_value="true"),
-        DeclareLaunchArgument("namespace", default_value=names.DEFAULT_NAMESPACE.lstrip("/")),
-        DeclareLaunchArgument("view", default_value="false"),
-        DeclareLaunchArgument("view_port", default_value="8765"),
+        *(DeclareLaunchArgument(name, default_value=default, description=text)
+          for name, (default, text) in LAUNCH_ARGUMENTS.items()),
         OpaqueFunction(function=_nodes),
     ])

@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 from zvshape_ros import names, rosenv
-from zvshape_ros.rig.config import config_dirs
+from zvshape_ros.rig.config import RIG_NAMES, config_dirs
 
 NODES = ("shaper", "player", "rig_simulator", "evaluator", "recorder")
 #: started only on request (``zvshape launch --view``)
@@ -27,6 +27,26 @@ NODE_NAMES = {"shaper": names.SHAPER_NODE, "player": names.PLAYER_NODE,
               "rig_simulator": names.RIG_NODE, "evaluator": names.EVALUATOR_NODE,
               "recorder": names.RECORDER_NODE, "viewer": names.VIEWER_NODE}
 _PR_SET_PDEATHSIG = 1
+
+#: The arguments of ``launch/rig.launch.py``: name -> (default, description), as
+#: ``ros2 launch zvshape_ros rig.launch.py --show-args`` lists them
+LAUNCH_ARGUMENTS = {
+    "rig": ("measured", "rig the simulator runs: " + ", ".join(RIG_NAMES) + ", or a rig YAML "
+            "path"),
+    "clock": ("lockstep", "lockstep: the rig steps once per setpoint and owns the suite's "
+              "clock (deterministic) | realtime: the rig runs on its own 1 kHz clock"),
+    "bag_root": ("bags/runs", "folder that receives one rosbag2 directory per move "
+                 "(the recorder's bag_root)"),
+    "respawn": ("true", "true: a node that exits is started again after 1 s | false: it "
+                "stays down"),
+    "namespace": (names.DEFAULT_NAMESPACE.lstrip("/"), "namespace of every node, topic, "
+                  "service and the action (crane_a: /crane_a/...; one per rig in a shared "
+                  "graph)"),
+    "view": ("false", "true: also start the live view (viewer, a Foxglove WebSocket server "
+             "on 127.0.0.1:view_port)"),
+    "view_port": ("8765", "TCP port of the live view on 127.0.0.1 (0: a free one, printed "
+                  "at start)"),
+}
 
 
 def params_file(name="zvshape.yaml"):
