@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from helpers import executable, install_prefix, ros_args, wait_for
+from helpers import executable, install_prefix, ros_args, spin_until, wait_for, wait_future
 from zvshape_ros import rosenv
 from zvshape_ros.rig.config import RIG_NAMES
 
@@ -93,7 +93,7 @@ def test_zvshape_launch_refuses_a_rig_the_simulator_would_stop_with_and_starts_n
 
 def test_launch_arguments_are_checked_by_the_nodes_own_rules():
     """What ``launch/rig.launch.py`` calls before it starts a node (the ``launch``
-    package is not on PyPI)."""
+    package is not on PyPI: the file itself is checked by ``test_docs``)."""
     from zvshape_ros.nodes.launcher import check_parameters, launch_flag, launch_port, run_parameters
     from zvshape_ros.nodes.parameters import ConfigError
 
@@ -109,3 +109,19 @@ def test_launch_arguments_are_checked_by_the_nodes_own_rules():
         launch_flag("respawn", "maybe")
     check_parameters(run_parameters("ideal", "realtime", Path("bags")))
     assert launch_flag("view", "True") is True and launch_flag("respawn", "false") is False
+
+
+@pytest.mark.ros
+def test_a_cancel_in_the_pre_roll_says_so_in_words(suite):
+    """A time before the move's start is not given as a negative t."""
+    suite.start("ideal", player={"pre_roll": 10.0})
+    feedback = []
+    handle = suite.send(feedback, distance=0.1, duration=0.8)
+    assert handle.accepted, "goal rejected"
+    assert spin_until(suite.node, lambda: feedback and feedback[-1].status == "pre-roll", 60.0), \
+        [fb.status for fb in feedback[-3:]]
+    wait_future(suite.node, handle.cancel_goal_async(), 10.0)
+    message = wait_future(suite.node, handle.get_result_async(), 60.0).result.message
+    assert message.startswith("cancel requested in the pre-roll, "), message
+    assert "s before the move's start; the move had not started: nothing moved" in message, message
+    assert "t = " not in message, message

@@ -21,6 +21,20 @@ from zvshape_ros.nodes import common
 from zvshape_ros.nodes.stream import MoveProgram, program_stats
 
 
+def at_time(t):
+    """When ``t`` [s after the move's first sample] is, in words, for a result or status:
+    ``"at t = 0.19 s"``, ``"in the pre-roll, 0.36 s before the move's start"``.
+
+    >>> at_time(0.19), at_time(-0.36)
+    ('at t = 0.19 s', "in the pre-roll, 0.36 s before the move's start")
+    """
+    if math.isnan(t):
+        return "before the stream began"
+    if t < 0:
+        return f"in the pre-roll, {-t:.2f} s before the move's start"
+    return f"at t = {t:.2f} s"
+
+
 class MoveFailed(Exception):
     """A move that cannot go on; the message is what the action result says."""
 
@@ -256,10 +270,10 @@ class MoveRun:
         if st is not None and st.move_id == self.move_id and polled.seen >= self._rec_started:
             self._rec_seen = True
             if st.error:
-                self.lose("recorder", f"recording failed at t = {self.t():.2f} s: {st.error}")
+                self.lose("recorder", f"recording failed {at_time(self.t())}: {st.error}")
                 return
             if not st.recording:
-                self.lose("recorder", f"the recorder stopped recording at t = {self.t():.2f} s "
+                self.lose("recorder", f"the recorder stopped recording {at_time(self.t())} "
                                       f"(bag {self.bag_path})")
                 return
         timeout = self.params["recorder_timeout"]
@@ -270,7 +284,7 @@ class MoveRun:
             # the same recording is alive again: it was the network, not the recorder
             gap = self.t() - self._rec_lost_at
             self.lost["recorder"] = (
-                f"link to the recorder lost at t = {self._rec_lost_at:.2f} s for {gap:.1f} s "
+                f"link to the recorder lost {at_time(self._rec_lost_at)} for {gap:.1f} s "
                 f"(no {self.node.resolved(names.RECORDER_STATUS_TOPIC)} meanwhile; the recording went on): the bag "
                 f"{self.bag_path} may lack what was sent meanwhile")
             self._rec_lost_at = None
@@ -279,7 +293,7 @@ class MoveRun:
             status = self.node.resolved(names.RECORDER_STATUS_TOPIC)
             if "recorder" not in self.lost and self._rec_seen:
                 self._rec_lost_at = self.t() - age
-            self.lose("recorder", f"the recorder was lost at t = {self.t():.2f} s (no "
+            self.lose("recorder", f"the recorder was lost {at_time(self.t())} (no "
                                   f"{status} for {timeout:g} s): the bag "
                                   f"{self.bag_path} lacks what came after")
 
@@ -291,7 +305,7 @@ class MoveRun:
         age = node._theta.age()
         if age > self.params["evaluator_timeout"]:
             theta = self.node.resolved(names.THETA_TOPIC)
-            self.lose("evaluator", f"the evaluator was lost at t = {self.t():.2f} s (no "
+            self.lose("evaluator", f"the evaluator was lost {at_time(self.t())} (no "
                                    f"{theta} for {age:.1f} s): the move is not evaluated")
 
     def _stop_recording(self, kind, message):
@@ -357,8 +371,7 @@ class MoveRun:
                 self._watch_recorder()
             self.feedback()
         if not prog.started:
-            return NOT_STARTED, message.replace("at t =", "in the pre-roll, at t =") + \
-                "; the move had not started: nothing moved"
+            return NOT_STARTED, message + "; the move had not started: nothing moved"
         if kind is None:
             kind = MoveEvent.FINISHED
         else:
@@ -371,14 +384,14 @@ class MoveRun:
     def _why_stop(self):
         node = self.node
         if self.goal is not None and self.goal.is_cancel_requested:
-            return MoveEvent.CANCELLED, f"cancel requested at t = {self.t():.2f} s"
+            return MoveEvent.CANCELLED, f"cancel requested {at_time(self.t())}"
         if node._shutting_down.is_set():
-            return MoveEvent.STOPPED, f"shutdown requested at t = {self.t():.2f} s"
+            return MoveEvent.STOPPED, f"shutdown requested {at_time(self.t())}"
         age = node.rig_age()
         if age > self.params["rig_timeout"]:
             carriage = node.resolved(node.carriage_topic)
             self._rig_lost = True
-            return MoveEvent.ABORTED, (f"link to the rig lost at t = {self._rig_last_t(age):.2f} s: no "
+            return MoveEvent.ABORTED, (f"link to the rig lost {at_time(self._rig_last_t(age))}: no "
                                        f"{carriage} for {age:.2f} s (the rig stopped or "
                                        "restarted, or the network to it is down)")
         return None, ""
@@ -494,8 +507,8 @@ class MoveRun:
                 problems.append("cancel requested during the settle phase: the move had "
                                 "finished, its report was not awaited")
             elif node._shutting_down.is_set():
-                problems.append(f"shutdown requested during the settle phase at "
-                                f"t = {self.t():.2f} s: the move had finished, not evaluated")
+                problems.append(f"shutdown requested during the settle phase "
+                                f"{at_time(self.t())}: the move had finished, not evaluated")
             elif "evaluator" not in self.lost:
                 report_topic = self.node.resolved(names.REPORT_TOPIC)
                 problems.append(f"move streamed but no {report_topic} for move "
