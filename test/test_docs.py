@@ -1,9 +1,12 @@
-"""The README's lists against the code that holds the facts: the launch file's arguments."""
+"""The README's lists against the code that holds the facts: the interfaces, the nodes in
+the graph, the recorded topics, the launch file's arguments."""
 
 import ast
 import re
 
-from helpers import REPO
+import pytest
+
+from helpers import REPO, spin_until
 
 README = (REPO / "README.md").read_text()
 LAUNCH_FILE = REPO / "launch" / "rig.launch.py"
@@ -14,6 +17,23 @@ def _section(title):
     start = README.index(f"## {title}\n")
     end = README.find("\n## ", start + 1)
     return README[start:end if end > 0 else None]
+
+
+def test_the_interface_list_names_every_interface_file():
+    listed = re.search(r"Interfaces \(`zvshape_interfaces/`\):(.*?);", README, re.S).group(1)
+    files = {f"{p.parent.name}/{p.stem}" for kind in ("msg", "srv", "action")
+             for p in (REPO / "zvshape_interfaces" / kind).glob(f"*.{kind}")}
+    assert set(re.findall(r"`(\w+/\w+)`", listed)) == files
+
+
+def test_the_number_of_topics_in_a_bag_is_the_recorders():
+    from zvshape_ros.nodes.recorder import PER_MOVE, STREAMS
+
+    said = re.search(r"each bag holds its own (\d+) topics \(the recorder's (\d+) streams and "
+                     r"(\d+)\s+per-move topics", README)
+    assert said, "the namespaces section no longer says how many topics a bag holds"
+    assert tuple(map(int, said.groups())) == (len(STREAMS) + len(PER_MOVE), len(STREAMS),
+                                              len(PER_MOVE))
 
 
 def _launch_calls():
@@ -46,3 +66,37 @@ def test_the_readme_documents_every_launch_argument_with_its_default():
     rows = dict(re.findall(r"^\| `(\w+)` \| `([^`]*)` \|", _section("On a machine with ROS 2 "
                                                                       "Jazzy installed"), re.M))
     assert rows == {name: default for name, (default, _) in LAUNCH_ARGUMENTS.items()}
+
+
+def test_the_node_tables_name_every_helper_node_in_the_source():
+    """Each ``helper_node(suffix)`` of a node module is ``<its node name><suffix>``."""
+    from zvshape_ros import names
+    from zvshape_ros.nodes.launcher import NODE_NAMES
+
+    section = _section("Nodes, topics, services, action")
+    expected = {names.PLAYER_STREAM_NODE}
+    for exe, node_name in NODE_NAMES.items():
+        source = (REPO / "zvshape_ros" / "nodes" / f"{exe}.py").read_text()
+        expected |= {node_name + s for s in re.findall(r'helper_node\("(\w+)"\)', source)}
+    assert {"zvshape_player_monitor", "zvshape_recorder_writer"} <= expected
+    for node_name in expected | set(NODE_NAMES.values()):
+        assert f"`{node_name}`" in section, node_name
+
+
+@pytest.mark.ros
+def test_every_node_of_a_running_suite_is_in_the_readme(suite):
+    from zvshape_ros import names
+
+    suite.start("ideal")
+    section = _section("Nodes, topics, services, action")
+
+    def graph():
+        return {n for n, ns in suite.node.get_node_names_and_namespaces()
+                if ns == names.DEFAULT_NAMESPACE and not n.startswith("test_client_")}
+
+    # (player_stream is not there: on a lockstep rig's clock the loop is a thread of the player)
+    assert spin_until(suite.node, lambda: {"zvshape_player_monitor",
+                                           "zvshape_recorder_writer"} <= graph(), 60.0), \
+        ", ".join(sorted(graph()))
+    missing = sorted(n for n in graph() if f"`{n}`" not in section)
+    assert not missing, "nodes in the graph that the README does not name: " + ", ".join(missing)
