@@ -1,8 +1,28 @@
+import os
 from glob import glob
 
 from setuptools import find_packages, setup
+from setuptools.command.install_scripts import install_scripts
 
 package_name = "zvshape_ros"
+#: The command-line tool: installed in the prefix's bin/ (on PATH, `.venv/bin/zvshape`), not
+#: among the node executables in lib/zvshape_ros (setup.cfg), which `ros2 run` and
+#: `ros2 pkg executables` list.
+CLI = "zvshape"
+
+
+class InstallScripts(install_scripts):
+    """The entry points in lib/zvshape_ros (setup.cfg's install_scripts), the CLI in bin/."""
+
+    def write_script(self, script_name, contents, mode="t", *ignored):
+        if script_name != CLI:
+            return super().write_script(script_name, contents, mode, *ignored)
+        node_dir = self.install_dir
+        self.install_dir = os.path.join(self.get_finalized_command("install").install_base, "bin")
+        try:
+            return super().write_script(script_name, contents, mode, *ignored)
+        finally:
+            self.install_dir = node_dir
 
 setup(
     name=package_name,
@@ -23,9 +43,10 @@ setup(
     description="Time-domain zero-vibration command generation for carriage-pendulum rigs",
     license="Apache-2.0",
     python_requires=">=3.10",
+    cmdclass={"install_scripts": InstallScripts},
     entry_points={
         "console_scripts": [
-            "zvshape = zvshape_ros.cli:main",
+            f"{CLI} = zvshape_ros.cli:main",
             "shaper = zvshape_ros.nodes.shaper:main",
             "player = zvshape_ros.nodes.player:main",
             "rig_simulator = zvshape_ros.nodes.rig_simulator:main",

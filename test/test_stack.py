@@ -1,12 +1,14 @@
 """The stack is real: installed layout, generated interfaces, nodes in separate processes."""
 
 import os
+import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from helpers import EXECUTE, PLAN_SRV, executable, install_prefix, spin_until, wait_future
+from zvshape_ros import rosenv
 from zvshape_ros.names import NODE_NAMES
 
 NODES = ("shaper", "player", "rig_simulator", "evaluator", "recorder")
@@ -45,9 +47,18 @@ def test_installed_layout_is_what_ros2_run_and_launch_need():
     assert (prefix / "share/zvshape_ros/config/zvshape.yaml").is_file()
     assert (prefix / "share/zvshape_ros/config/rig_measured.yaml").is_file()
     assert (prefix / "share/zvshape_ros/launch/rig.launch.py").is_file()
-    for name in NODES + ("zvshape",):
+    for name in NODES:
         exe = executable(name)
         assert exe.is_file() and os.access(exe, os.X_OK), exe
+    # what `ros2 pkg executables zvshape_ros` lists: the nodes, not the command-line tool,
+    # which is in the prefix's bin/ (on PATH)
+    listed = {p.name for p in (prefix / "lib" / "zvshape_ros").iterdir()
+              if p.is_file() and os.access(p, os.X_OK)}
+    assert listed == set(NODES) | {"viewer"}
+    cli = prefix / "bin" / "zvshape"
+    assert cli.is_file() and not cli.is_symlink() and os.access(cli, os.X_OK), cli
+    assert "usage: zvshape" in subprocess.run([str(cli), "--help"], capture_output=True,
+                                              text=True, env=rosenv.child_env()).stdout
 
 
 def test_config_yaml_is_generated_from_the_parameter_table():

@@ -15,7 +15,7 @@ Steps:
                 (see shared/notes/ros-jazzy-from-pypi.md).
 6. build     -- colcon builds zvshape_interfaces and zvshape_ros (the packages whose
                 sources changed) into the venv prefix, as on a ROS install: the
-                executables of setup.py's entry points in lib/zvshape_ros, the ament index
+                node executables in lib/zvshape_ros, the CLI in bin/, the ament index
                 markers, share/zvshape_ros/{package.xml,config,launch}.
 """
 
@@ -231,6 +231,12 @@ def step_build(deps_key):
     say(f"building {' and '.join(stale)} with colcon (first run: about a minute)")
     if "zvshape_ros" in stale:
         drop_pip_install()
+        # setup.py installs the CLI in bin/ and only the nodes in lib/zvshape_ros; an
+        # earlier set-up put the CLI among the nodes and linked it from bin/ (a link the
+        # install would write through): remove both
+        for old in (VENV / "bin" / "zvshape", VENV / "lib" / "zvshape_ros" / "zvshape"):
+            if old.is_symlink() or old.is_file():
+                old.unlink()
     env = clean_env()
     env["AMENT_PREFIX_PATH"] = env["CMAKE_PREFIX_PATH"] = str(VENV)
     # all cores, no load limit (colcon's default adds -l<cores>, which on a busy machine
@@ -244,12 +250,6 @@ def step_build(deps_key):
         "read the log; a stale build folder can be removed with `rm -rf build`", env=env)
     for pkg in stale:
         mark(pkg, keys[pkg])
-    # the CLI on the venv's PATH as well (`.venv/bin/zvshape ...`, as the README says);
-    # colcon installs every entry point in lib/zvshape_ros (setup.cfg), where ros2 run looks
-    cli = VENV / "bin" / "zvshape"
-    if not cli.is_symlink():
-        cli.unlink(missing_ok=True)
-        cli.symlink_to(Path("..") / "lib" / "zvshape_ros" / "zvshape")
 
 
 def main():
