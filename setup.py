@@ -47,12 +47,9 @@ setup(
     entry_points={
         "console_scripts": [
             f"{CLI} = zvshape_ros.cli:main",
-            "shaper = zvshape_ros.nodes.shaper:main",
-            "player = zvshape_ros.nodes.player:main",
-            "rig_simulator = zvshape_ros.nodes.rig_simulator:main",
-            "evaluator = zvshape_ros.nodes.evaluator:main",
-            "recorder = zvshape_ros.nodes.recorder:main",
-            "viewer = zvshape_ros.nodes.viewer:main",
+            # each node's module is imported once Ctrl-C ends it quietly (nodes/start.py)
+            *(f"{node} = zvshape_ros.nodes.start:{node}" for node in
+              ("shaper", "player", "rig_simulator", "evaluator", "recorder", "viewer")),
         ],
     },
 )

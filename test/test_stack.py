@@ -87,6 +87,32 @@ def test_installed_executable_starts_and_stops_on_sigint(name, start_node, ros_n
 
 
 @pytest.mark.ros
+@pytest.mark.parametrize("name", ("shaper", "rig_simulator"))
+def test_ctrl_c_while_a_node_is_still_importing_prints_no_traceback(name, start_node):
+    """Ctrl-C of a launcher right after it respawned a node reaches the node in its
+    imports: it exits as quietly as a running node does."""
+    import signal
+
+    from helpers import wait_for
+
+    proc = start_node(name)
+    maps = Path(f"/proc/{proc.pid}/maps")
+
+    def importing():   # re-executed by the wheels' bootstrap and loading numpy
+        try:
+            return "numpy" in maps.read_text()
+        except OSError:
+            return False
+
+    assert wait_for(importing, 60.0, period=0.002), proc.output()
+    os.killpg(proc.pid, signal.SIGINT)
+    assert wait_for(lambda: not proc.alive(), 30.0), proc.output()
+    out = proc.output()
+    assert "Traceback" not in out and "KeyboardInterrupt" not in out, out
+    assert proc.proc.returncode == 0, out
+
+
+@pytest.mark.ros
 def test_plan_move_request_response_between_processes(start_node, ros_node):
     from zvshape_interfaces.srv import PlanMove
 
