@@ -16,13 +16,37 @@ import time
 from pathlib import Path
 
 from zvshape_ros import names, rosenv
-from zvshape_ros.rig.config import config_dirs
+from zvshape_ros.rig.config import RIG_NAMES, config_dirs
 
 NODES = ("shaper", "player", "rig_simulator", "evaluator", "recorder")
 #: started only on request (``zvshape launch --view``)
 OPTIONAL = ("viewer",)
 MODULES = {name: f"zvshape_ros.nodes.{name}" for name in NODES + OPTIONAL}
+#: executable -> node name (the parameter table's key)
+NODE_NAMES = {"shaper": names.SHAPER_NODE, "player": names.PLAYER_NODE,
+              "rig_simulator": names.RIG_NODE, "evaluator": names.EVALUATOR_NODE,
+              "recorder": names.RECORDER_NODE, "viewer": names.VIEWER_NODE}
 _PR_SET_PDEATHSIG = 1
+
+#: The arguments of ``launch/rig.launch.py``: name -> (default, description), as
+#: ``ros2 launch zvshape_ros rig.launch.py --show-args`` lists them
+LAUNCH_ARGUMENTS = {
+    "rig": ("measured", "rig the simulator runs: " + ", ".join(RIG_NAMES) + ", or a rig YAML "
+            "path"),
+    "clock": ("lockstep", "lockstep: the rig steps once per setpoint and owns the suite's "
+              "clock (deterministic) | realtime: the rig runs on its own 1 kHz clock"),
+    "bag_root": ("bags/runs", "folder that receives one rosbag2 directory per move "
+                 "(the recorder's bag_root)"),
+    "respawn": ("true", "true: a node that exits is started again after 1 s | false: it "
+                "stays down"),
+    "namespace": (names.DEFAULT_NAMESPACE.lstrip("/"), "namespace of every node, topic, "
+                  "service and the action (crane_a: /crane_a/...; one per rig in a shared "
+                  "graph)"),
+    "view": ("false", "true: also start the live view (viewer, a Foxglove WebSocket server "
+             "on 127.0.0.1:view_port)"),
+    "view_port": ("8765", "TCP port of the live view on 127.0.0.1 (0: a free one, printed "
+                  "at start)"),
+}
 
 
 def params_file(name="zvshape.yaml"):
@@ -126,6 +150,53 @@ def run_parameters(rig="measured", clock="lockstep", bag_root="bags/runs"):
             if name != "rig_simulator":
                 params.setdefault(name, {})["use_sim_time"] = True
     return params
+
+
+def check_parameters(overrides):
+    """Refuse, before anything starts, the parameters a node would stop with.
+
+    ``overrides`` maps a node (executable) name to its parameters, as
+    :func:`run_parameters` builds them. Each node's own start-up checks decide
+    (:func:`zvshape_ros.nodes.parameters.start_refusal`): a launcher that checks first does
+    not start the other nodes and then respawn the refusing one forever.
+
+    Raises
+    ------
+    ConfigError
+        ``"<node>: <the node's one line>"``, e.g. ``rig_simulator: clock = 'fast': must
+        be one of 'lockstep', 'realtime'``.
+    """
+    from zvshape_ros.nodes.parameters import ConfigError, start_refusal
+
+    for name, values in overrides.items():
+        why = start_refusal(NODE_NAMES[name], values)
+        if why:
+            raise ConfigError(f"{name}: {why}", name)
+
+
+def launch_flag(name, text):
+    """A true/false launch argument ``name`` given as ``text``.
+
+    Raises
+    ------
+    ConfigError
+        For anything but true/false (also 1/0, yes/no; any case).
+    """
+    from zvshape_ros.nodes.parameters import ConfigError
+
+    value = str(text).strip().lower()
+    if value not in ("true", "false", "1", "0", "yes", "no"):
+        raise ConfigError(f"{name} = {text!r}: must be true or false", name, text)
+    return value in ("true", "1", "yes")
+
+
+def launch_port(text):
+    """The launch argument ``view_port``: the viewer's parameter ``port`` as a number
+    where it is one (the viewer's check names a value that is not)."""
+    try:
+        return int(text)
+    except ValueError:
+        return str(text)
 
 
 class Suite:
