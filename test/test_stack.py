@@ -161,6 +161,9 @@ def test_execute_move_goal_feedback_result_between_processes(start_node, ros_nod
     assert spin_until(ros_node, client.server_is_ready, 30.0), player.output()
     plan = ros_node.create_client(PlanMove, PLAN_SRV)
     assert spin_until(ros_node, plan.service_is_ready, 30.0)
+    # the rig is up (the player took its hold from it): a goal before that waits rig_wait,
+    # which test_sim_clock tests; this one is about the action between processes
+    assert spin_until(ros_node, lambda: "hold position" in player.output(), 60.0), player.output()
     feedback = []
     goal = ExecuteMove.Goal()
     goal.move.distance = 0.16
