@@ -152,25 +152,28 @@ class RecorderNode(common.SuiteNode):
         be after a message published on it (another topic: no order between the two).
         Such a message waits (at most ``EARLY_LIMIT``) and is written with the clock's
         first time, not with 0, before the whole run."""
+        bag = rec.bag      # one look: a STOP on the main thread may close it meanwhile
+        if bag is None:
+            return False
         now = self.get_clock().now().nanoseconds
         if now == 0 and len(rec.early) < EARLY_LIMIT:
             rec.early.append((topic, data))
             return True
         try:
             if rec.early:
-                self._write_early(rec, now)
-            rec.bag.write(topic, now, data)
+                self._write_early(rec, bag, now)
+            written = bag.write(topic, now, data)   # False once the bag is closed
         except (BagError, OSError) as err:
             self._fail(rec, f"{err}")
             return False
-        rec.messages += 1
-        return True
+        rec.messages += written
+        return written
 
     @staticmethod
-    def _write_early(rec, log_time):
+    def _write_early(rec, bag, log_time):
         early, rec.early = rec.early, []
         for topic, data in early:
-            rec.bag.write(topic, log_time, data)
+            bag.write(topic, log_time, data)
         rec.messages += len(early)
 
     def _guarded(self, fn):
@@ -235,8 +238,13 @@ class RecorderNode(common.SuiteNode):
     def _writer_tick(self):
         rec = self.rec
         now = self.suite_time.now()
-        if rec is not None and rec.bag is not None:
-            rec.bag.flush(self.get_clock().now().nanoseconds)  # log times' clock
+        bag = None if rec is None else rec.bag
+        if bag is not None:
+            try:
+                bag.flush(self.get_clock().now().nanoseconds)  # log times' clock
+            except (BagError, OSError) as err:   # a full disk found by the flush
+                self._fail(rec, f"{err}")
+                return
             silent = now - rec.last_player
             timeout = min(self.params["player_timeout"], 0.3) if self._shutting_down \
                 else self.params["player_timeout"]
@@ -260,19 +268,29 @@ class RecorderNode(common.SuiteNode):
                                                               rec.messages, rec.error)
         return st
 
-    def _close(self, rec, outcome):
-        """Close ``rec``'s bag (once), with ``outcome`` in its metadata."""
+    def _close(self, rec, outcome, short=""):
+        """Close ``rec``'s bag (once), with ``outcome`` (and ``short``: what it lacks of
+        the move) in its metadata.
+
+        Returns
+        -------
+        bool
+            True if this call closed it; False if it was closed before (then
+            ``rec.closed_why`` and ``rec.error`` say why), by whichever thread.
+        """
         with self._close_lock:
             bag = rec.bag
             if bag is None:
-                return
+                return False
             rec.closed_why = outcome
             if rec.early:       # the clock never started (use_sim_time, no /clock)
                 try:
-                    self._write_early(rec, self.get_clock().now().nanoseconds)
+                    self._write_early(rec, bag, self.get_clock().now().nanoseconds)
                 except (BagError, OSError) as err:
                     rec.error = rec.error or f"recording to {rec.path} failed: {err}"
             bag.set_custom_data("outcome", outcome)
+            if short:
+                bag.set_custom_data("short", short)
             if rec.error:
                 bag.set_custom_data("error", rec.error)
             bag.close()          # metadata.yaml is written before STOP is answered
@@ -286,6 +304,7 @@ class RecorderNode(common.SuiteNode):
             self.get_logger().warning(text)
         else:
             self.get_logger().info(text)
+        return True
 
     # --- service (main thread) ---
     def _unmatched(self, essential=()):
@@ -366,8 +385,9 @@ class RecorderNode(common.SuiteNode):
         if rec.stopped is not None:          # a retried STOP: the same answer
             response.success, response.message = rec.stopped
             return response
-        early = rec.closed_why if rec.bag is None else ""
-        notes = []
+        # the writer thread may close the bag while STOP waits (a full disk, a lost
+        # player): rec.bag is only looked at here; _close decides, under its lock
+        notes, closed = [], False
         if rec.bag is not None:
             if request.outcome.startswith("finished"):
                 self._wait(lambda: rec.reported or rec.bag is None, self.params["report_wait"])
@@ -388,12 +408,12 @@ class RecorderNode(common.SuiteNode):
                          "move's end" for t in sorted(rec.last_stamp) if rec.last_stamp[t] < end_ns]
             if request.outcome.startswith("finished") and not rec.reported:
                 notes.append(f"no {self.resolved(names.REPORT_TOPIC)} within report_wait")
-            if notes:
-                rec.bag.set_custom_data("short", "; ".join(notes))
-            self._close(rec, request.outcome or "stopped")
+            closed = self._close(rec, request.outcome or "stopped", short="; ".join(notes))
         problems = [rec.error] if rec.error else []
-        if early and not rec.error:
-            problems.append(f"the recording was closed before STOP: {early}")
+        if not closed:
+            notes = []       # of a bag closed without them
+            if not rec.error:
+                problems.append(f"the recording was closed before STOP: {rec.closed_why}")
         # success: the bag is written and closed; the notes say what it lacks of the move
         response.success = not problems
         response.message = "; ".join(problems + notes)
