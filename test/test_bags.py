@@ -213,6 +213,50 @@ def test_threads_write_concurrently(tmp_path):
     assert list_topics(rec.path) == {f"/t{k}": (IMU, 500) for k in range(4)}
 
 
+
+def test_messages_without_a_log_time_wait_and_a_close_meanwhile_loses_none(tmp_path):
+    """A recorder on use_sim_time before its first /clock has no log time: the messages
+    wait for one. Its STOP closes the bag from another thread while messages still come;
+    the recorder kept the waiting list outside the bag's lock, so one arriving while the
+    close wrote the waiting ones went to a list nobody wrote. Now the bag holds them:
+    every write that returned True is in it, with the close's log time."""
+    from mcap.reader import make_reader
+
+    rec = BagRecorder(tmp_path, "waiting", {GYRO: IMU})
+    accepted, refused = [], []
+
+    def arriving():
+        for i in range(200_000):
+            if not rec.write(GYRO, None, ser(imu(i))):
+                refused.append(i)
+                return
+            accepted.append(i)
+
+    writer = threading.Thread(target=arriving)
+    writer.start()
+    while len(accepted) < 20_000 and writer.is_alive():
+        time.sleep(0.001)
+    assert rec.waiting > 0 and rec.message_count >= 20_000
+    rec.close(log_time_ns=T0 * 10**9)     # while messages still arrive
+    writer.join(60)
+    assert refused and rec.dropped == 1
+    with open(next(rec.path.glob("*.mcap")), "rb") as f:
+        messages = list(make_reader(f).iter_messages())
+    assert len(messages) == len(accepted) == open_bag(rec.path).topics[GYRO][1]
+    assert {m.log_time for _, _, m in messages} == {T0 * 10**9}
+    store = typestore()
+    rates = [deserialize(store, m.data, IMU).angular_velocity.x for _, _, m in messages]
+    np.testing.assert_allclose(rates, 0.1 * np.arange(len(accepted)))   # in order, none lost
+
+
+def test_waiting_messages_take_the_first_log_time(tmp_path):
+    with BagRecorder(tmp_path, "first", {GYRO: IMU}) as rec:
+        assert rec.write(GYRO, None, ser(imu(0))) and rec.write(GYRO, None, ser(imu(1)))
+        assert rec.waiting == 2 and rec.flush(force=True) is False   # no time yet: kept
+        assert rec.write(GYRO, 5, ser(imu(2))) and rec.waiting == 0
+    bag = open_bag(rec.path)
+    assert [t for _, _, t, _ in bag.raw_messages()] == [5, 5, 5]
+
 def test_qos_profile_from_rclpy():
     from rclpy.qos import qos_profile_sensor_data
     q = qos_profile(qos_profile_sensor_data)

@@ -197,7 +197,10 @@ class BagRecorder:
     path : pathlib.Path
         The bag folder.
     message_count : int
-        Messages accepted by :meth:`write` (for the recorder's status).
+        Messages accepted by :meth:`write` (for the recorder's status), those waiting
+        for a log time included.
+    waiting : int
+        Messages written without a log time that wait for one (see :meth:`write`).
     dropped : int
         Writes not recorded: after :meth:`close`, or after a write error.
     error : str or None
@@ -215,7 +218,8 @@ class BagRecorder:
     :meth:`write` takes the CDR bytes exactly as a raw subscription
     (``create_subscription(..., raw=True)``) delivers them; nothing is deserialised.
     All methods are serialised by one lock, so callbacks of a multi-threaded executor may
-    write concurrently.
+    write concurrently, and another thread may close the bag meanwhile: a message is in
+    the bag if and only if its :meth:`write` returned True.
 
     **What a SIGKILL loses.** Messages go into a pending MCAP chunk in memory. The chunk
     is closed and written to the OS (``write(2)``; no ``fsync``: what the kernel has
@@ -291,6 +295,7 @@ class BagRecorder:
         self._storage = storage
         self._lock = threading.Lock()
         self._conns = {}
+        self._waiting = []  # (connection, data) written without a log time yet
         self._interval_ns = None if flush_interval is None else int(flush_interval * 1e9)
         self._chunk_bytes = min(chunk_bytes, ROSBAGS_CHUNK_BYTES)
         self.dropped = 0
@@ -365,9 +370,11 @@ class BagRecorder:
         ----------
         topic : str
             A topic added before.
-        timestamp_ns : int
+        timestamp_ns : int or None
             Receive time [ns since epoch], the bag's log time (also the clock of
-            ``flush_interval``).
+            ``flush_interval``). None: not known yet (a simulated clock that has not
+            started); the message waits in memory and is written with the log time of
+            the next write that has one, or of :meth:`close`, in the order written.
         data : bytes or memoryview
             CDR bytes including the 4-byte encapsulation header.
 
@@ -393,13 +400,26 @@ class BagRecorder:
                 conn = self._conns[topic][0]
             except KeyError:
                 raise BagError(f"{self.path}: topic {topic} was not added") from None
-            self._writer.write(conn, timestamp_ns, data)
             self.message_count += 1
+            if timestamp_ns is None:
+                self._waiting.append((conn, bytes(data)))
+                return True
+            self._write_waiting(timestamp_ns)
+            self._writer.write(conn, timestamp_ns, data)
             try:
                 self._flush_locked(timestamp_ns)
             except OSError as err:
                 raise self._fail(err, self._writer) from err
             return True
+
+    def _write_waiting(self, timestamp_ns):
+        waiting, self._waiting = self._waiting, []
+        for conn, data in waiting:
+            self._writer.write(conn, timestamp_ns, data)
+
+    @property
+    def waiting(self):
+        return len(self._waiting)
 
     def write_message(self, topic, timestamp_ns, msg):
         """Serialise a rosbags message object (from ``self.types``) and write it."""
@@ -447,12 +467,20 @@ class BagRecorder:
         """True once a write error happened."""
         return self.error is not None
 
-    def close(self):
+    def close(self, log_time_ns=None):
         """Finish the bag (MCAP summary, metadata.yaml) as far as possible. Safe to call repeatedly.
 
         Never raises on I/O errors: see the class Notes, and ``failures``.
+
+        Parameters
+        ----------
+        log_time_ns : int, optional
+            Log time [ns since epoch] of the messages still waiting for one (written
+            without a time, see :meth:`write`); default ``time.time_ns()``.
         """
         with self._lock:
+            if self._writer is not None and self._waiting:
+                self._write_waiting(time.time_ns() if log_time_ns is None else int(log_time_ns))
             writer, self._writer = self._writer, None
             if writer is None:
                 return

@@ -86,7 +86,6 @@ class _Recording:
         self.last_stamp = {}          # stream topic -> header stamp of the last written [ns]
         self.last_arrival = {}        # stream topic -> suite time it was written
         self.messages = 0
-        self.early = []               # (topic, data) that came before the clock started
         self.error = ""
         self.closed_why = ""
         self.stopped = None           # (success, message) of the STOP that closed it
@@ -150,31 +149,22 @@ class RecorderNode(common.SuiteNode):
 
         On ``use_sim_time`` that time is 0 until the first ``/clock`` arrives, which may
         be after a message published on it (another topic: no order between the two).
-        Such a message waits (at most ``EARLY_LIMIT``) and is written with the clock's
-        first time, not with 0, before the whole run."""
+        Such a message waits in the bag (at most ``EARLY_LIMIT``) and is written with the
+        clock's first time, not with 0, before the whole run -- or by ``_close`` with
+        the clock's time then. The bag keeps that list under its own lock: a message
+        that arrives while STOP closes the bag is either in it or refused (False)."""
         bag = rec.bag      # one look: a STOP on the main thread may close it meanwhile
         if bag is None:
             return False
         now = self.get_clock().now().nanoseconds
-        if now == 0 and len(rec.early) < EARLY_LIMIT:
-            rec.early.append((topic, data))
-            return True
         try:
-            if rec.early:
-                self._write_early(rec, bag, now)
-            written = bag.write(topic, now, data)   # False once the bag is closed
+            written = bag.write(topic, None if now == 0 and bag.waiting < EARLY_LIMIT else now,
+                                data)        # False once the bag is closed
         except (BagError, OSError) as err:
             self._fail(rec, f"{err}")
             return False
         rec.messages += written
         return written
-
-    @staticmethod
-    def _write_early(rec, bag, log_time):
-        early, rec.early = rec.early, []
-        for topic, data in early:
-            bag.write(topic, log_time, data)
-        rec.messages += len(early)
 
     def _guarded(self, fn):
         """A writer-thread callback that logs an unexpected error instead of ending the
@@ -283,17 +273,14 @@ class RecorderNode(common.SuiteNode):
             if bag is None:
                 return False
             rec.closed_why = outcome
-            if rec.early:       # the clock never started (use_sim_time, no /clock)
-                try:
-                    self._write_early(rec, bag, self.get_clock().now().nanoseconds)
-                except (BagError, OSError) as err:
-                    rec.error = rec.error or f"recording to {rec.path} failed: {err}"
             bag.set_custom_data("outcome", outcome)
             if short:
                 bag.set_custom_data("short", short)
             if rec.error:
                 bag.set_custom_data("error", rec.error)
-            bag.close()          # metadata.yaml is written before STOP is answered
+            # metadata.yaml is written before STOP is answered; messages still waiting for
+            # the clock's first time (use_sim_time, no /clock ever) get its time now
+            bag.close(log_time_ns=self.get_clock().now().nanoseconds)
             if bag.error and not rec.error:
                 rec.error = f"closing {rec.path} failed: {bag.error}"
             with self._cv:
