@@ -516,6 +516,12 @@ class BagRecorder:
                     if self.metadata_written:
                         _patch_custom_data(metapath, {"error": lost}, self.failures)
 
+    def abandon(self):
+        """Give the bag up without finishing it, for a writer stuck in a call into it (a
+        disk that hangs): nothing more is written, not even at interpreter exit. What is
+        on disk reads as a killed recorder's bag (:func:`open_bag`)."""
+        self._finalizer.detach()
+
     def __enter__(self):
         return self
 

@@ -21,9 +21,14 @@ the others), and the player is known to be alive by its action feedback (20 Hz).
 A heartbeat (``recorder/status``, 5 Hz) tells the player the recording is alive; it is
 published by a thread of its own, not by the writer's executor, so a writer that runs
 behind on a loaded machine (its queue holds 10 s of every stream) is not taken for a dead
-one.
+one. That thread also watches the writer: a call into the bag that has not returned for
+``WRITE_STUCK`` (a disk that hangs) fails the recording as a full disk does -- the error
+in the status, in STOP's answer -- without waiting for the call: STOP, START and the
+shutdown never block on a stuck writer. Once the call returns the bag is closed.
 """
 
+import contextlib
+import itertools
 import struct
 import threading
 import time
@@ -67,6 +72,10 @@ _STAMP = struct.Struct("<iI")
 SHUTDOWN_WAIT = 1.0
 #: On use_sim_time before the first /clock: at most this many messages wait for its time.
 EARLY_LIMIT = 60_000
+#: A call into a bag (a write, a flush, the close) that has not returned for this long
+#: [s, suite time] is stuck: a disk that hangs. Well above a slow disk's stall (an SD card,
+#: a network disk: 1.5 s is recorded whole, test_faults.py).
+WRITE_STUCK = 3.0
 
 
 def header_stamp_ns(data):
@@ -88,6 +97,7 @@ class _Recording:
         self.messages = 0
         self.error = ""
         self.closed_why = ""
+        self.stuck = False            # a call into the bag did not return (WRITE_STUCK)
         self.stopped = None           # (success, message) of the STOP that closed it
         self.opened = self.last_player = now   # last setpoint or feedback (suite time)
 
@@ -101,7 +111,12 @@ class RecorderNode(common.SuiteNode):
         self.params = Parameters(self)
         self._cv = threading.Condition()
         self.rec = None               # the current _Recording (open, or the last closed one)
-        self._close_lock = threading.Lock()
+        #: held around every call into the open bag (the writer thread's writes and
+        #: flushes, a close from any thread); taken by _close with a bound
+        self._bag_lock = threading.RLock()
+        self._busy = {}               # thread id -> (serial, _Recording) of a bag call
+        self._serial = itertools.count()
+        self._busy_seen = {}          # serial -> suite time the heartbeat first saw it
         self._shutting_down = False
         # the bags' log times come from the recorder's own clock (use_sim_time), read here
         self.writer = self.helper_node("_writer")
@@ -154,17 +169,37 @@ class RecorderNode(common.SuiteNode):
         the clock's time then. The bag keeps that list under its own lock: a message
         that arrives while STOP closes the bag is either in it or refused (False)."""
         bag = rec.bag      # one look: a STOP on the main thread may close it meanwhile
-        if bag is None:
+        if bag is None or rec.stuck:
             return False
         now = self.get_clock().now().nanoseconds
+        key = threading.get_ident()
         try:
-            written = bag.write(topic, None if now == 0 and bag.waiting < EARLY_LIMIT else now,
-                                data)        # False once the bag is closed
+            with self._bag_lock:
+                self._busy[key] = (next(self._serial), rec)   # _in_bag, at 1 kHz per stream
+                try:
+                    written = bag.write(topic, None if now == 0 and bag.waiting < EARLY_LIMIT
+                                        else now, data)    # False once the bag is closed
+                finally:
+                    del self._busy[key]
         except (BagError, OSError) as err:
             self._fail(rec, f"{err}")
             return False
         rec.messages += written
         return written
+
+    @contextlib.contextmanager
+    def _in_bag(self, rec):
+        """Around each call into ``rec``'s bag: the heartbeat sees one that does not return
+        (cheap: a serial number; the heartbeat reads the clock)."""
+        key = threading.get_ident()
+        outer = key in self._busy
+        if not outer:
+            self._busy[key] = (next(self._serial), rec)
+        try:
+            yield
+        finally:
+            if not outer:
+                self._busy.pop(key, None)
 
     def _guarded(self, fn):
         """A writer-thread callback that logs an unexpected error instead of ending the
@@ -230,8 +265,12 @@ class RecorderNode(common.SuiteNode):
         now = self.suite_time.now()
         bag = None if rec is None else rec.bag
         if bag is not None:
+            if rec.stuck:         # the call that hung has returned: finish the failed bag
+                self._close(rec, "failed: " + rec.error)
+                return
             try:
-                bag.flush(self.get_clock().now().nanoseconds)  # log times' clock
+                with self._bag_lock, self._in_bag(rec):
+                    bag.flush(self.get_clock().now().nanoseconds)  # log times' clock
             except (BagError, OSError) as err:   # a full disk found by the flush
                 self._fail(rec, f"{err}")
                 return
@@ -245,9 +284,31 @@ class RecorderNode(common.SuiteNode):
                 self._close(rec, f"closed after max_recording = {self.params['max_recording']:g} s")
 
     def _heartbeat(self):
+        watch = self._guarded(self._watch_writer)
         publish = self._guarded(lambda: self.status_pub.publish(self.status()))
         while not self._writer_stop.wait(0.2) and self.context.ok():
+            watch()
             publish()
+
+    def _watch_writer(self):
+        """A call into a bag that has not returned for ``WRITE_STUCK`` fails its recording."""
+        now = self.suite_time.now()
+        seen = {serial: (self._busy_seen.get(serial, now), rec)
+                for serial, rec in list(self._busy.values())}
+        self._busy_seen = {serial: since for serial, (since, _) in seen.items()}
+        for since, rec in seen.values():
+            if not rec.stuck and now - since > WRITE_STUCK:
+                rec.error = rec.error or (
+                    f"the bag writer is stuck: a write to {rec.path} has not returned for "
+                    f"{now - since:.1f} s (a disk that hangs?)")
+                rec.stuck = True
+                self.get_logger().error(rec.error)
+                with self._cv:
+                    self._cv.notify_all()
+
+    def _stuck(self):
+        """The recording whose bag call is stuck (it has not returned yet), or None."""
+        return next((rec for _, rec in list(self._busy.values()) if rec.stuck), None)
 
     def status(self):
         rec, st = self.rec, RecorderStatus()
@@ -266,9 +327,13 @@ class RecorderNode(common.SuiteNode):
         -------
         bool
             True if this call closed it; False if it was closed before (then
-            ``rec.closed_why`` and ``rec.error`` say why), by whichever thread.
+            ``rec.closed_why`` and ``rec.error`` say why), by whichever thread, or if its
+            writer is stuck in a call into it (``rec.error``), which this call does not
+            wait for.
         """
-        with self._close_lock:
+        if not self._take_bag_lock(rec):
+            return False
+        try:
             bag = rec.bag
             if bag is None:
                 return False
@@ -280,17 +345,29 @@ class RecorderNode(common.SuiteNode):
                 bag.set_custom_data("error", rec.error)
             # metadata.yaml is written before STOP is answered; messages still waiting for
             # the clock's first time (use_sim_time, no /clock ever) get its time now
-            bag.close(log_time_ns=self.get_clock().now().nanoseconds)
+            with self._in_bag(rec):
+                bag.close(log_time_ns=self.get_clock().now().nanoseconds)
             if bag.error and not rec.error:
                 rec.error = f"closing {rec.path} failed: {bag.error}"
             with self._cv:
                 rec.bag = None
                 self._cv.notify_all()
+        finally:
+            self._bag_lock.release()
         text = f"closed {rec.path} (move {rec.move_id}: {outcome})"
         if rec.error or not outcome.startswith("finished"):
             self.get_logger().warning(text)
         else:
             self.get_logger().info(text)
+        return True
+
+    def _take_bag_lock(self, rec):
+        """Take ``_bag_lock``; False (not taken) once the call holding it is found stuck,
+        or shutting down after ``SHUTDOWN_WAIT`` [s, wall]."""
+        wall_end = time.monotonic() + SHUTDOWN_WAIT
+        while not self._bag_lock.acquire(timeout=0.05):
+            if rec.stuck or (self._shutting_down and time.monotonic() > wall_end):
+                return False
         return True
 
     # --- service (main thread) ---
@@ -313,6 +390,11 @@ class RecorderNode(common.SuiteNode):
         return predicate()
 
     def _start(self, request, response):
+        stuck = self._stuck()
+        if stuck is not None:       # a new bag would be on the same disk, never written
+            response.success = False
+            response.message = f"cannot record: {stuck.error}"
+            return response
         rec = self.rec
         if rec is not None and rec.bag is not None:
             if rec.move_id == request.move_id:   # a retried START: the same recording
@@ -377,7 +459,8 @@ class RecorderNode(common.SuiteNode):
         notes, closed = [], False
         if rec.bag is not None:
             if request.outcome.startswith("finished"):
-                self._wait(lambda: rec.reported or rec.bag is None, self.params["report_wait"])
+                self._wait(lambda: rec.reported or rec.bag is None or rec.stuck,
+                           self.params["report_wait"])
             end_ns = common.stamp_ns(request.end_stamp)
 
             def flowing():
@@ -388,7 +471,8 @@ class RecorderNode(common.SuiteNode):
                 return [t for t in self.streams if now - rec.last_arrival.get(t, -1e9) < 1.0]
 
             def written():
-                return rec.bag is None or all(rec.last_stamp[t] >= end_ns for t in flowing())
+                return rec.bag is None or rec.stuck or all(rec.last_stamp[t] >= end_ns
+                                                           for t in flowing())
             if end_ns:
                 self._wait(written, self.params["stream_wait"])
                 notes = [f"{t} ends {(end_ns - rec.last_stamp[t]) * 1e-9:.3f} s before the "
@@ -445,12 +529,18 @@ class RecorderNode(common.SuiteNode):
 
     def drained(self):
         rec = self.rec
-        return rec is None or rec.bag is None
+        return rec is None or rec.bag is None or rec.stuck
 
     def close(self):
+        self._shutting_down = True    # every wait below bounded (SHUTDOWN_WAIT)
         rec = self.rec
-        if rec is not None:
-            self._close(rec, "stopped: the recorder shut down before the move's STOP")
+        if rec is not None and not self._close(
+                rec, "stopped: the recorder shut down before the move's STOP") \
+                and rec.bag is not None:
+            # its writer is stuck in a call into it: the bag stays as a killed recorder's
+            why = rec.error or "its writer did not return"
+            self.get_logger().warning(f"{rec.path} left as it is on disk: {why}")
+            rec.bag.abandon()
         self.writer.destroy_node()
 
 
