@@ -483,8 +483,13 @@ class RecorderNode(common.SuiteNode):
         problems = [rec.error] if rec.error else []
         if not closed:
             notes = []       # of a bag closed without them
-            if not rec.error:
+            if rec.error:
+                pass                 # a full disk, a stuck writer: said above
+            elif rec.closed_why:
                 problems.append(f"the recording was closed before STOP: {rec.closed_why}")
+            else:                    # _close gave up on a call into the bag (shutting down)
+                problems.append(f"{rec.path} was not closed: a call into it did not return "
+                                f"within {SHUTDOWN_WAIT:g} s of the shutdown")
         # success: the bag is written and closed; the notes say what it lacks of the move
         response.success = not problems
         response.message = "; ".join(problems + notes)
