@@ -21,9 +21,14 @@ the others), and the player is known to be alive by its action feedback (20 Hz).
 A heartbeat (``recorder/status``, 5 Hz) tells the player the recording is alive; it is
 published by a thread of its own, not by the writer's executor, so a writer that runs
 behind on a loaded machine (its queue holds 10 s of every stream) is not taken for a dead
-one.
+one. That thread also watches the writer: a call into the bag that has not returned for
+``WRITE_STUCK`` (a disk that hangs) fails the recording as a full disk does -- the error
+in the status, in STOP's answer -- without waiting for the call: STOP, START and the
+shutdown never block on a stuck writer. Once the call returns the bag is closed.
 """
 
+import contextlib
+import itertools
 import struct
 import threading
 import time
@@ -67,6 +72,10 @@ _STAMP = struct.Struct("<iI")
 SHUTDOWN_WAIT = 1.0
 #: On use_sim_time before the first /clock: at most this many messages wait for its time.
 EARLY_LIMIT = 60_000
+#: A call into a bag (a write, a flush, the close) that has not returned for this long
+#: [s, suite time] is stuck: a disk that hangs. Well above a slow disk's stall (an SD card,
+#: a network disk: 1.5 s is recorded whole, test_faults.py).
+WRITE_STUCK = 3.0
 
 
 def header_stamp_ns(data):
@@ -86,9 +95,9 @@ class _Recording:
         self.last_stamp = {}          # stream topic -> header stamp of the last written [ns]
         self.last_arrival = {}        # stream topic -> suite time it was written
         self.messages = 0
-        self.early = []               # (topic, data) that came before the clock started
         self.error = ""
         self.closed_why = ""
+        self.stuck = False            # a call into the bag did not return (WRITE_STUCK)
         self.stopped = None           # (success, message) of the STOP that closed it
         self.opened = self.last_player = now   # last setpoint or feedback (suite time)
 
@@ -102,7 +111,12 @@ class RecorderNode(common.SuiteNode):
         self.params = Parameters(self)
         self._cv = threading.Condition()
         self.rec = None               # the current _Recording (open, or the last closed one)
-        self._close_lock = threading.Lock()
+        #: held around every call into the open bag (the writer thread's writes and
+        #: flushes, a close from any thread); taken by _close with a bound
+        self._bag_lock = threading.RLock()
+        self._busy = {}               # thread id -> (serial, _Recording) of a bag call
+        self._serial = itertools.count()
+        self._busy_seen = {}          # serial -> suite time the heartbeat first saw it
         self._shutting_down = False
         # the bags' log times come from the recorder's own clock (use_sim_time), read here
         self.writer = self.helper_node("_writer")
@@ -150,28 +164,42 @@ class RecorderNode(common.SuiteNode):
 
         On ``use_sim_time`` that time is 0 until the first ``/clock`` arrives, which may
         be after a message published on it (another topic: no order between the two).
-        Such a message waits (at most ``EARLY_LIMIT``) and is written with the clock's
-        first time, not with 0, before the whole run."""
+        Such a message waits in the bag (at most ``EARLY_LIMIT``) and is written with the
+        clock's first time, not with 0, before the whole run -- or by ``_close`` with
+        the clock's time then. The bag keeps that list under its own lock: a message
+        that arrives while STOP closes the bag is either in it or refused (False)."""
+        bag = rec.bag      # one look: a STOP on the main thread may close it meanwhile
+        if bag is None or rec.stuck:
+            return False
         now = self.get_clock().now().nanoseconds
-        if now == 0 and len(rec.early) < EARLY_LIMIT:
-            rec.early.append((topic, data))
-            return True
+        key = threading.get_ident()
         try:
-            if rec.early:
-                self._write_early(rec, now)
-            rec.bag.write(topic, now, data)
+            with self._bag_lock:
+                self._busy[key] = (next(self._serial), rec)   # _in_bag, at 1 kHz per stream
+                try:
+                    written = bag.write(topic, None if now == 0 and bag.waiting < EARLY_LIMIT
+                                        else now, data)    # False once the bag is closed
+                finally:
+                    del self._busy[key]
         except (BagError, OSError) as err:
             self._fail(rec, f"{err}")
             return False
-        rec.messages += 1
-        return True
+        rec.messages += written
+        return written
 
-    @staticmethod
-    def _write_early(rec, log_time):
-        early, rec.early = rec.early, []
-        for topic, data in early:
-            rec.bag.write(topic, log_time, data)
-        rec.messages += len(early)
+    @contextlib.contextmanager
+    def _in_bag(self, rec):
+        """Around each call into ``rec``'s bag: the heartbeat sees one that does not return
+        (cheap: a serial number; the heartbeat reads the clock)."""
+        key = threading.get_ident()
+        outer = key in self._busy
+        if not outer:
+            self._busy[key] = (next(self._serial), rec)
+        try:
+            yield
+        finally:
+            if not outer:
+                self._busy.pop(key, None)
 
     def _guarded(self, fn):
         """A writer-thread callback that logs an unexpected error instead of ending the
@@ -235,8 +263,17 @@ class RecorderNode(common.SuiteNode):
     def _writer_tick(self):
         rec = self.rec
         now = self.suite_time.now()
-        if rec is not None and rec.bag is not None:
-            rec.bag.flush(self.get_clock().now().nanoseconds)  # log times' clock
+        bag = None if rec is None else rec.bag
+        if bag is not None:
+            if rec.stuck:         # the call that hung has returned: finish the failed bag
+                self._close(rec, "failed: " + rec.error)
+                return
+            try:
+                with self._bag_lock, self._in_bag(rec):
+                    bag.flush(self.get_clock().now().nanoseconds)  # log times' clock
+            except (BagError, OSError) as err:   # a full disk found by the flush
+                self._fail(rec, f"{err}")
+                return
             silent = now - rec.last_player
             timeout = min(self.params["player_timeout"], 0.3) if self._shutting_down \
                 else self.params["player_timeout"]
@@ -247,9 +284,31 @@ class RecorderNode(common.SuiteNode):
                 self._close(rec, f"closed after max_recording = {self.params['max_recording']:g} s")
 
     def _heartbeat(self):
+        watch = self._guarded(self._watch_writer)
         publish = self._guarded(lambda: self.status_pub.publish(self.status()))
         while not self._writer_stop.wait(0.2) and self.context.ok():
+            watch()
             publish()
+
+    def _watch_writer(self):
+        """A call into a bag that has not returned for ``WRITE_STUCK`` fails its recording."""
+        now = self.suite_time.now()
+        seen = {serial: (self._busy_seen.get(serial, now), rec)
+                for serial, rec in list(self._busy.values())}
+        self._busy_seen = {serial: since for serial, (since, _) in seen.items()}
+        for since, rec in seen.values():
+            if not rec.stuck and now - since > WRITE_STUCK:
+                rec.error = rec.error or (
+                    f"the bag writer is stuck: a write to {rec.path} has not returned for "
+                    f"{now - since:.1f} s (a disk that hangs?)")
+                rec.stuck = True
+                self.get_logger().error(rec.error)
+                with self._cv:
+                    self._cv.notify_all()
+
+    def _stuck(self):
+        """The recording whose bag call is stuck (it has not returned yet), or None."""
+        return next((rec for _, rec in list(self._busy.values()) if rec.stuck), None)
 
     def status(self):
         rec, st = self.rec, RecorderStatus()
@@ -260,32 +319,56 @@ class RecorderNode(common.SuiteNode):
                                                               rec.messages, rec.error)
         return st
 
-    def _close(self, rec, outcome):
-        """Close ``rec``'s bag (once), with ``outcome`` in its metadata."""
-        with self._close_lock:
+    def _close(self, rec, outcome, short=""):
+        """Close ``rec``'s bag (once), with ``outcome`` (and ``short``: what it lacks of
+        the move) in its metadata.
+
+        Returns
+        -------
+        bool
+            True if this call closed it; False if it was closed before (then
+            ``rec.closed_why`` and ``rec.error`` say why), by whichever thread, or if its
+            writer is stuck in a call into it (``rec.error``), which this call does not
+            wait for.
+        """
+        if not self._take_bag_lock(rec):
+            return False
+        try:
             bag = rec.bag
             if bag is None:
-                return
+                return False
             rec.closed_why = outcome
-            if rec.early:       # the clock never started (use_sim_time, no /clock)
-                try:
-                    self._write_early(rec, self.get_clock().now().nanoseconds)
-                except (BagError, OSError) as err:
-                    rec.error = rec.error or f"recording to {rec.path} failed: {err}"
             bag.set_custom_data("outcome", outcome)
+            if short:
+                bag.set_custom_data("short", short)
             if rec.error:
                 bag.set_custom_data("error", rec.error)
-            bag.close()          # metadata.yaml is written before STOP is answered
+            # metadata.yaml is written before STOP is answered; messages still waiting for
+            # the clock's first time (use_sim_time, no /clock ever) get its time now
+            with self._in_bag(rec):
+                bag.close(log_time_ns=self.get_clock().now().nanoseconds)
             if bag.error and not rec.error:
                 rec.error = f"closing {rec.path} failed: {bag.error}"
             with self._cv:
                 rec.bag = None
                 self._cv.notify_all()
+        finally:
+            self._bag_lock.release()
         text = f"closed {rec.path} (move {rec.move_id}: {outcome})"
         if rec.error or not outcome.startswith("finished"):
             self.get_logger().warning(text)
         else:
             self.get_logger().info(text)
+        return True
+
+    def _take_bag_lock(self, rec):
+        """Take ``_bag_lock``; False (not taken) once the call holding it is found stuck,
+        or shutting down after ``SHUTDOWN_WAIT`` [s, wall]."""
+        wall_end = time.monotonic() + SHUTDOWN_WAIT
+        while not self._bag_lock.acquire(timeout=0.05):
+            if rec.stuck or (self._shutting_down and time.monotonic() > wall_end):
+                return False
+        return True
 
     # --- service (main thread) ---
     def _unmatched(self, essential=()):
@@ -307,6 +390,11 @@ class RecorderNode(common.SuiteNode):
         return predicate()
 
     def _start(self, request, response):
+        stuck = self._stuck()
+        if stuck is not None:       # a new bag would be on the same disk, never written
+            response.success = False
+            response.message = f"cannot record: {stuck.error}"
+            return response
         rec = self.rec
         if rec is not None and rec.bag is not None:
             if rec.move_id == request.move_id:   # a retried START: the same recording
@@ -366,11 +454,13 @@ class RecorderNode(common.SuiteNode):
         if rec.stopped is not None:          # a retried STOP: the same answer
             response.success, response.message = rec.stopped
             return response
-        early = rec.closed_why if rec.bag is None else ""
-        notes = []
+        # the writer thread may close the bag while STOP waits (a full disk, a lost
+        # player): rec.bag is only looked at here; _close decides, under its lock
+        notes, closed = [], False
         if rec.bag is not None:
             if request.outcome.startswith("finished"):
-                self._wait(lambda: rec.reported or rec.bag is None, self.params["report_wait"])
+                self._wait(lambda: rec.reported or rec.bag is None or rec.stuck,
+                           self.params["report_wait"])
             end_ns = common.stamp_ns(request.end_stamp)
 
             def flowing():
@@ -381,19 +471,25 @@ class RecorderNode(common.SuiteNode):
                 return [t for t in self.streams if now - rec.last_arrival.get(t, -1e9) < 1.0]
 
             def written():
-                return rec.bag is None or all(rec.last_stamp[t] >= end_ns for t in flowing())
+                return rec.bag is None or rec.stuck or all(rec.last_stamp[t] >= end_ns
+                                                           for t in flowing())
             if end_ns:
                 self._wait(written, self.params["stream_wait"])
                 notes = [f"{t} ends {(end_ns - rec.last_stamp[t]) * 1e-9:.3f} s before the "
                          "move's end" for t in sorted(rec.last_stamp) if rec.last_stamp[t] < end_ns]
             if request.outcome.startswith("finished") and not rec.reported:
                 notes.append(f"no {self.resolved(names.REPORT_TOPIC)} within report_wait")
-            if notes:
-                rec.bag.set_custom_data("short", "; ".join(notes))
-            self._close(rec, request.outcome or "stopped")
+            closed = self._close(rec, request.outcome or "stopped", short="; ".join(notes))
         problems = [rec.error] if rec.error else []
-        if early and not rec.error:
-            problems.append(f"the recording was closed before STOP: {early}")
+        if not closed:
+            notes = []       # of a bag closed without them
+            if rec.error:
+                pass                 # a full disk, a stuck writer: said above
+            elif rec.closed_why:
+                problems.append(f"the recording was closed before STOP: {rec.closed_why}")
+            else:                    # _close gave up on a call into the bag (shutting down)
+                problems.append(f"{rec.path} was not closed: a call into it did not return "
+                                f"within {SHUTDOWN_WAIT:g} s of the shutdown")
         # success: the bag is written and closed; the notes say what it lacks of the move
         response.success = not problems
         response.message = "; ".join(problems + notes)
@@ -438,12 +534,18 @@ class RecorderNode(common.SuiteNode):
 
     def drained(self):
         rec = self.rec
-        return rec is None or rec.bag is None
+        return rec is None or rec.bag is None or rec.stuck
 
     def close(self):
+        self._shutting_down = True    # every wait below bounded (SHUTDOWN_WAIT)
         rec = self.rec
-        if rec is not None:
-            self._close(rec, "stopped: the recorder shut down before the move's STOP")
+        if rec is not None and not self._close(
+                rec, "stopped: the recorder shut down before the move's STOP") \
+                and rec.bag is not None:
+            # its writer is stuck in a call into it: the bag stays as a killed recorder's
+            why = rec.error or "its writer did not return"
+            self.get_logger().warning(f"{rec.path} left as it is on disk: {why}")
+            rec.bag.abandon()
         self.writer.destroy_node()
 
 
