@@ -253,11 +253,12 @@ class SuiteUnderTest:
         server's entry can linger in the graph for its lease: the log line is the proof)."""
         ready = {"player": self.action.server_is_ready,
                  "shaper": self.plan_client.service_is_ready,
-                 "evaluator": lambda: True}.get(name)    # the evaluator: its first log line
+                 "evaluator": lambda: True,              # the evaluator: its first log line
+                 "rig_simulator": lambda: True}.get(name)  # the rig: its first log line
         if ready is None:
             return
         proc = self.procs[name]
-        line = "integrating" if name == "evaluator" else "serving"
+        line = {"evaluator": "integrating", "rig_simulator": "rig '"}.get(name, "serving")
         assert spin_until(self.node, lambda: line in proc.output() and ready(), timeout), \
             proc.output()
 

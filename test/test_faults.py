@@ -113,7 +113,10 @@ def test_a_restarted_evaluator_reports_no_old_move(suite):
 
 def _kill_mid_move(suite, name):
     """Start a 3 s move, SIGKILL ``name`` 1 s into it; return (status, result, feedback,
-    seconds from the kill to the first feedback that says what was lost)."""
+    seconds from the kill to the first feedback that says what was lost). The seconds are
+    the move's (the suite's clock: a busy machine slows them down with the simulation),
+    from the newest feedback before the kill; for the rig, whose clock stops with it, the
+    wall clock's."""
     feedback = []
     handle = suite.send(feedback, distance=0.2, duration=3.0, settle_time=1.0)
     assert handle.accepted
@@ -124,9 +127,14 @@ def _kill_mid_move(suite, name):
     killed = time.monotonic()
     said = [None]
 
+    before = feedback[seen - 1].elapsed
+
     def told():
-        if said[0] is None and any("lost" in fb.status for fb in feedback[seen:]):
-            said[0] = time.monotonic() - killed
+        if said[0] is None:
+            lost = next((fb for fb in feedback[seen:] if "lost" in fb.status), None)
+            if lost is not None:
+                said[0] = time.monotonic() - killed if name == "rig_simulator" else \
+                    lost.elapsed - before
         return result.done()
     if name == "player":
         spin_until(suite.node, lambda: False, 3.0)
