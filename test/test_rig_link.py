@@ -2,15 +2,26 @@
 whatever the hosts' clocks, the watchdog, and the rig's own shaped stop."""
 
 import math
+import time
 
 import numpy as np
 import pytest
 
 from zvshape_ros.errors import InputError
 from zvshape_ros.rig import RigSimulator, simulate
-from zvshape_ros.rig.link import LinkWatchdog, RealtimeLink, SeqHold, shaped_stop, zv_impulses
+from zvshape_ros.rig.link import LinkWatchdog, RealtimeLink, SeqHold, check_shaper, shaped_stop
+from zvshape_ros.shaping import Mode, build_kernel
 
 PERIOD = 1_000_000
+
+
+def zv(*modes):
+    """(times, amplitudes) of the shaping library's positive ZV shaper of ``modes``."""
+    kernel = build_kernel("zv", [Mode.from_damped(fd, zeta) for fd, zeta in modes])
+    return kernel.times, kernel.weights
+
+
+ZV = zv((1.42, 0.15))
 
 
 def pulse(n=600):
@@ -67,7 +78,7 @@ def test_realtime_link_retimes_between_moves_without_a_sample_missing(first_lag,
     # the first setpoints of a hold came late (a loaded start) and the later ones early, or
     # the other way round: the hold's time line walks a tick per RETIME_EVERY towards the
     # arrivals, and the outputs, stamped on the stream's time line, keep one per period
-    link = RealtimeLink(delay_ticks=5, period_ns=PERIOD, timeout_ticks=50, fd=1.42, zeta=0.15,
+    link = RealtimeLink(delay_ticks=5, period_ns=PERIOD, timeout_ticks=50, shaper=ZV,
                         rate=1000.0)
     n, stamps, kinds = 6000, [], []
     arrivals = {k: k + (first_lag if k < 200 else later_lag) for k in range(n)}
@@ -97,7 +108,7 @@ def test_after_its_stop_the_rig_applies_no_hold_setpoint_even_when_it_retimes():
     # on time; the hold's time line walked forward, and the setpoint a catch-up passed
     # over went to the carriage unfiltered (a 39 mm step, a 15 deg swing). Now a catch-up
     # passes the watchdog too: nothing but a new move's pre-roll is applied.
-    link = RealtimeLink(delay_ticks=5, period_ns=PERIOD, timeout_ticks=50, fd=1.42, zeta=0.15,
+    link = RealtimeLink(delay_ticks=5, period_ns=PERIOD, timeout_ticks=50, shaper=ZV,
                         rate=1000.0)
     state = (0.26, 0.1, 0.0)
     for k in range(300):
@@ -152,12 +163,11 @@ def test_watchdog_trips_only_in_a_move_and_waits_for_a_new_one():
 @pytest.mark.parametrize("a0", [0.0, 1.2, -2.0])
 def test_shaped_stop_is_continuous_with_bounded_jerk(a0):
     p0, v0, rate = 0.25, 0.08, 1000.0
-    stop = shaped_stop(p0, v0, a0, fd=1.42, zeta=0.15, rate=rate)
+    stop = shaped_stop(p0, v0, a0, ZV, rate=rate)
     full = np.vstack([[p0, v0, a0], stop])
     assert np.all(np.abs(np.diff(full[:, 0])) < 1e-3)              # no position step
     assert np.all(np.abs(np.diff(full[:, 1])) < 2.5e-3)            # nor velocity step
     jerk = np.abs(np.diff(full[:, 2])) * rate
-    (a1, a2), _ = zv_impulses(1.42, 0.15)
     dv = v0 + a0 * 0.05
     assert jerk.max() <= abs(a0) * math.pi / 0.2 + abs(dv) * 2 * math.pi / 0.2 ** 2 + 1e-6
     assert tuple(stop[-1, 1:]) == (0.0, 0.0)
@@ -189,7 +199,7 @@ def swing_after(stop_rows, v0, settle=3000):
 def test_rig_stop_leaves_far_less_swing_than_a_dead_stop():
     v0 = 0.08
     cfg = RigSimulator("measured").config
-    shaped, _ = swing_after(lambda p: shaped_stop(p, v0, 0.0, cfg.fd, cfg.zeta, 1000.0), v0)
+    shaped, _ = swing_after(lambda p: shaped_stop(p, v0, 0.0, zv((cfg.fd, cfg.zeta)), 1000.0), v0)
     dead, _ = swing_after(lambda p: [(p, 0.0, 0.0)], v0)
     # a dead stop at 0.08 m/s swings the pendulum by degrees; the shaped stop adds little
     assert dead > math.radians(1.0), dead
@@ -197,7 +207,7 @@ def test_rig_stop_leaves_far_less_swing_than_a_dead_stop():
 
 
 def test_realtime_link_stops_on_its_own_and_takes_the_next_move():
-    link = RealtimeLink(delay_ticks=5, period_ns=PERIOD, timeout_ticks=50, fd=1.42, zeta=0.15,
+    link = RealtimeLink(delay_ticks=5, period_ns=PERIOD, timeout_ticks=50, shaper=ZV,
                         rate=1000.0)
     state = (0.1, 0.05, 0.0)
     kinds = []
@@ -208,7 +218,7 @@ def test_realtime_link_stops_on_its_own_and_takes_the_next_move():
         kinds.append(kind)
     assert kinds.count("setpoint") == 300 and link.trip[0] == 3
     assert link.trip[1] == pytest.approx(0.350, abs=0.002)     # 299 samples + 51 silent ticks
-    assert kinds.count("stop") == len(shaped_stop(*state, 1.42, 0.15, 1000.0))
+    assert kinds.count("stop") == len(shaped_stop(*state, ZV, 1000.0))
     # the link is back: the old move's samples are ignored, a new move's are applied
     for k in range(2000, 2100):
         link.push(k, k * PERIOD, ((0.2, 0.0, 0.0), 3, 2, False, k), arrival_tick=k + 100.2)
@@ -216,3 +226,107 @@ def test_realtime_link_stops_on_its_own_and_takes_the_next_move():
         link.push(k, k * PERIOD, ((0.2, 0.0, 0.0), 4, 1, False, 0), arrival_tick=k + 100.2)
     later = [link.next(t, lambda: state)[0] for t in range(2000, 2400)]
     assert link.ignored == 100 and later.count("setpoint") == 100
+
+
+def test_a_shaper_that_would_not_stop_the_carriage_is_refused():
+    with pytest.raises(InputError, match=r"shaper = \[0.5, 0.4\]: must be amplitudes summing to 1"):
+        shaped_stop(0.1, 0.2, 0.0, ([0.0, 0.3], [0.5, 0.4]), rate=1000.0)
+    with pytest.raises(InputError, match=r"times from 0 s on, increasing"):
+        check_shaper(([0.1, 0.3], [0.5, 0.5]))
+
+
+#: The move of the node test below: a ZV-shaped (both modes) start to V0, then cruising.
+V0 = 0.1
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("clock", ["realtime", "lockstep"])
+def test_the_rigs_own_stop_leaves_no_mode_of_the_two_mode_crane_swinging(suite, clock):
+    # The setpoints stop in the middle of a move at 0.1 m/s: the realtime rig's watchdog,
+    # or the lockstep rig once move_wait has passed, brings the ideal two-mode crane to rest
+    # itself. Shaped for mode 1 only, that stop left the payload swinging in mode 2 (0.35
+    # deg, 0.12 rad/s); shaped for both modes the crane is still after it.
+    import rclpy
+    from sensor_msgs.msg import Imu, JointState
+
+    from helpers import spin_until
+    from zvshape_interfaces.msg import RigMoveStats, Setpoint
+    from zvshape_ros import names
+    from zvshape_ros.nodes import qos
+    from zvshape_ros.rig import load_rig_config
+    from zvshape_ros.shaping import design_move
+
+    rig = "double_pendulum_ideal"
+    suite.start(rig, nodes=("rig_simulator",), clock=clock,
+                rig_simulator={"move_wait": 0.5, "hold_wait": 0.5})
+    node = suite.node
+    stats = []
+    node.create_subscription(RigMoveStats, names.RIG_STATS_TOPIC, stats.append, qos.EVENT_QOS)
+    pub = node.create_publisher(Setpoint, names.SETPOINT_TOPIC, qos.STREAM_QOS)
+    # the three 1 kHz streams are taken in bulk from a node no executor spins (a callback
+    # per message would fall behind the rig)
+    side = rclpy.create_node(f"stop_watch_{time.monotonic_ns()}", context=node.context,
+                             namespace=names.DEFAULT_NAMESPACE)
+    subs = {topic: side.create_subscription(kind, topic, lambda m: None, qos.STREAM_IN_QOS)
+            for topic, kind in ((names.CARRIAGE_TOPIC, JointState), (names.GYRO_TOPIC, Imu),
+                                (names.PAYLOAD_GYRO_TOPIC, Imu))}
+    seen = {topic: [] for topic in subs}      # (stamp [ns], velocity or rate)
+
+    def drain():
+        for topic, sub in subs.items():
+            while (taken := sub.handle.take_message(sub.msg_type, False)) is not None:
+                msg = taken[0]
+                value = msg.velocity[0] if topic == names.CARRIAGE_TOPIC else \
+                    msg.angular_velocity.z
+                seen[topic].append((stamp_ns(msg), value))
+        return True
+
+    try:
+        assert spin_until(node, lambda: drain() and seen[names.CARRIAGE_TOPIC]
+                          and pub.get_subscription_count() >= 1
+                          and all(sub.get_publisher_count() for sub in subs.values()), 30.0)
+        modes = [Mode.from_damped(m.fd, m.zeta) for m in load_rig_config(rig).modes]
+        start = design_move("zv", unshaped="versine", use="acceleration", modes=modes,
+                            velocity_change=V0, duration=1.5, rate=1000.0)
+        cruise = np.arange(1, 501) / 1000.0
+        pos = np.concatenate([np.zeros(200), start.position, start.position[-1] + V0 * cruise])
+        vel = np.concatenate([np.zeros(200), start.velocity, np.full(cruise.size, V0)])
+        acc = np.concatenate([np.zeros(200), start.acceleration, np.zeros(cruise.size)])
+        # stamped a second ahead of the rig's clock, on its grid: the lockstep rig takes the
+        # stream up there; the realtime rig applies it by sequence number
+        t0 = seen[names.CARRIAGE_TOPIC][-1][0] // 1_000_000 * 1_000_000 + 1_000_000_000
+        for k in range(pos.size):
+            sp = Setpoint(seq=k, move_id=7, phase=Setpoint.PHASE_PREROLL if k < 200 else
+                          Setpoint.PHASE_MOVE, move_sample=max(k - 200, 0),
+                          position=float(pos[k]), velocity=float(vel[k]),
+                          acceleration=float(acc[k]))
+            sp.header.stamp.sec, sp.header.stamp.nanosec = divmod(t0 + k * 1_000_000,
+                                                                  1_000_000_000)
+            pub.publish(sp)
+        # ... and then none: the stream stopped mid-move
+
+        def rest_after_cruise():
+            """Stamp of the first carriage state at rest after the cruise, or None."""
+            samples = seen[names.CARRIAGE_TOPIC]
+            cruising = [i for i, (_, v) in enumerate(samples) if v > 0.5 * V0]
+            rest = next((t for t, v in samples[cruising[-1]:] if v == 0.0), None) \
+                if cruising else None
+            return rest
+
+        assert spin_until(node, lambda: drain() and any("rest itself" in s.message
+                                                        for s in stats), 60.0), stats
+        assert f"from {V0:.3f} m/s" in stats[-1].message, stats[-1].message
+        assert spin_until(node, lambda: drain() and rest_after_cruise() is not None, 30.0), \
+            "the carriage never came to rest"
+        end = rest_after_cruise()
+        gyros = (names.GYRO_TOPIC, names.PAYLOAD_GYRO_TOPIC)
+        assert spin_until(node, lambda: drain() and min(
+            sum(t > end for t, _ in seen[g]) for g in gyros) >= 3000, 60.0)
+    finally:
+        side.destroy_node()
+    swing = {g: max(abs(r) for t, r in seen[g] if t > end) for g in gyros}
+    assert max(swing.values()) < 2e-3, swing       # [rad/s] (shaped for mode 1 only: 0.12)
+
+
+def stamp_ns(msg):
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec

@@ -9,7 +9,27 @@ so nothing but the stamps it publishes before the first setpoint depends on it.
 
 import os
 
+from zvshape_ros.shaping import Mode, build_kernel
+from zvshape_ros.nodes.two_mode import is_two_mode
+
 CLOCK_OFFSET_VARIABLE = "ZVSHAPE_TEST_CLOCK_OFFSET"
+
+
+def stop_shaper(config):
+    """The impulse shaper of the rig's own stop (its watchdog's, and the lockstep rig's when
+    the followed stream stops mid-move): the positive ZV shaper of every mode of the rig,
+    convolved (eq. 23), as the shaping library builds it; ``(times [s], amplitudes)``.
+
+    Examples
+    --------
+    >>> from zvshape_ros.rig import load_rig_config
+    >>> times, amps = stop_shaper(load_rig_config("double_pendulum_ideal"))
+    >>> len(times), round(float(times[-1]), 3)                  # 1/(2 f_1) + 1/(2 f_2)
+    (4, 0.816)
+    """
+    modes = config.modes if is_two_mode(config) else (config,)
+    kernel = build_kernel("zv", [Mode.from_damped(m.fd, m.zeta) for m in modes])
+    return kernel.times, kernel.weights
 
 
 def rig_clock_offset_ns(environ=None):

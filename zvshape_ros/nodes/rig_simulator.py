@@ -22,6 +22,9 @@ Two clocks:
   stop of its own when the setpoints stop for ``link_timeout`` in the middle of a move, and
   says why on ``rig/move_stats``; it takes setpoints again when a new move starts.
 
+The rig's own stops (the watchdog's, and the lockstep rig's when the followed stream stops
+mid-move) are shaped for every mode of the rig (:func:`~zvshape_ros.nodes.rig_link.stop_shaper`).
+
 Either way a setpoint that jumps further than ``max_setpoint_step`` per tick from the one
 before (or, for the first, from the carriage) is refused and the rig holds
 (:class:`~zvshape_ros.rig.SetpointGuard`): a restarted player or a restarted rig never
@@ -46,7 +49,7 @@ from zvshape_ros.rig import MoveTally, SetpointGuard, load_rig_config, make_simu
 from zvshape_ros.rig.link import RealtimeLink, shaped_stop
 from zvshape_ros.rig.lockstep import FREE, GAP, SETPOINT, STOPPED, LockstepLine
 from zvshape_ros.errors import InputError
-from zvshape_ros.nodes.rig_link import rig_clock_offset_ns
+from zvshape_ros.nodes.rig_link import rig_clock_offset_ns, stop_shaper
 
 HOLD, PREROLL = Setpoint.PHASE_HOLD, Setpoint.PHASE_PREROLL
 #: Lockstep: /clock goes out every this many steps (200 Hz at 1 kHz: each node on
@@ -95,11 +98,12 @@ class RigSimulatorNode(common.SuiteNode):
         self._last_moving = 0.0       # ... of the last setpoint of a move
         self._lock = threading.Lock()
         rate = self.config.rate_hz
-        # the setpoint stream held by sequence number, watched by the link watchdog (its stop
-        # is shaped for mode 1: the lowest, of a two-mode rig)
+        # the rig's own stop, ZV-shaped for every mode of the rig
+        self._stop_shaper = stop_shaper(self.config)
+        # the setpoint stream held by sequence number, watched by the link watchdog
         self._link = RealtimeLink(int(round(p["realtime_delay"] * rate)), self.period_ns,
-                                  max(1, int(round(p["link_timeout"] * rate))), self.config.fd,
-                                  self.config.zeta, rate)
+                                  max(1, int(round(p["link_timeout"] * rate))),
+                                  self._stop_shaper, rate)
         self._hold = self._link.hold
         self._t0 = time.perf_counter_ns()
         self._traj = None             # the trajectory input (input joint_trajectory)
@@ -275,7 +279,7 @@ class RigSimulatorNode(common.SuiteNode):
         if abs(v) < 1e-9 and abs(a) < 1e-9:
             return []
         rate = self.config.rate_hz
-        rows = shaped_stop(p, v, a, self.config.fd, self.config.zeta, rate)
+        rows = shaped_stop(p, v, a, self._stop_shaper, rate)
         move_id = item[1]
         message = (f"the setpoint stream stopped at t = {item[4] / rate:.2f} s of the move (no "
                    "setpoint within move_wait, or its publisher left the graph); the rig "

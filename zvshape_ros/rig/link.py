@@ -15,9 +15,11 @@ lockstep rig does. A clock offset between the hosts changes nothing; a rate diff
 down, the player died) and :func:`shaped_stop` gives the trajectory with which the rig
 brings the carriage to rest itself: from the carriage's state (position, velocity,
 acceleration), the acceleration blended to zero over ``blend`` seconds and a versine
-deceleration convolved with the two-impulse ZV shaper of the pendulum's mode, so that the
-stop itself leaves no swing (for the linear pendulum) and its jerk is bounded -- never the
-dead stop that holding the last setpoint would command.
+deceleration convolved with an impulse shaper, so that the stop itself leaves no swing (for
+the linear pendulum) and its jerk is bounded -- never the dead stop that holding the last
+setpoint would command. The shaper's impulses are the caller's: the node glue gives the
+positive ZV shaper of every mode of the rig, from :mod:`zvshape_ros.shaping` (this floor
+does not import that one).
 """
 
 from __future__ import annotations
@@ -202,12 +204,38 @@ class LinkWatchdog:
         return False
 
 
-def zv_impulses(fd, zeta):
-    """Amplitudes and times [s] of the two-impulse ZV shaper of a mode (f_d [Hz], zeta)."""
-    if not (fd > 0 and 0 <= zeta < 1):
-        raise InputError("mode", (fd, zeta), "f_d > 0 Hz and 0 <= zeta < 1")
-    k = math.exp(-zeta * math.pi / math.sqrt(1.0 - zeta * zeta))
-    return (1.0 / (1.0 + k), k / (1.0 + k)), (0.0, 0.5 / fd)
+def check_shaper(shaper):
+    """``(times, amplitudes)`` of an impulse shaper as float arrays, checked: as many of each,
+    at least one, finite, times from 0 on and increasing, amplitudes summing to 1 (so the
+    shaped pulse keeps its area: the stop removes exactly the velocity it must).
+
+    Raises
+    ------
+    InputError
+        Naming what is wrong.
+
+    Examples
+    --------
+    >>> times, amps = check_shaper(([0.0, 0.35], [0.55, 0.45]))
+    >>> times.tolist(), amps.tolist()
+    ([0.0, 0.35], [0.55, 0.45])
+    >>> check_shaper(([0.0, 0.35], [0.5, 0.4]))
+    Traceback (most recent call last):
+    ...
+    zvshape_ros.errors.InputError: shaper = [0.5, 0.4]: must be amplitudes summing to 1
+    """
+    try:
+        times, amps = (np.asarray(x, dtype=float).ravel() for x in shaper)
+    except (TypeError, ValueError):
+        raise InputError("shaper", shaper, "(times, amplitudes) of an impulse shaper") from None
+    if not (times.size == amps.size >= 1 and np.all(np.isfinite(times))
+            and np.all(np.isfinite(amps))):
+        raise InputError("shaper", shaper, "as many finite times as amplitudes, at least one")
+    if times[0] != 0.0 or np.any(np.diff(times) < 0.0):
+        raise InputError("shaper", times.tolist(), "times from 0 s on, increasing")
+    if abs(math.fsum(amps) - 1.0) > 1e-9:
+        raise InputError("shaper", amps.tolist(), "amplitudes summing to 1")
+    return times, amps
 
 
 def _versine_integrals(t, width):
@@ -235,21 +263,21 @@ def _blend_integrals(t, width):
     return b0, b1, b2
 
 
-def shaped_stop(position, velocity, acceleration, fd, zeta, rate, ramp=0.2, blend=0.1):
-    """A trajectory to rest from a moving state, ZV-shaped, with bounded jerk.
+def shaped_stop(position, velocity, acceleration, shaper, rate, ramp=0.2, blend=0.1):
+    """A trajectory to rest from a moving state, shaped, with bounded jerk.
 
     The acceleration fades from ``acceleration`` to 0 over ``blend`` seconds (half cosine)
-    while a versine deceleration pulse of width ``ramp``, convolved with the ZV shaper of
-    the mode, takes the velocity (plus what the fade adds) to zero. Position, velocity and
-    acceleration are continuous at the start and the end; the jerk never exceeds
-    ``|a0| pi / (2 blend) + |dv| 2 pi / ramp^2``.
+    while a versine deceleration pulse of width ``ramp``, convolved with ``shaper`` (the ZV
+    shaper of every mode of the rig, say), takes the velocity (plus what the fade adds) to
+    zero. Position, velocity and acceleration are continuous at the start and the end; the
+    jerk never exceeds ``|a0| pi / (2 blend) + |dv| 2 pi / ramp^2`` (positive amplitudes).
 
     Parameters
     ----------
     position, velocity, acceleration : float
         State at the start [m], [m/s], [m/s^2].
-    fd, zeta : float
-        The pendulum's damped frequency [Hz] and damping ratio.
+    shaper : (array_like, array_like)
+        Times [s] and amplitudes of the impulse shaper (:func:`check_shaper`).
     rate : float
         Sample rate [Hz]; sample k is at time (k + 1) / rate after the start.
     ramp, blend : float
@@ -262,7 +290,9 @@ def shaped_stop(position, velocity, acceleration, fd, zeta, rate, ramp=0.2, blen
 
     Examples
     --------
-    >>> stop = shaped_stop(0.1, 0.2, 0.0, fd=1.42, zeta=0.15, rate=1000.0)
+    >>> k = math.exp(-0.15 * math.pi / math.sqrt(1 - 0.15 ** 2))   # ZV of 1.42 Hz, zeta 0.15
+    >>> stop = shaped_stop(0.1, 0.2, 0.0, ([0.0, 0.5 / 1.42], [1 / (1 + k), k / (1 + k)]),
+    ...                    rate=1000.0)
     >>> len(stop), float(stop[-1, 1]), round(float(stop[-1, 0]), 4)
     (553, 0.0, 0.147)
     """
@@ -272,17 +302,20 @@ def shaped_stop(position, velocity, acceleration, fd, zeta, rate, ramp=0.2, blen
             raise InputError(name, value, "finite")
     if not (rate > 0 and ramp > 0 and blend > 0):
         raise InputError("rate/ramp/blend", (rate, ramp, blend), "> 0")
-    (a1, a2), (_, t2) = zv_impulses(fd, zeta)
-    end = max(t2 + ramp, blend)
+    times, amps = check_shaper(shaper)
+    end = max(times[-1] + ramp, blend)
     n = int(math.ceil(end * rate - 1e-9))
     t = np.arange(1, n + 1) / rate
     b0, b1, b2 = _blend_integrals(t, blend)
     dv = velocity + acceleration * 0.5 * blend            # what the decelerating pulse removes
-    p0, p1, p2 = _versine_integrals(t, ramp)
-    q0, q1, q2 = _versine_integrals(t - t2, ramp)
-    acc = acceleration * b0 - dv * (a1 * p0 + a2 * q0)
-    vel = velocity + acceleration * b1 - dv * (a1 * p1 + a2 * q1)
-    pos = position + velocity * t + acceleration * b2 - dv * (a1 * p2 + a2 * q2)
+    acc = acceleration * b0
+    vel = velocity + acceleration * b1
+    pos = position + velocity * t + acceleration * b2
+    for tj, aj in zip(times, amps):                       # the pulse convolved with the shaper
+        q0, q1, q2 = _versine_integrals(t - tj, ramp)
+        acc = acc - dv * aj * q0
+        vel = vel - dv * aj * q1
+        pos = pos - dv * aj * q2
     vel[-1], acc[-1] = 0.0, 0.0                           # at rest (to rounding already)
     return np.column_stack([pos, vel, acc])
 
@@ -298,16 +331,16 @@ class RealtimeLink:
         As :class:`SeqHold`.
     timeout_ticks : int
         As :class:`LinkWatchdog`.
-    fd, zeta : float
-        The pendulum's mode, for the stop.
+    shaper : (array_like, array_like)
+        The impulse shaper of the stop (:func:`shaped_stop`).
     rate : float
         Tick rate [Hz].
     """
 
-    def __init__(self, delay_ticks, period_ns, timeout_ticks, fd, zeta, rate):
+    def __init__(self, delay_ticks, period_ns, timeout_ticks, shaper, rate):
         self.hold = SeqHold(delay_ticks, period_ns)
         self.watchdog = LinkWatchdog(timeout_ticks)
-        self.fd, self.zeta, self.rate = fd, zeta, rate
+        self.shaper, self.rate = check_shaper(shaper), rate
         self.ignored = 0             # setpoints of a move the watchdog stopped
         self.trip = None             # (move_id, move time [s], state) of the newest trip
         self._stop = None
@@ -362,7 +395,7 @@ class RealtimeLink:
             moved = (sample + tick - at) / self.rate
             now = tuple(state())
             self.trip = (self.watchdog.stopped_move, moved, now)
-            self._stop = iter(shaped_stop(*now, fd=self.fd, zeta=self.zeta, rate=self.rate))
+            self._stop = iter(shaped_stop(*now, self.shaper, self.rate))
             return "stop", tuple(next(self._stop))
         if item is not None:
             return "setpoint", item
