@@ -249,6 +249,48 @@ def test_parameters_apply_from_the_next_request_or_are_refused_with_the_reason(s
     assert moved.report.window_end == pytest.approx(0.8 + 0.6, abs=2e-3)
 
 
+def test_the_number_of_modes_changes_at_run_time_as_ros2_param_load_sets_it(suite, tmp_path):
+    # `ros2 param load` (ros2cli 0.32) sends the file in one SetParameters call, which rclpy
+    # applies one parameter at a time: going from one mode to two passes through lists of
+    # unequal length. Both used to be refused ("set both at once, e.g. with a parameters
+    # file"); no ros2cli verb of Jazzy sets parameters atomically.
+    from rclpy.parameter_client import AsyncParameterClient
+
+    suite.start("ideal", nodes=("shaper",))
+    client = AsyncParameterClient(suite.node, names.resolve(names.SHAPER_NODE))
+    assert client.wait_for_services(20.0)
+    two = tmp_path / "two_modes.yaml"
+    two.write_text(f"{names.parameter_key(names.SHAPER_NODE)}:\n  ros__parameters:\n"
+                   "    mode_frequencies: [0.766, 3.052]\n    damping_ratios: [0.014, 0.061]\n")
+    # what `ros2 param load /zvshape/zvshape_shaper two_modes.yaml` calls
+    results = wait_future(suite.node, client.load_parameter_file(str(two), True), 20.0).results
+    assert all(r.successful for r in results), [r.reason for r in results]
+    plan = suite.plan(distance=0.3, duration=1.8)
+    assert plan.success, plan.message
+    assert list(plan.mode_frequencies) == pytest.approx([0.766, 3.052]), plan.mode_frequencies
+    # set one list alone (as `ros2 param set` does): accepted; a request on the shaper's
+    # modes is refused until the other one agrees, one with its own modes is designed
+    result, = _set(suite.node, names.SHAPER_NODE, mode_frequencies=[1.42])
+    assert result.successful, result.reason
+    refused = suite.plan(distance=0.3, duration=1.8)
+    assert not refused.success and "damping_ratios (2)" in refused.message, refused.message
+    own = suite.plan(distance=0.3, duration=1.8, mode_frequencies=[1.0], damping_ratios=[0.1])
+    assert own.success and list(own.mode_frequencies) == pytest.approx([1.0]), own.message
+    result, = _set(suite.node, names.SHAPER_NODE, damping_ratios=[0.15])
+    assert result.successful, result.reason
+    plan = suite.plan(distance=0.3, duration=1.8)
+    assert plan.success and list(plan.mode_frequencies) == pytest.approx([1.42]), plan.message
+    # the atomic path (set_parameters_atomically) works as well
+    atomic = wait_future(suite.node, client.load_parameter_file_atomically(str(two), True),
+                         20.0).result
+    assert atomic.successful, atomic.reason
+    assert list(suite.plan(distance=0.3, duration=1.8).mode_frequencies) == \
+        pytest.approx([0.766, 3.052])
+    # each list keeps its range and the max_modes cap
+    result, = _set(suite.node, names.SHAPER_NODE, damping_ratios=[0.1] * 5)
+    assert not result.successful and "max_modes = 4" in result.reason, result.reason
+
+
 @pytest.mark.parametrize("node, params, words", [
     ("rig_simulator", {"clock": "fast"}, "clock = 'fast': must be one of 'lockstep', 'realtime'"),
     ("rig_simulator", {"config": "no_such_rig"}, "config = 'no_such_rig'"),

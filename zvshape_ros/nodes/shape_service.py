@@ -69,7 +69,10 @@ class ShapeServer:
                 "sample_rate": rate or p["sample_rate"], "oat_delay": oat_delay,
                 "limits": {k: p[k] for k in self.limit_params}}
 
-    async def _run(self, job):
+    async def _run(self, job, freqs=(), zetas=()):
+        why = self.node.modes_problem(freqs, zetas)
+        if why:
+            return ("refused", "damping_ratios", why)
         if self.pool.pending() >= self.node.params["max_pending"]:
             return ("refused", "", f"the shaper is busy: {self.pool.pending()} requests pending "
                                    f"(max_pending = {self.node.params['max_pending']}); retry later")
@@ -81,7 +84,8 @@ class ShapeServer:
     async def on_shape(self, request, response):
         r = request
         outcome = await self._run(self.job(r.trajectory, r.method, r.base, r.mode_frequencies,
-                                           r.damping_ratios, r.sample_rate, r.oat_delay))
+                                           r.damping_ratios, r.sample_rate, r.oat_delay),
+                                  r.mode_frequencies, r.damping_ratios)
         if outcome[0] != "ok":
             response.success, response.message = False, outcome[-1]
             response.field = outcome[1] if outcome[0] == "refused" else ""

@@ -44,26 +44,45 @@ def request_fields(move):
 
 
 def check_shaper_params(p):
-    """Cross-checks of the shaper's parameters (a reason, or "")."""
+    """Cross-checks of the shaper's parameters (a reason, or "").
+
+    The two mode lists may disagree in length for a while: rclpy applies the parameters of
+    one ``SetParameters`` call (``ros2 param load``, ``ros2 param set``) one at a time, so
+    changing the number of modes always passes through lists of unequal length. Requests
+    that use the shaper's modes are refused meanwhile (:func:`default_modes_problem`).
+    """
     if not p["stroke_min"] < p["stroke_max"]:
         return (f"stroke_min = {p['stroke_min']!r}: must be below stroke_max = "
                 f"{p['stroke_max']!r}")
-    nf, nz = len(p["mode_frequencies"]), len(p["damping_ratios"])
-    if nf != nz:
-        return (f"damping_ratios has {nz} values and mode_frequencies {nf}: must be as many "
-                "(set both at once, e.g. with a parameters file)")
-    if not 1 <= nf <= p["max_modes"]:
-        return f"mode_frequencies has {nf} values: must be 1 to max_modes = {p['max_modes']}"
+    for name in ("mode_frequencies", "damping_ratios"):
+        n = len(p[name])
+        if not 1 <= n <= p["max_modes"]:
+            return f"{name} has {n} values: must be 1 to max_modes = {p['max_modes']}"
     if p["sample_rate"] > p["max_sample_rate"]:
         return (f"sample_rate = {p['sample_rate']!r}: must be <= max_sample_rate = "
                 f"{p['max_sample_rate']!r}")
     return ""
 
 
+def default_modes_problem(p):
+    """Why the shaper's own modes (parameters ``mode_frequencies``, ``damping_ratios``)
+    cannot be designed for -- the two lists disagree in length -- or ""."""
+    nf, nz = len(p["mode_frequencies"]), len(p["damping_ratios"])
+    if nf == nz:
+        return ""
+    return (f"the shaper's parameters mode_frequencies ({nf} values) and damping_ratios ({nz}) "
+            "are not as many: set the other one too (`ros2 param load` of a file with both "
+            "sets both); until then a request must give its own modes")
+
+
 class ShaperNode(common.SuiteNode):
     def __init__(self):
         super().__init__(names.SHAPER_NODE)
         self.params = Parameters(self, check=check_shaper_params, on_change=self._on_change)
+        nf, nz = len(self.params["mode_frequencies"]), len(self.params["damping_ratios"])
+        if nf != nz:                # a parameters file or -p sets both at once
+            raise ConfigError(f"damping_ratios has {nz} values and mode_frequencies {nf}: must "
+                              "be as many", "damping_ratios")
         self.pool = DesignPool(self.params["design_workers"], self.params["design_timeout"],
                                logger=self.get_logger())
         self._closing = False
@@ -90,6 +109,14 @@ class ShaperNode(common.SuiteNode):
             self.pool.timeout = self.params["design_timeout"]
         self.get_logger().info("parameters changed: " + ", ".join(
             f"{n} = {self.params[n]!r}" for n in changed) + " (apply from the next request)")
+        why = default_modes_problem(self.params)
+        if why:
+            self.get_logger().warning(why)
+
+    def modes_problem(self, freqs, zetas):
+        """Why a request giving the modes ``freqs``, ``zetas`` (none: the shaper's) cannot be
+        designed before it reaches a design process, or ""."""
+        return "" if len(freqs) or len(zetas) else default_modes_problem(self.params)
 
     def job(self, move):
         p = self.params
@@ -107,6 +134,9 @@ class ShaperNode(common.SuiteNode):
             return self._refuse(response, f"the shaper is busy: {self.pool.pending()} requests "
                                           f"pending (max_pending = {self.params['max_pending']}); "
                                           "retry later")
+        why = self.modes_problem(request.move.mode_frequencies, request.move.damping_ratios)
+        if why:
+            return self._refuse(response, why)
         future = Future(executor=self.executor)
         future.add_done_callback(lambda _: None)  # completing it from a pool thread wakes us
         self.pool.submit(self.job(request.move), future.set_result)
