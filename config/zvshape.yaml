@@ -54,6 +54,12 @@
     settle_time: 3.0
     # rest streamed before a move (the evaluator's bias window) (in [0, 10] s)
     pre_roll: 0.6
+    # the pendulum is at rest when its swing amplitude is below this: sqrt(2) x the standard deviation of the rate theta' in the evaluator's angle stream over the last period of the plan's lowest mode, divided by that mode's angular frequency w0 (above the simulated gyros' noise: 0.12 deg on the paper's pendulum, 0.24 deg on the two-mode crane) (in [0.001, 90] deg)
+    rest_amplitude_deg: 0.5
+    # before a move's pre-roll the player waits up to this long for the pendulum to be at rest (rest_amplitude_deg); then it does what swinging_start says (in [0, 600] s)
+    rest_wait: 10.0
+    # a pendulum still swinging after rest_wait: start (the move starts and its result says so: the residual includes that swing) | refuse (the goal is aborted, nothing moved) (one of 'start', 'refuse')
+    swinging_start: start
     # no carriage state for this long means the rig is gone (in [0.05, 10] s)
     rig_timeout: 0.5
     # a goal waits this long for a rig that is not publishing, or whose position does not agree with the hold yet (in [0, 60] s)

@@ -42,6 +42,50 @@ def test_ideal_rig_proposed_residual_below_one_percent_of_unshaped(suite):
     assert base.report.identified_zeta == pytest.approx(0.15, rel=0.05)
 
 
+def test_a_move_waits_for_the_pendulum_at_rest_and_says_when_it_starts_swinging(suite):
+    # the player used to start a move whatever the pendulum did; the rest check is the
+    # evaluator's angle stream, waited for before the pre-roll (rest_wait, on the node clock)
+    from action_msgs.msg import GoalStatus
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+
+    from helpers import wait_future
+    from zvshape_ros import names
+
+    suite.start("ideal")
+    client = AsyncParameterClient(suite.node, names.resolve(names.PLAYER_NODE))
+    assert client.wait_for_services(20.0)
+
+    def set_player(**values):
+        future = client.set_parameters([Parameter(k, value=v) for k, v in values.items()])
+        assert all(r.successful for r in wait_future(suite.node, future, 20.0).results)
+
+    # an unshaped move leaves the ideal pendulum swinging (about 40 deg; zeta 0.15 takes
+    # about 3 s to bring it below rest_amplitude_deg = 0.5 deg)
+    _, first, _ = suite.execute(method="unshaped", distance=0.3, duration=0.76, settle_time=0.3)
+    assert first.success, first.message
+    # refused at once, nothing moved
+    set_player(rest_wait=0.0, swinging_start="refuse")
+    status, refused, _ = suite.execute(distance=-0.16, duration=0.76, settle_time=0.3)
+    assert status == GoalStatus.STATUS_ABORTED and refused.move_id == 0, refused.message
+    assert "not starting with the pendulum swinging" in refused.message, refused.message
+    assert "swinging_start = refuse" in refused.message and "nothing moved" in refused.message
+    # started, and said so (the move itself succeeded)
+    set_player(swinging_start="start")
+    _, started, _ = suite.execute(distance=-0.16, duration=0.76, settle_time=0.3)
+    assert started.success, started.message
+    assert "started with the pendulum swinging" in started.message, started.message
+    # waited for: the next move starts once the swing has died down, and says nothing
+    set_player(rest_wait=30.0)
+    _, swung, _ = suite.execute(method="unshaped", distance=0.3, duration=0.76, settle_time=0.3)
+    assert swung.success, swung.message
+    status, calm, feedback = suite.execute(distance=-0.16, duration=0.76, settle_time=0.3)
+    assert status == GoalStatus.STATUS_SUCCEEDED and calm.message == "", calm.message
+    assert any(f.status.startswith("waiting for the pendulum to come to rest") for f in feedback)
+    # its residual is what rest left, not the swing of the move before
+    assert calm.residual_amplitude < math.radians(0.5), calm.residual_amplitude
+
+
 def test_bags_open_with_rosbags_and_the_mcap_reader(suite):
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory

@@ -149,6 +149,17 @@ PLAYER = (
     Param("settle_time", 3.0, "observation after t_f when the goal gives 0", 0.0, 60.0, unit="s"),
     Param("pre_roll", 0.6, "rest streamed before a move (the evaluator's bias window)", 0.0, 10.0,
           unit="s"),
+    Param("rest_amplitude_deg", 0.5, "the pendulum is at rest when its swing amplitude is below "
+          "this: sqrt(2) x the standard deviation of the rate theta' in the evaluator's angle "
+          "stream over the last period of the plan's lowest mode, divided by that mode's "
+          "angular frequency w0 (above the simulated gyros' noise: 0.12 deg on the paper's "
+          "pendulum, 0.24 deg on the two-mode crane)", 0.001, 90.0, unit="deg"),
+    Param("rest_wait", 10.0, "before a move's pre-roll the player waits up to this long for the "
+          "pendulum to be at rest (rest_amplitude_deg); then it does what swinging_start says",
+          0.0, 600.0, unit="s"),
+    Param("swinging_start", "start", "a pendulum still swinging after rest_wait: start (the move "
+          "starts and its result says so: the residual includes that swing) | refuse (the goal "
+          "is aborted, nothing moved)", choices=("start", "refuse")),
     Param("rig_timeout", 0.5, "no carriage state for this long means the rig is gone", 0.05,
           10.0, unit="s"),
     Param("rig_wait", 5.0, "a goal waits this long for a rig that is not publishing, or whose "

@@ -30,6 +30,7 @@ from zvshape_ros import names, shaping
 from zvshape_ros.nodes import common, qos, realtime, trajmsg
 from zvshape_ros.nodes.parameters import Parameters
 from zvshape_ros.nodes.player_move import MoveFailed, MoveRun
+from zvshape_ros.nodes.player_rest import SwingMeter
 from zvshape_ros.nodes.player_trajectory import TrajectoryOutput, joint_index
 from zvshape_ros.nodes.stream import SetpointStream
 from zvshape_ros.nodes.stream_proc import StreamProcess
@@ -104,6 +105,7 @@ class PlayerNode(common.SuiteNode):
         self._carriage = _Polled(self.monitor, JointState, self.carriage_topic, now)
         self._theta = _Polled(self.monitor, PendulumAngle, names.THETA_TOPIC, now)
         self._recorder = _Polled(self.monitor, RecorderStatus, names.RECORDER_STATUS_TOPIC, now)
+        self.swing = SwingMeter()     # the angle's rates as polled: is the pendulum at rest?
         self._poll_lock = threading.Lock()
         #: set once the rig showed it stamps its own clock, not the stream's (MoveRun)
         self.rig_own_clock = False
@@ -157,6 +159,9 @@ class PlayerNode(common.SuiteNode):
         with self._poll_lock:
             for polled in (self._carriage, self._theta, self._recorder):
                 polled.poll()
+            theta = self._theta.msg
+            if theta is not None:
+                self.swing.add(common.stamp_ns(theta.header.stamp), theta.rate)
 
     def _carriage_state(self):
         """(age [s], position [m], velocity [m/s]) of the newest carriage state."""

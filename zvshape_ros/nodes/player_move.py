@@ -56,6 +56,7 @@ class MoveRun:
         self._rec_lost_at = None       # move time the recorder's status stopped coming
         self.status = "starting"
         self._next_feedback = 0.0
+        self.swinging = ""             # the move started with the pendulum swinging, in words
 
     # --- helpers ---
     def t(self):
@@ -127,6 +128,7 @@ class MoveRun:
             self.status = "planning"
             move, plan, (pos, vel, acc) = node._plan(goal.move, self.feedback)
             node._check_playable(pos, vel)
+            self._wait_for_rest()
             self.method = plan.method
             self.move_id = node._new_move_id()
             self.result.move_id = self.move_id
@@ -184,6 +186,46 @@ class MoveRun:
             raise MoveFailed(f"no evaluator: no {self.node.resolved(names.THETA_TOPIC)} for "
                              f"{'ever' if math.isinf(age) else f'{age:.1f} s'}; start the "
                              "evaluator first (it reports the residual)")
+
+    def _wait_for_rest(self):
+        """Before the pre-roll: the pendulum at rest (swing amplitude below
+        ``rest_amplitude_deg``, :class:`~zvshape_ros.nodes.player_rest.SwingMeter` over the
+        lowest mode of the plan), waited for up to ``rest_wait``. Still swinging then: start
+        and say so in the result, or refuse (``swinging_start``)."""
+        node, p = self.node, self.params
+        mode = min(node._modes, key=lambda m: m.fd)
+        limit = math.radians(p["rest_amplitude_deg"])
+        deadline = node.suite_time.deadline(p["rest_wait"])
+        while True:
+            node._poll()
+            amp = node.swing.amplitude(1.0 / mode.fd, mode.w0)
+            if amp is not None and amp < limit:
+                return
+            if node._shutting_down.is_set() or self.goal.is_cancel_requested:
+                why = "shutdown" if node._shutting_down.is_set() else "cancel"
+                raise MoveFailed(f"{why} requested while waiting for the pendulum to come to "
+                                 "rest: nothing moved")
+            if deadline.passed():
+                break
+            self.status = ("waiting for the pendulum to come to rest" if amp is None else
+                           f"waiting for the pendulum to come to rest (swinging "
+                           f"{math.degrees(amp):.2f} deg, at rest below {p['rest_amplitude_deg']:g} deg)")
+            time.sleep(0.02)
+            self.feedback()
+        if amp is None:
+            swing = (f"the swing unknown ({node.resolved(names.THETA_TOPIC)} seen for "
+                     f"{node.swing.seen_for():.2f} s, less than the mode's period "
+                     f"{1.0 / mode.fd:.2f} s)")
+        else:
+            swing = (f"the pendulum swinging {math.degrees(amp):.2f} deg (at rest below "
+                     f"rest_amplitude_deg = {p['rest_amplitude_deg']:g} deg)")
+        waited = f"rest_wait = {p['rest_wait']:g} s"
+        if p["swinging_start"] == "refuse":
+            raise MoveFailed(f"not starting with {swing} after {waited} (swinging_start = "
+                             "refuse): nothing moved")
+        self.swinging = (f"started with {swing} after {waited}: the residual includes that "
+                         "swing")
+        node.get_logger().warning(self.swinging)
 
     # --- recording ---
     def _start_recording(self, label):
@@ -509,8 +551,9 @@ class MoveRun:
                             f"{st.received}; late or lost on the way: is the link fast "
                             "enough?)")
         problems += [text for text in self.lost.values() if text not in problems]
-        result.message = "; ".join(problems)
         result.success = kind == MoveEvent.FINISHED and not problems
+        # a swinging start is said, not failed: the move ran as asked (swinging_start)
+        result.message = "; ".join(problems + ([self.swinging] if self.swinging else []))
         if result.success:
             goal.succeed()
         elif cancelled and goal.is_cancel_requested:
