@@ -57,7 +57,7 @@ class SwingMeter:
         """Swing amplitude [rad] over the last ``period`` [s] of samples (``sqrt(2)
         std(rate) / omega``, ``omega`` [rad/s]), or None if the samples do not span a whole
         period yet."""
-        samples = self._samples
+        samples = list(self._samples)   # a copy, taken at once: add() may run in another thread
         if not samples:
             return None
         newest = samples[-1][0]
@@ -71,4 +71,5 @@ class SwingMeter:
 
     def seen_for(self):
         """How long [s] the samples kept span."""
-        return (self._samples[-1][0] - self._samples[0][0]) * 1e-9 if self._samples else 0.0
+        samples = list(self._samples)
+        return (samples[-1][0] - samples[0][0]) * 1e-9 if samples else 0.0
