@@ -273,7 +273,7 @@ def test_the_number_of_modes_changes_at_run_time_as_ros2_param_load_sets_it(suit
     result, = _set(suite.node, names.SHAPER_NODE, mode_frequencies=[1.42])
     assert result.successful, result.reason
     refused = suite.plan(distance=0.3, duration=1.8)
-    assert not refused.success and "damping_ratios (2)" in refused.message, refused.message
+    assert not refused.success and "hold 1 and 2 values" in refused.message, refused.message
     own = suite.plan(distance=0.3, duration=1.8, mode_frequencies=[1.0], damping_ratios=[0.1])
     assert own.success and list(own.mode_frequencies) == pytest.approx([1.0]), own.message
     result, = _set(suite.node, names.SHAPER_NODE, damping_ratios=[0.15])

@@ -70,9 +70,9 @@ def default_modes_problem(p):
     nf, nz = len(p["mode_frequencies"]), len(p["damping_ratios"])
     if nf == nz:
         return ""
-    return (f"the shaper's parameters mode_frequencies ({nf} values) and damping_ratios ({nz}) "
-            "are not as many: set the other one too (`ros2 param load` of a file with both "
-            "sets both); until then a request must give its own modes")
+    return (f"the shaper's parameters mode_frequencies and damping_ratios hold {nf} and {nz} "
+            "values: set the other one too (`ros2 param load` of a file with both sets both); "
+            "until then a request must give its own modes")
 
 
 class ShaperNode(common.SuiteNode):
