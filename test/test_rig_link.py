@@ -1,5 +1,6 @@
 """The rig's end of the setpoint link, in simulated time (no ROS): hold by sequence number
-whatever the hosts' clocks, the watchdog, and the rig's own shaped stop."""
+whatever the hosts' clocks, the watchdog, and the rig's own shaped stop; and that stop in a
+real rig process on the two-mode crane (marked ros)."""
 
 import math
 import time
