@@ -295,6 +295,8 @@ def test_the_number_of_modes_changes_at_run_time_as_ros2_param_load_sets_it(suit
     ("rig_simulator", {"clock": "fast"}, "clock = 'fast': must be one of 'lockstep', 'realtime'"),
     ("rig_simulator", {"config": "no_such_rig"}, "config = 'no_such_rig'"),
     ("shaper", {"default_method": "bogus"}, "default_method = 'bogus': must be one of"),
+    ("shaper", {"mode_frequencies": [1.0, 2.0]},
+     "damping_ratios has 1 values and mode_frequencies 2: must be as many"),
     ("player", {"pre_roll": -1.0}, "pre_roll"),
 ])
 def test_a_bad_parameter_at_start_is_one_line_not_a_traceback(start_node, node, params, words):
