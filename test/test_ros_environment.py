@@ -9,7 +9,10 @@ Observables, all on loopback (nothing here sends a packet to any other interface
   participant announcements to 127.0.0.2 (seen with a packet socket on ``lo``); before,
   ``run_node`` dropped the variable and nothing went there;
 - a harness (``zvshape launch``) started in the same environment confines its nodes:
-  LOCALHOST (they are discovered), no static peers (nothing goes to 127.0.0.2).
+  LOCALHOST (they are discovered), no static peers (nothing goes to 127.0.0.2);
+- the per-run domain ids (``rosenv.claim_domain``, no node started): each claim gets
+  another id than the one given back before it, never one another process holds, leaves
+  no unclosed lock file at exit, and the verbs that start no ROS claim none.
 """
 
 import os
@@ -23,10 +26,8 @@ import time
 
 import pytest
 
-from helpers import spin_until, wait_for
+from helpers import EXAMPLES, REPO, spin_until, wait_for
 from zvshape_ros import names, rosenv
-
-pytestmark = pytest.mark.ros
 
 PEER = "127.0.0.2"   # a loopback address: announcements to it never leave the machine
 _ETH_P_ALL = 0x0003
@@ -88,6 +89,7 @@ def _plan_client(ros_node, ns):
                                   qos_profile=qos.SERVICE_QOS)
 
 
+@pytest.mark.ros
 def test_a_node_obeys_the_discovery_range_it_is_started_with(start_node, ros_node):
     assert os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"   # the test's client
     off = start_node("shaper", "--ros-args", "-r", "__ns:=/range_off",
@@ -106,6 +108,7 @@ def test_a_node_obeys_the_discovery_range_it_is_started_with(start_node, ros_nod
     assert off.alive()
 
 
+@pytest.mark.ros
 def test_a_node_keeps_the_static_peers_it_is_started_with(start_node, ros_domain):
     with LoopbackCapture() as cap:
         node = start_node("shaper", env={"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
@@ -120,6 +123,7 @@ def test_a_node_keeps_the_static_peers_it_is_started_with(start_node, ros_domain
         cap.rtps(ros_domain)[:5]
 
 
+@pytest.mark.ros
 def test_zvshape_launch_confines_what_it_starts_whatever_the_environment(ros_node, ros_domain,
                                                                           tmp_path):
     env = rosenv.child_env()
@@ -142,3 +146,64 @@ def test_zvshape_launch_confines_what_it_starts_whatever_the_environment(ros_nod
     assert "in /crane_a on ROS_DOMAIN_ID=" in output, output
     assert not cap.rtps(ros_domain), \
         f"the launched node announced itself to {PEER}: {cap.rtps(ros_domain)[:5]}"
+
+
+# ------------------------------------------------------------ per-run domain ids
+
+def _in_child(code, env=None, **kw):
+    """Run Python ``code`` in a fresh process of this venv, from the source tree."""
+    return subprocess.run([sys.executable, "-X", "dev", "-c", code], env=env or rosenv.child_env(),
+                          cwd=REPO, capture_output=True, text=True, timeout=120, **kw)
+
+
+def test_each_claim_gets_another_domain_than_the_one_given_back():
+    # a test's domain is given back at its end and the next test claims one: the nodes of
+    # the first (in DDS discovery caches for a while) must not be met by the second
+    got = []
+    for _ in range(5):
+        domain = rosenv.claim_domain({})
+        rosenv.release_domain(domain)
+        got.append(domain)
+    assert len(set(got)) == len(got), f"claims in a row got {got}"
+    # the next claim, in another process, again another one
+    child = _in_child("from zvshape_ros import rosenv; print(rosenv.claim_domain({}))")
+    assert child.returncode == 0, child.stderr
+    assert int(child.stdout) not in got, (got, child.stdout)
+
+
+def test_a_claim_never_gets_a_domain_another_process_holds():
+    holder = subprocess.Popen([sys.executable, "-c", "import sys; from zvshape_ros import rosenv; "
+                               "print(rosenv.claim_domain({}), flush=True); sys.stdin.read()"],
+                              env=rosenv.child_env(), cwd=REPO, stdin=subprocess.PIPE,
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        held = int(holder.stdout.readline())
+        # point the machine's next claim at the held id: the search must pass over it
+        with open(os.path.join(rosenv._LOCK_DIR, rosenv._COUNTER), "w") as counter:
+            counter.write(str(list(rosenv._DOMAIN_RANGE).index(held)))
+        mine = rosenv.claim_domain({})
+        rosenv.release_domain(mine)
+    finally:
+        holder.communicate("", timeout=30)
+    assert mine != held
+
+
+def test_a_claim_leaves_no_unclosed_lock_file_at_exit():
+    # the lock is held until the process ends; its file closed at exit, not left to the
+    # interpreter's shutdown (a ResourceWarning under -X dev)
+    child = _in_child("from zvshape_ros import rosenv; rosenv.claim_domain({})")
+    assert child.returncode == 0 and "ResourceWarning" not in child.stderr, child.stderr
+
+
+def test_verbs_that_start_no_ros_claim_no_domain(tmp_path):
+    env = rosenv.child_env()
+    env["TMPDIR"] = str(tmp_path)        # where a claim would make its lock folder
+    for args in (["analyze", str(EXAMPLES[0]), "--quiet"],
+                 ["plan", "--method", "zv", "--distance", "0.1", "--duration", "1.0",
+                  "--mode", "1.0", "0.1"]):
+        child = subprocess.run([sys.executable, "-X", "dev", "-m", "zvshape_ros.cli", *args],
+                               env=env, cwd=REPO, capture_output=True, text=True, timeout=120)
+        assert child.returncode == 0, child.stderr
+        assert "ResourceWarning" not in child.stderr, child.stderr
+        assert not (tmp_path / os.path.basename(rosenv._LOCK_DIR)).exists(), \
+            f"zvshape {args[0]} claimed a ROS domain"

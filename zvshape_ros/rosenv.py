@@ -12,6 +12,8 @@ on the CLI) leaves the discovery range to the user's environment, for a real rig
 (an advisory lock file per id), so parallel test sessions and demos never meet.
 """
 
+import atexit
+import contextlib
 import fcntl
 import os
 import random
@@ -24,6 +26,8 @@ RIG = "rig"
 _LOCK_DIR = os.path.join(tempfile.gettempdir(), "zvshape_ros_domains")
 # Fast DDS maps domain d to UDP ports 7400 + 250 d (+ offsets): d <= 232 stays valid.
 _DOMAIN_RANGE = range(1, 200)
+#: Where the next claim on this machine starts looking (an index into _DOMAIN_RANGE).
+_COUNTER = "next"
 _held = {}
 
 
@@ -93,22 +97,49 @@ def use_service_profile(environ=None):
 def claim_domain(environ=None):
     """Hold a free ``ROS_DOMAIN_ID`` for the life of this process and export it.
 
+    The search starts after the id the previous claim on this machine took (a counter
+    file beside the locks, read and advanced under its own lock), so a claim gets a
+    domain other than the one just given back while any other is free: nodes of an
+    earlier run (still in DDS discovery caches for a while after they stopped) are then
+    never met. Each id is held by an exclusive advisory lock (``flock``) on its own file
+    until :func:`release_domain` or the process' end, so two runs never share one.
     Children inherit it through the environment. Returns the id.
+
+    Raises
+    ------
+    RuntimeError
+        Every id of the range is held.
     """
     environ = os.environ if environ is None else environ
     os.makedirs(_LOCK_DIR, exist_ok=True)
     ids = list(_DOMAIN_RANGE)
-    random.Random(os.getpid()).shuffle(ids)
-    for domain in ids:
-        fh = open(os.path.join(_LOCK_DIR, f"{domain}.lock"), "w")
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            fh.close()
-            continue
-        _held[domain] = fh
-        environ["ROS_DOMAIN_ID"] = str(domain)
-        return domain
+    try:
+        counter = open(os.open(os.path.join(_LOCK_DIR, _COUNTER), os.O_RDWR | os.O_CREAT, 0o666),
+                       "r+")
+    except OSError:     # e.g. another user's file: start anywhere, the locks still decide
+        counter = None
+    with counter if counter is not None else contextlib.nullcontext():
+        text = ""
+        if counter is not None:
+            fcntl.flock(counter, fcntl.LOCK_EX)   # one claim at a time on this machine
+            text = counter.read().strip()
+        start = int(text) % len(ids) if text.isdigit() else random.randrange(len(ids))
+        for k in range(len(ids)):
+            domain = ids[(start + k) % len(ids)]
+            fh = open(os.path.join(_LOCK_DIR, f"{domain}.lock"), "w")
+            try:
+                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                fh.close()
+                continue
+            if counter is not None:
+                counter.seek(0)
+                counter.truncate()
+                counter.write(str((start + k + 1) % len(ids)))
+                counter.flush()
+            _held[domain] = fh
+            environ["ROS_DOMAIN_ID"] = str(domain)
+            return domain
     raise RuntimeError(f"no free ROS_DOMAIN_ID in {_DOMAIN_RANGE} (all locked in {_LOCK_DIR})")
 
 
@@ -117,6 +148,16 @@ def release_domain(domain):
     fh = _held.pop(domain, None)
     if fh is not None:
         fh.close()
+
+
+def _release_all():
+    """At exit: close the lock files still held (the locks go with the process anyway;
+    closing them keeps the interpreter's shutdown free of unclosed-file warnings)."""
+    for domain in list(_held):
+        release_domain(domain)
+
+
+atexit.register(_release_all)
 
 
 def apply_for_run(environ=None, network=None):
