@@ -94,10 +94,15 @@ class ReplayerNode(Node):
         Wait this long after creating the publishers, so subscribers can match [s].
     clock : bool
         Publish the log time of each message on ``/clock`` (rosgraph_msgs/Clock) first.
+    remap : dict, optional
+        topic -> the name to publish it under (``zvshape replay --namespace``: the suite's
+        topics moved to another namespace); topics not in it keep their names.
+    **kwargs
+        For :class:`rclpy.node.Node` (``namespace``, ``context``, ...).
     """
 
     def __init__(self, topics, messages, rate=1.0, loop=False, start_delay=1.0,
-                 name="zvshape_replayer", clock=False, **kwargs):
+                 name="zvshape_replayer", clock=False, remap=None, **kwargs):
         super().__init__(name, **kwargs)
         self.clock_pub = None
         if clock:
@@ -105,7 +110,10 @@ class ReplayerNode(Node):
 
             self._clock_msg = Clock()
             self.clock_pub = self.create_publisher(Clock, names.CLOCK_TOPIC, CLOCK_QOS)
-        self.pubs = {t: self.create_publisher(message_class(typ), t, _deep(qos_from_bag(q)))
+        remap = remap or {}
+        # keyed by the bag's topic (as the messages are), each on its published name
+        self.pubs = {t: self.create_publisher(message_class(typ), remap.get(t, t),
+                                              _deep(qos_from_bag(q)))
                      for t, (typ, q) in topics.items()}
         self.messages, self.rate, self.loop, self.start_delay = messages, rate, loop, start_delay
         self.published = 0
