@@ -19,6 +19,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from _suite import wait_ready
+
 from zvshape_ros import rosenv
 
 
@@ -58,7 +60,8 @@ def main():
                   log_dir=root / "logs").start()
     try:
         with MoveClient("bench_memory") as client:
-            assert not client.wait_ready(60.0, record=False)
+            missing = wait_ready(client, 120.0, record=False)
+            assert not missing, missing
             shaper = suite.procs["shaper"].pid
             player = suite.procs["player"].pid
             move = MoveRequest(method="proposed", distance=0.3, duration=2.0)

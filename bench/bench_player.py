@@ -21,6 +21,7 @@ import sys
 import time
 
 import numpy as np
+from _suite import wait_ready
 
 from zvshape_ros import rosenv
 
@@ -82,12 +83,16 @@ def plain_timer():
 
 def plain_timer_beside_suite():
     """The plain timer while shaper, player, rig and evaluator run (idle, streaming holds)."""
+    from zvshape_ros.nodes.client import MoveClient
     from zvshape_ros.nodes.launcher import Suite, run_parameters
 
     suite = Suite(run_parameters("ideal", "lockstep"),
                   nodes=("shaper", "rig_simulator", "evaluator", "player")).start()
     try:
-        time.sleep(4.0)  # up and streaming
+        with MoveClient("bench_wait") as client:     # up and streaming its hold
+            missing = wait_ready(client, 120.0, record=False)
+            assert not missing, missing
+        time.sleep(2.0)
         return plain_timer()
     finally:
         suite.stop()
@@ -103,7 +108,7 @@ def player_and_shaper(priority=0):
     suite = Suite(overrides, nodes=("shaper", "rig_simulator", "evaluator", "player")).start()
     try:
         with MoveClient("bench_client") as client:
-            missing = client.wait_ready(60.0, record=False)
+            missing = wait_ready(client, 120.0, record=False)
             assert not missing, missing
             trips = {}
             for method in ("zv", "proposed"):

@@ -19,6 +19,8 @@ import threading
 import time
 from pathlib import Path
 
+from _suite import wait_ready
+
 
 def _one(ns, root, out, move=0.76, sigint_at=None):
     """One suite in namespace ``ns``: a move from rest; with ``sigint_at`` [s of move
@@ -41,7 +43,7 @@ def _one(ns, root, out, move=0.76, sigint_at=None):
                 Clock, names.resolve(names.SUITE_CLOCK_TOPIC, ns),
                 lambda m: clock.append((time.monotonic(), m.clock.sec + m.clock.nanosec * 1e-9)),
                 qos.CLOCK_QOS)
-            why = client.wait_ready(180.0)
+            why = wait_ready(client, 180.0)
             if why:
                 out[ns] = {"error": why}
                 return

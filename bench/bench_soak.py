@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _suite import wait_ready
 
 from zvshape_ros import rosenv
 
@@ -45,7 +46,8 @@ def lost_samples(root):
     try:
         suite.start()
         with MoveClient("bench_soak") as client:
-            assert not client.wait_ready(60.0)
+            missing = wait_ready(client, 120.0)
+            assert not missing, missing
             for k in range(MOVES):
                 result = client.execute(distance=0.1 if k % 2 == 0 else -0.1, duration=0.8,
                                         settle_time=1.0)

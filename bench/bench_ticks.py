@@ -24,6 +24,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+from _suite import wait_ready
 
 from zvshape_ros import rosenv
 
@@ -61,7 +62,8 @@ def traced_run(priority, loaded, root, in_process=True):
     loops = []
     try:
         with MoveClient("bench_ticks") as client:
-            assert not client.wait_ready(60.0, record=False)
+            missing = wait_ready(client, 120.0, record=False)
+            assert not missing, missing
             loops = busy() if loaded else []
             try:
                 result = client.execute(skip_recording=True, settle_time=0.5, distance=0.3,

@@ -17,6 +17,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from _suite import wait_ready
+
 from zvshape_ros import rosenv
 
 SECONDS = 10.0
@@ -62,7 +64,8 @@ def main():
     suite = Suite(run_parameters("ideal", "lockstep"), nodes=NODES).start()
     try:
         with MoveClient("bench_view_client") as client:
-            assert not client.wait_ready(60.0, record=False)
+            missing = wait_ready(client, 120.0, record=False)
+            assert not missing, missing
             move(client)                                  # warm-up
             off1 = move(client)
             viewer = Suite({"viewer": {"port": 0}}, nodes=("viewer",), log_dir=logs).start()
