@@ -25,6 +25,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _smoke import size  # noqa: E402
 from zvshape_ros import names  # noqa: E402
 from zvshape_ros.bag.types import IMU, JOINT_STATE, PHASE_MOVE, SETPOINT, typestore  # noqa: E402
 from zvshape_ros.bag.writer import BAG_VERSION, FLUSH_INTERVAL, BagRecorder  # noqa: E402
@@ -126,8 +128,10 @@ def best(fn, repeat):
 def parse_args(doc, argv):
     """--seconds and --repeat, the options of both bag benchmarks."""
     ap = argparse.ArgumentParser(description=doc.splitlines()[0])
-    ap.add_argument("--seconds", type=float, default=60.0, help="bag length [s] (default 60)")
-    ap.add_argument("--repeat", type=int, default=3, help="timing repeats, best taken (default 3)")
+    ap.add_argument("--seconds", type=float, default=size(60.0, 3.0),
+                    help="bag length [s] (default 60)")
+    ap.add_argument("--repeat", type=int, default=size(3, 1),
+                    help="timing repeats, best taken (default 3)")
     return ap.parse_args(argv)
 
 

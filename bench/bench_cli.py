@@ -19,6 +19,8 @@ import subprocess
 import sys
 import time
 
+from _smoke import size
+
 PLAN = ["plan", "--method", "proposed", "--distance", "0.16", "--duration", "0.76",
         "--mode", "1.42", "0.15", "--freq-kind", "damped"]
 CASES = {"zvshape --help": ["--help"], "zvshape plan --help": ["plan", "--help"],
@@ -58,7 +60,7 @@ def import_seconds(args, env):
     return total * 1e-6, names
 
 
-def median_imports(args, env, runs=5):
+def median_imports(args, env, runs=size(5, 1)):
     """Median over ``runs`` starts of ``import_seconds`` (one start is noisy on a shared
     machine), and the modules of the last."""
     seconds = []
@@ -70,7 +72,7 @@ def median_imports(args, env, runs=5):
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeat", type=int, default=9)
+    parser.add_argument("--repeat", type=int, default=size(9, 1))
     args = parser.parse_args(argv)
     env = _env()
     rows = {name: [] for name in CASES}
@@ -82,7 +84,7 @@ def main(argv=None):
     b = statistics.median(base)
     ib, base_mods = median_imports(None, env)
     print(f"baseline python -c pass: {b * 1e3:.0f} ms wall (median of {args.repeat}), "
-          f"{ib * 1e3:.0f} ms of imports (median of 5)")
+          f"{ib * 1e3:.0f} ms of imports (median of {size(5, 1)})")
     for name, a in CASES.items():
         w = statistics.median(rows[name])
         imp, mods = median_imports(a, env)

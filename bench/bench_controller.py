@@ -10,6 +10,7 @@ commanded acceleration. Figures, no assertions. Run: python bench/bench_controll
 """
 
 import numpy as np
+from _smoke import size
 
 from zvshape_ros import shaping
 from zvshape_ros.analysis.residual import evaluate_move
@@ -57,11 +58,11 @@ def controlled(pva, point_rate, phase):
 
 def main():
     print("ideal rig, 0.16 m in 0.76 s, residual amplitude [rad] (evaluate_move over 1.9 s after t_f)")
-    for method in ("proposed", "zv", "unshaped"):
+    for method in size(("proposed", "zv", "unshaped"), ("proposed",)):
         pva = move(method)
         ref = streamed(pva)
         print(f"{method:9s} streamed 1 kHz: {ref:.4e}")
-        for point_rate in (1000.0, 100.0, 20.0):
+        for point_rate in size((1000.0, 100.0, 20.0), (20.0,)):
             for phase in (0.0, 0.5e-3):
                 res, err = controlled(pva, point_rate, phase)
                 print(f"{method:9s} controller, points {point_rate:6.0f} Hz, tick {phase * 1e3:.1f} ms "

@@ -21,6 +21,7 @@ import numpy as np
 import scipy.signal
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from _smoke import size  # noqa: E402
 from zvshape_ros.shaping import design_move  # noqa: E402
 from zvshape_ros.shaping.filter import shape_path  # noqa: E402
 from zvshape_ros.shaping.modes import Mode  # noqa: E402
@@ -52,17 +53,18 @@ def case(seed):
 
 
 def main():
+    repeat, seeds = size(20, 1), size(60, 1)
     t0 = time.perf_counter()
-    for _ in range(20):
+    for _ in range(repeat):
         design_move("proposed", unshaped="versine", modes=[Mode.from_damped(1.42, 0.15)],
                     distance=0.16, duration=0.76)
-    base = (time.perf_counter() - t0) / 20
+    base = (time.perf_counter() - t0) / repeat
     print(f"baseline design_move (PlanMove-like, 761 samples): {base * 1e3:.2f} ms")
     print(f"{'method':18s} {'max ratio':>10s} {'median':>10s} {'max corr/travel':>16s} "
           f"{'ms/trajectory':>14s} {'x baseline':>10s}")
     for method in METHODS:
         ratios, corr, times_ = [], [], []
-        for seed in range(60):
+        for seed in range(seeds):
             times, pos, modes = case(seed)
             t1 = time.perf_counter()
             sp = shape_path(times, pos, method, modes, 1000.0, WIDE)

@@ -19,6 +19,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from _smoke import size
 from _suite import wait_ready
 
 from zvshape_ros import rosenv
@@ -44,8 +45,8 @@ def children(pid):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--plans", type=int, default=1000)
-    ap.add_argument("--moves", type=int, default=1000)
+    ap.add_argument("--plans", type=int, default=size(1000, 3))
+    ap.add_argument("--moves", type=int, default=size(1000, 2))
     a = ap.parse_args()
     from zvshape_interfaces.msg import MoveRequest
     from zvshape_ros.nodes.client import MoveClient
@@ -66,19 +67,21 @@ def main():
             player = suite.procs["player"].pid
             move = MoveRequest(method="proposed", distance=0.3, duration=2.0)
             marks = {}
+            early = min(10, a.plans)      # the first mark (fewer calls than 10: after all)
             t0 = time.monotonic()
             refused = 0
             for k in range(1, a.plans + 1):
                 refused += not client.plan(move, arrays_only=bool(k % 2)).success
-                if k in (10, a.plans):
+                if k in (early, a.plans):
                     marks[k] = (rss_mb(shaper), sum(rss_mb(c) for c in children(shaper)))
             took = time.monotonic() - t0
-            (s10, w10), (s_end, w_end) = marks[10], marks[a.plans]
+            (s10, w10), (s_end, w_end) = marks[early], marks[a.plans]
             print(f"shaper, {a.plans} PlanMove calls (2 s at 1 kHz, half with points) in "
-                  f"{took:.0f} s ({refused} refused): RSS after 10 {s10:.1f} MB, after {a.plans} {s_end:.1f} MB: "
+                  f"{took:.0f} s ({refused} refused): RSS after {early} {s10:.1f} MB, after {a.plans} {s_end:.1f} MB: "
                   f"{s_end - s10:+.1f} MB (target within 10 MB); design processes "
                   f"{w10:.1f} -> {w_end:.1f} MB")
             curve = []
+            early = min(10, a.moves)
             t0 = time.monotonic()
             failed = 0
             for k in range(1, a.moves + 1):
@@ -92,11 +95,11 @@ def main():
                 except Exception as err:  # noqa: BLE001 - a benchmark reports, it goes on
                     failed += 1
                     print(f"  move {k}: {err}")
-                if k == 10 or k % 100 == 0 or k == a.moves:
+                if k == early or k % 100 == 0 or k == a.moves:
                     curve.append((k, rss_mb(player), sum(rss_mb(c) for c in children(player))))
             took = time.monotonic() - t0
             (_, first, child0), (_, last, child1) = curve[0], curve[-1]
-            print(f"player, {a.moves} moves in {took:.0f} s ({failed} failed): RSS after 10 "
+            print(f"player, {a.moves} moves in {took:.0f} s ({failed} failed): RSS after {early} "
                   f"{first:.1f} MB, after {a.moves} {last:.1f} MB: {last - first:+.1f} MB "
                   f"(target within 10 MB); its stream process {child0:.1f} -> {child1:.1f} MB")
             print("  RSS by moves (player, stream process): "

@@ -21,11 +21,16 @@ import sys
 import time
 
 import numpy as np
+from _smoke import size
 from _suite import wait_ready
 
 from zvshape_ros import rosenv
 
-SECONDS = 10.0
+SECONDS = size(10.0, 0.5)
+#: of the streamed move [m] (within the shaper's limits in SECONDS)
+DISTANCE = size(0.3, 0.05)
+#: PlanMove calls per case
+CALLS = size(30, 2)
 SUBSCRIBER = r"""
 import sys, time, rclpy
 from sensor_msgs.msg import JointState
@@ -92,7 +97,7 @@ def plain_timer_beside_suite():
         with MoveClient("bench_wait") as client:     # up and streaming its hold
             missing = wait_ready(client, 120.0, record=False)
             assert not missing, missing
-        time.sleep(2.0)
+        time.sleep(size(2.0, 0.5))
         return plain_timer()
     finally:
         suite.stop()
@@ -116,21 +121,23 @@ def player_and_shaper(priority=0):
                 for arrays_only in (True, False):
                     client.plan(move, arrays_only=arrays_only)  # warm-up
                     times = []
-                    for _ in range(30):
+                    for _ in range(CALLS):
                         t0 = time.perf_counter()
                         response = client.plan(move, arrays_only=arrays_only)
                         times.append(time.perf_counter() - t0)
                         assert response.success, response.message
                     trips[method, arrays_only] = (np.percentile(times, 50), np.percentile(times, 99),
                                                   len(response.positions), design_time(method))
-            result = client.execute(skip_recording=True, settle_time=0.5, distance=0.3,
+            result = client.execute(skip_recording=True, settle_time=0.5, distance=DISTANCE,
                                     duration=SECONDS, method="zv")
+            if not result.success:      # the setpoint statistics are there all the same
+                print(f"  (the move did not succeed: {result.message})")
             return result.setpoint_stats, trips
     finally:
         suite.stop()
 
 
-def design_time(method, repeat=9):
+def design_time(method, repeat=size(9, 1)):
     """Median time of the design alone (what a design worker does) for the bench's move [s]."""
     from zvshape_ros.nodes.design_job import WARM_UP, run_job
 
@@ -156,7 +163,7 @@ def main():
     for priority, stats, trips_run in runs:
         rate = 1.0 / stats.mean_period if stats.mean_period else float("nan")
         how = f"SCHED_FIFO {priority}" if priority else "normal scheduling"
-        print(f"\nplayer setpoint stream (10 s move to the lockstep rig), {how}:")
+        print(f"\nplayer setpoint stream ({SECONDS:g} s move to the lockstep rig), {how}:")
         print(f"  rate {rate:.2f} Hz ({(rate / 1000.0 - 1) * 100:+.3f} %), mean period "
               f"{stats.mean_period * 1e3:.5f} ms, p99 |period error| "
               f"{stats.p99_period_error * 1e3:.3f} ms, max lateness {stats.max_lateness * 1e3:.2f} ms, "
@@ -166,7 +173,7 @@ def main():
               f"{stats.p99_period_error / alone['p99']:.2f}x)")
     trips = runs[0][2]
     print("\nshaper PlanMove round trip, 2 s trajectory at 1 kHz, client in another process "
-          "(30 calls each; target arrays: p50 <= 10 ms, p99 <= 25 ms):")
+          f"({CALLS} calls each; target arrays: p50 <= 10 ms, p99 <= 25 ms):")
     for (method, arrays_only), (p50, p99, n, design) in trips.items():
         how = "arrays only   " if arrays_only else "with 2,001 points"
         print(f"  {method:9s} {how:17s} p50 {p50 * 1e3:6.1f} ms, p99 {p99 * 1e3:6.1f} ms "

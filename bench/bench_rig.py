@@ -6,11 +6,15 @@ Run: python bench/bench_rig.py  (prints one line per measurement).
 import time
 
 import numpy as np
+from _smoke import size
 
 from zvshape_ros.analysis.identify import identify_free_oscillation
 from zvshape_ros.analysis.residual import evaluate_move
 from zvshape_ros.analysis.theta import GyroIntegrator, integrate_gyro
 from zvshape_ros.rig import RIG_NAMES, load_rig_config, make_simulator, simulate
+
+#: timing repeats, the best taken
+REPEAT = size(3, 1)
 
 
 def per_call(fn, n):
@@ -21,11 +25,11 @@ def per_call(fn, n):
 
 
 def main():
-    n = 10000  # 10 s of rig time
+    n = size(10000, 100)  # 10 s of rig time
     for name in RIG_NAMES:
         sim = make_simulator(load_rig_config(name), seed=0)
         sp = (0.1, 0.0, 0.0)
-        dt = min(per_call(lambda: sim.step(sp), n) for _ in range(3))
+        dt = min(per_call(lambda: sim.step(sp), n) for _ in range(REPEAT))
         print(f"rig {name:21s}: {dt * 1e6:6.1f} us/step, {1 / dt:8.0f} steps/s = {1 / dt / 1000:5.1f}x real time")
     g = GyroIntegrator()
     g.begin_move(0.0)
@@ -41,7 +45,7 @@ def main():
         ("evaluate_move (3 s window)", lambda: evaluate_move(out["t"], out["theta"], 1.0, 0.35)),
         ("identify_free_oscillation (4.5 s)", lambda: identify_free_oscillation(out["t"], out["theta"], t_start=1.4)),
     ]:
-        print(f"{label}: {min(per_call(fn, 3) for _ in range(3)) * 1e3:.1f} ms")
+        print(f"{label}: {min(per_call(fn, REPEAT) for _ in range(REPEAT)) * 1e3:.1f} ms")
 
 
 if __name__ == "__main__":

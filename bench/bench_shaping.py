@@ -19,14 +19,15 @@ import timeit
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
+from _smoke import SMOKE, size  # noqa: E402
 from zvshape_ros.shaping import METHODS, Mode, design_move  # noqa: E402
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--repeat", type=int, default=7)
+    ap.add_argument("--repeat", type=int, default=size(7, 1))
     ap.add_argument("--no-compare", action="store_true")
-    ap.add_argument("--fuzz", type=int, default=2000, metavar="N",
+    ap.add_argument("--fuzz", type=int, default=size(2000, 20), metavar="N",
                     help="fuzz requests through plan_request (0: skip)")
     a = ap.parse_args()
     cases = [("versine", 0.2, METHODS),
@@ -57,7 +58,7 @@ def main():
         p = argparse.ArgumentParser()
         compare.add_arguments(p)
         with tempfile.TemporaryDirectory() as d:
-            args = p.parse_args(["--out", d])
+            args = p.parse_args(["--out", d] + (["--no-scan"] if SMOKE else []))
             t0 = time.perf_counter()
             with open(os.devnull, "w") as null:
                 old, sys.stdout = sys.stdout, null
@@ -110,12 +111,12 @@ def slowest_requests():
     ]
     for label, fields in cases:
         runs = []
-        for _ in range(3):
+        for _ in range(size(3, 1)):
             w, c = time.perf_counter(), time.process_time()
             plan_request(fields)
             runs.append((time.perf_counter() - w, time.process_time() - c))
         w, c = min(runs)
-        print(f"  {label}: {1e3 * w:.0f} ms wall, {1e3 * c:.0f} ms CPU (best of 3)")
+        print(f"  {label}: {1e3 * w:.0f} ms wall, {1e3 * c:.0f} ms CPU (best of {len(runs)})")
 
 
 if __name__ == "__main__":

@@ -19,6 +19,7 @@ import threading
 import time
 from pathlib import Path
 
+from _smoke import SMOKE
 from _suite import wait_ready
 
 
@@ -111,8 +112,8 @@ def _row(label, out, total, reference=None):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--suites", type=int, nargs="+", default=[1, 2, 3])
-    parser.add_argument("--busy", type=int, default=16)
+    parser.add_argument("--suites", type=int, nargs="+", default=[1] if SMOKE else [1, 2, 3])
+    parser.add_argument("--busy", type=int, default=1 if SMOKE else 16)
     args = parser.parse_args()
     from zvshape_ros import rosenv
 
@@ -137,7 +138,7 @@ def main():
         if count > 1:
             out, total = _run(count, root)
             _row(f"{count} suites at once", out, total, reference)
-    for count in (1, max(args.suites)):
+    for count in sorted({1, max(args.suites)}):
         out, total = _run(count, root, sigint_at=1.0)
         _row(f"SIGINT, {count} suite(s)", out, total)
     return 0

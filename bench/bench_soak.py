@@ -17,15 +17,18 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _smoke import size
 from _suite import wait_ready
 
 from zvshape_ros import rosenv
 
-MOVES = 6
-FUZZ = 400
+MOVES = size(6, 1)
+FUZZ = size(400, 10)
+#: busy-loop processes beside the suite (one in smoke mode)
+BUSY = size(2, 1)
 
 
-def busy(n=2):
+def busy(n=BUSY):
     return [subprocess.Popen([sys.executable, "-S", "-c", "while True: pass"]) for _ in range(n)]
 
 
@@ -116,14 +119,14 @@ def main():
     rosenv.apply_for_run()
     root = Path(tempfile.mkdtemp(prefix="zvshape-bench-soak-"))
     totals = lost_samples(root)
-    print(f"soak: {MOVES} recorded moves beside 2 busy loops: lost samples "
+    print(f"soak: {MOVES} recorded moves beside {BUSY} busy loops: lost samples "
           f"{totals['seq_gaps'] + totals['gyro_missing'] + totals['rig_missing']} "
           f"(setpoint seq gaps {totals['seq_gaps']}, gyro missing {totals['gyro_missing']}, "
           f"rig missing {totals['rig_missing']}); player skipped {totals['player_missed']}; "
           f"failed moves {totals['failed']}")
     for loaded in (False, True):
         f = fuzz_service(root, loaded)
-        print(f"fuzzed PlanMove through the service ({'2 busy loops' if loaded else 'idle'}): "
+        print(f"fuzzed PlanMove through the service ({f'{BUSY} busy loops' if loaded else 'idle'}): "
               f"{FUZZ} requests at {f['rate']:.1f}/s, {f['refused']} refused; answer time p50 "
               f"{f['p50'] * 1e3:.1f} ms, p99 {f['p99'] * 1e3:.1f} ms, max {f['max'] * 1e3:.0f} ms "
               "(target: every answer within 2 s)")

@@ -24,12 +24,15 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+from _smoke import SMOKE, size
 from _suite import wait_ready
 
 from zvshape_ros import rosenv
 
 HERE = Path(__file__).resolve().parent
-SECONDS = 10.0
+SECONDS = size(10.0, 0.5)
+#: of the move [m] (within the shaper's limits in SECONDS)
+DISTANCE = size(0.3, 0.05)
 LATE = 0.2e-3
 
 
@@ -56,6 +59,10 @@ def traced_run(priority, loaded, root, in_process=True):
     # use_sim_time), which a lockstep rig takes up as it does any stream
     overrides["player"] = {"realtime_priority": priority, "stream_process": in_process,
                            "use_sim_time": False}
+    if SMOKE:
+        # the stream on the rig's clock: paced by the wall clock, a machine too busy to keep
+        # 1 kHz makes the player refuse the move (the smoke run is to see the path works)
+        overrides["player"]["use_sim_time"] = True
     os.environ["ZVSHAPE_TICK_TRACE"] = str(trace)
     suite = TracedSuite(overrides, nodes=("shaper", "rig_simulator", "evaluator", "player"),
                         log_dir=root / "logs").start()
@@ -66,7 +73,7 @@ def traced_run(priority, loaded, root, in_process=True):
             assert not missing, missing
             loops = busy() if loaded else []
             try:
-                result = client.execute(skip_recording=True, settle_time=0.5, distance=0.3,
+                result = client.execute(skip_recording=True, settle_time=0.5, distance=DISTANCE,
                                         duration=SECONDS, method="zv")
             except Exception as err:  # noqa: BLE001 - a benchmark reports, it goes on
                 print(f"  (no result: {err})")
@@ -110,6 +117,8 @@ def main():
     rt = [50] if os.geteuid() == 0 else []
     runs = [(p, loaded, True) for p in rt + [0] for loaded in (False, True)] + \
         [(p, True, False) for p in rt + [0]]
+    if SMOKE:               # each way of running the loop once, one of them beside busy loops
+        runs = [(0, True, True), (0, False, False)]
     if len(sys.argv) > 1:   # e.g. `bench_ticks.py 50:1:1`: priority 50, busy loops, process
         runs = [tuple(int(x) for x in a.split(":")) for a in sys.argv[1:]]
     for priority, loaded, in_process in runs:

@@ -21,7 +21,10 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "test"))
 
-SECONDS = 10.0
+sys.path.insert(0, str(REPO / "bench"))
+from _smoke import size  # noqa: E402
+
+SECONDS = size(10.0, 0.5)
 PROBE = r"""
 import json, sys, time
 import numpy as np

@@ -15,12 +15,15 @@ import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from _smoke import size  # noqa: E402
 from zvshape_ros.rig import load_rig_config, make_simulator  # noqa: E402
 from zvshape_ros.shaping import Mode, design_move  # noqa: E402
 from zvshape_ros.shaping.large_swing import design_large_swing  # noqa: E402
 
 
 def median_time(fn, repeat=5):
+    repeat = size(repeat, 1)
     times = []
     for _ in range(repeat):
         t0 = time.perf_counter()

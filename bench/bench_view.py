@@ -17,11 +17,14 @@ import tempfile
 import time
 from pathlib import Path
 
+from _smoke import size
 from _suite import wait_ready
 
 from zvshape_ros import rosenv
 
-SECONDS = 10.0
+SECONDS = size(10.0, 0.5)
+#: of each move [m] (within the shaper's limits in SECONDS)
+DISTANCE = size(0.3, 0.05)
 NODES = ("shaper", "rig_simulator", "evaluator", "player")
 
 
@@ -37,9 +40,9 @@ _sign = [1.0]
 
 
 def move(client):
-    """One 10 s, 0.3 m ZV move, back and forth; its setpoint statistics."""
-    time.sleep(2.0)     # a loaded machine: let the lockstep rig catch up with the hold
-    result = client.execute(skip_recording=True, settle_time=0.5, distance=0.3 * _sign[0],
+    """One SECONDS long, DISTANCE m ZV move, back and forth; its setpoint statistics."""
+    time.sleep(size(2.0, 0.5))     # a loaded machine: let the lockstep rig catch up with the hold
+    result = client.execute(skip_recording=True, settle_time=0.5, distance=DISTANCE * _sign[0],
                             duration=SECONDS, method="zv")
     _sign[0] = -_sign[0]
     if not result.success:      # the setpoint statistics are there all the same
@@ -93,7 +96,7 @@ def main():
             off2 = move(client)
     finally:
         suite.stop()
-    print("\nplayer setpoint stream, 10 s move (p99 ratio against the view-off runs):")
+    print(f"\nplayer setpoint stream, {SECONDS:g} s move (p99 ratio against the view-off runs):")
     print(line("view off", off1))
     print(line("view on, 1 client", on))
     print(line("view off again", off2))

@@ -2,8 +2,10 @@
 
 Benchmarks report figures and ratios against baselines measured in the same run; they
 assert nothing (tests never assert timings). DDS stays on loopback (zvshape_ros.rosenv).
+``--smoke`` runs each in its smoke mode (tiny sizes, see _smoke.py): does every one still run?
 """
 
+import argparse
 import subprocess
 import sys
 import time
@@ -16,11 +18,18 @@ BENCHES = ("bench_cli.py", "bench_filter.py", "bench_shaping.py", "bench_rig.py"
            "bench_sim_clock.py")
 
 
-def main():
+def main(argv=None):
+    from _smoke import VARIABLE
     from zvshape_ros import rosenv
 
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--smoke", action="store_true",
+                        help="each benchmark with tiny sizes (its figures mean nothing)")
+    args = parser.parse_args(argv)
     rosenv.apply()
     env = rosenv.child_env()
+    if args.smoke:
+        env[VARIABLE] = "1"
     failed = []
     for name in BENCHES:
         print(f"\n===== {name} =====", flush=True)
