@@ -63,6 +63,10 @@ def test_replay_feeds_a_live_evaluator(tmp_path, start_node, ros_node):
     ros_node.create_subscription(ResidualReport, names.REPORT_TOPIC, reports.append,
                                  qos.STATE_QOS)
     start_node("evaluator")
+    # the evaluator up and subscribed before the replay starts (a slow start on a loaded
+    # machine missed the move's STARTED event, and no report came)
+    assert spin_until(ros_node, lambda: ros_node.count_subscribers(GYRO) and
+                      ros_node.count_subscribers(EVENT), 60), "the evaluator did not subscribe"
     # rate 2: 6 s of bag in about 3 s; the evaluator works on header stamps, not arrival
     replay = subprocess.Popen([sys.executable, "-m", "zvshape_ros.cli", "replay", str(bag),
                                "--rate", "2", "--start-delay", "3"], env=rosenv.child_env(),
