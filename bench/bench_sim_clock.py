@@ -19,6 +19,9 @@ import threading
 import time
 from pathlib import Path
 
+from _smoke import SMOKE
+from _suite import wait_ready
+
 
 def _one(ns, root, out, move=0.76, sigint_at=None):
     """One suite in namespace ``ns``: a move from rest; with ``sigint_at`` [s of move
@@ -41,7 +44,7 @@ def _one(ns, root, out, move=0.76, sigint_at=None):
                 Clock, names.resolve(names.SUITE_CLOCK_TOPIC, ns),
                 lambda m: clock.append((time.monotonic(), m.clock.sec + m.clock.nanosec * 1e-9)),
                 qos.CLOCK_QOS)
-            why = client.wait_ready(180.0)
+            why = wait_ready(client, 180.0)
             if why:
                 out[ns] = {"error": why}
                 return
@@ -109,8 +112,8 @@ def _row(label, out, total, reference=None):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--suites", type=int, nargs="+", default=[1, 2, 3])
-    parser.add_argument("--busy", type=int, default=16)
+    parser.add_argument("--suites", type=int, nargs="+", default=[1] if SMOKE else [1, 2, 3])
+    parser.add_argument("--busy", type=int, default=1 if SMOKE else 16)
     args = parser.parse_args()
     from zvshape_ros import rosenv
 
@@ -135,7 +138,7 @@ def main():
         if count > 1:
             out, total = _run(count, root)
             _row(f"{count} suites at once", out, total, reference)
-    for count in (1, max(args.suites)):
+    for count in sorted({1, max(args.suites)}):
         out, total = _run(count, root, sigint_at=1.0)
         _row(f"SIGINT, {count} suite(s)", out, total)
     return 0
