@@ -18,8 +18,10 @@ import sys
 import time
 from pathlib import Path
 
-ROUNDS = int(os.environ.get("BENCH_ROUNDS", "3"))
-BEFORE, AFTER = 2.0, 4.0
+from _smoke import size
+
+ROUNDS = size(3, 1)
+BEFORE, AFTER = size(2.0, 0.3), size(4.0, 0.3)
 TOPIC = "/bench/reader_death"
 
 
@@ -112,9 +114,9 @@ def main():
     base = rosenv.child_env()
     flag = Path(f"/tmp/bench_reader_death_{os.getpid()}")
     transports = {"SHM + UDPv4 (default)": {}, "UDPv4 only": {"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}}
-    print(f"{'transport':24s} {'load':12s} {'publish max before/after [ms]':>32s} "
+    print(f"{'transport':24s} {'load':12s} {'publish max before/after reader killed [ms]':>44s} "
           f"{'tick gap max before/after [ms]':>32s}")
-    for load in ("idle", "2 busy loops"):
+    for load in size(("idle", "2 busy loops"), ("idle",)):
         loops = []
         if load != "idle":
             loops = [subprocess.Popen([sys.executable, __file__, "busy"]) for _ in range(2)]
