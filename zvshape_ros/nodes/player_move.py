@@ -35,6 +35,12 @@ def at_time(t):
     return f"at t = {t:.2f} s"
 
 
+
+#: After the settle time and 5 s of the suite's clock (the report's gyro data is in), a
+#: live evaluator gets this much wall time [s] more for its computation: at load 14 the
+#: two-mode rig's reports took 13-30 s.
+REPORT_WORK = 30.0
+
 class MoveFailed(Exception):
     """A move that cannot go on; the message is what the action result says."""
 
@@ -516,6 +522,7 @@ class MoveRun:
         """The evaluator's report for this move, or None (cancel, shutdown, lost, timeout)."""
         node = self.node
         deadline = node.suite_time.deadline(self.settle + 5.0)
+        working = None          # wall-clock end of the evaluator's work, once the data is in
         while True:
             with node._report_cv:
                 if self.move_id in node._reports:
@@ -525,8 +532,15 @@ class MoveRun:
                 return None
             self._watch_evaluator()
             self._watch_recorder()
-            if "evaluator" in self.lost or deadline.passed():
+            if "evaluator" in self.lost:
                 return None
+            if deadline.passed():
+                # the gyro data is in; what is left is the evaluator's computation, CPU work
+                # on the wall clock (as the shaper's design_timeout), which a busy machine
+                # stretches: a live evaluator gets REPORT_WORK more
+                working = working or time.monotonic() + REPORT_WORK
+                if time.monotonic() > working:
+                    return None
             self.feedback()
 
     def _hold_settle(self):
@@ -572,8 +586,8 @@ class MoveRun:
             elif "evaluator" not in self.lost:
                 report_topic = self.node.resolved(names.REPORT_TOPIC)
                 problems.append(f"move streamed but no {report_topic} for move "
-                                f"{self.move_id} within settle_time + 5 s: is the evaluator "
-                                "running?")
+                                f"{self.move_id} within settle_time + 5 s and {REPORT_WORK:g} s "
+                                "of the evaluator's work: is the evaluator running?")
         elif report is not None and not math.isfinite(report.residual_amplitude):
             problems.append(f"move streamed but not evaluated: {report.message}")
         if report is not None and report.setpoint_stats.missing:
