@@ -21,9 +21,13 @@ def _section(title):
 
 def test_the_interface_list_names_every_interface_file():
     listed = re.search(r"Interfaces \(`zvshape_interfaces/`\):(.*?);", README, re.S).group(1)
+    # the interface package beside the package: inside the checkout, or beside it in a
+    # colcon workspace's src/
+    interfaces = next(d for d in (REPO / "zvshape_interfaces", REPO.parent / "zvshape_interfaces")
+                      if d.is_dir())
     files = {f"{p.parent.name}/{p.stem}" for kind in ("msg", "srv", "action")
-             for p in (REPO / "zvshape_interfaces" / kind).glob(f"*.{kind}")}
-    assert set(re.findall(r"`(\w+/\w+)`", listed)) == files
+             for p in (interfaces / kind).glob(f"*.{kind}")}
+    assert files and set(re.findall(r"`(\w+/\w+)`", listed)) == files
 
 
 def test_the_number_of_topics_in_a_bag_is_the_recorders():

@@ -372,7 +372,7 @@ def test_bad_config_names_field(section, change, match):
 
 
 def test_unknown_config_name_lists_search_path():
-    with pytest.raises(InputError, match=r"config = 'nosuch'.*searched .*rig_nosuch\.yaml"):
+    with pytest.raises(InputError, match=r"config = 'nosuch': must be .*\(no rig_nosuch\.yaml in .*config"):
         load_rig_config("nosuch")
     with pytest.raises(InputError, match=r"file not found"):
         load_rig_config("/nonexistent/rig.yaml")
