@@ -11,14 +11,12 @@ import math
 import time
 import traceback
 
-import numpy as np
-
 from zvshape_interfaces.action import ExecuteMove
 from zvshape_interfaces.msg import MoveEvent, MovePlan
 from zvshape_interfaces.srv import Record
-from zvshape_ros import names, shaping
+from zvshape_ros import names
 from zvshape_ros.nodes import common
-from zvshape_ros.nodes.stream import MoveProgram, program_stats
+from zvshape_ros.nodes.stream import MoveProgram, StopRamp, program_stats
 
 
 def at_time(t):
@@ -475,29 +473,16 @@ class MoveRun:
         ramp = self._unit_stop()
         for lead in (0.02, 0.1, 0.5):
             at = min(prog.index + int(lead * stream.rate), prog.length - 1)
-            p, v = float(prog.position[at]), float(prog.velocity[at])
-            if abs(v) < 1e-9:
-                stop = (np.array([p]), np.array([0.0]), np.array([0.0]))
-            else:
-                stop = (p + v * (ramp.t + ramp.position), v * (1.0 + ramp.velocity),
-                        v * ramp.acceleration)
-            if stream.replace(prog, at, stop):
+            if stream.replace(prog, at, ramp.from_state(prog.position[at], prog.velocity[at])):
                 return True
         return False
 
     def _unit_stop(self):
-        """The stop ramp from 1 m/s to rest: a ZV-shaped versine deceleration, as short as
-        zero vibration allows (1/(2 f_d) per mode plus 0.2 s of versine), smooth in
-        velocity, no swing after it. A stop from v is v times it (the design is linear in
-        the velocity change), so it is designed once per move, before it streams: a
-        cancel on a busy machine is spliced at once, not after a design."""
+        """This move's :class:`~zvshape_ros.nodes.stream.StopRamp`, designed once, before
+        the move streams: a cancel on a busy machine is spliced at once."""
         if self._stop_ramp is None:
-            modes, rate = self.node._modes, self.node.stream.rate
-            duration = self.params["stop_time"] or 0.2 + sum(0.5 / m.fd for m in modes)
-            duration = math.ceil(duration * rate) / rate
-            self._stop_ramp = shaping.design_move("zv", unshaped="versine", use="acceleration",
-                                                  modes=modes, velocity_change=-1.0,
-                                                  duration=duration, rate=rate)
+            self._stop_ramp = StopRamp(self.node._modes, self.params["stop_time"],
+                                       self.node.stream.rate)
         return self._stop_ramp
 
     def _rig_word(self, message):

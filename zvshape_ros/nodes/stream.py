@@ -406,6 +406,39 @@ def retake_ramp(start, end, max_velocity, max_acceleration, rate):
     return ramp
 
 
+class StopRamp:
+    """The stop ramp a move is brought to rest with (cancel, lost rig, shutdown): a
+    ZV-shaped versine deceleration for every mode, as short as zero vibration allows
+    (1/(2 f_d) per mode plus 0.2 s of versine, or ``stop_time`` [s]), smooth in velocity,
+    no swing after it. Designed once from 1 m/s; a stop from v is v times it (the design
+    is linear in the velocity change).
+
+    Examples
+    --------
+    >>> from zvshape_ros.shaping import Mode
+    >>> ramp = StopRamp([Mode.from_damped(1.42, 0.15)], 0.0, 1000.0)
+    >>> p, v, a = ramp.from_state(0.1, 0.2)
+    >>> float(v[0]), abs(float(v[-1])) < 1e-12, bool(p[-1] > 0.1)
+    (0.2, True, True)
+    """
+
+    def __init__(self, modes, stop_time, rate):
+        from zvshape_ros import shaping
+
+        duration = stop_time or 0.2 + sum(0.5 / m.fd for m in modes)
+        duration = math.ceil(duration * rate) / rate
+        self.unit = shaping.design_move("zv", unshaped="versine", use="acceleration",
+                                        modes=modes, velocity_change=-1.0, duration=duration,
+                                        rate=rate)
+
+    def from_state(self, position, velocity):
+        """(position, velocity, acceleration) arrays from that state [m], [m/s] to rest."""
+        p, v, u = float(position), float(velocity), self.unit
+        if abs(v) < 1e-9:
+            return np.array([p]), np.array([0.0]), np.array([0.0])
+        return p + v * (u.t + u.position), v * (1.0 + u.velocity), v * u.acceleration
+
+
 def splice(program, at, stop):
     """Samples ``at`` and after of ``program``'s arrays replaced by the ``stop`` arrays."""
     program.position = np.concatenate([program.position[:at], stop[0]])
