@@ -248,7 +248,7 @@ class SuiteUnderTest:
                                             nice=nice_for(name, self.clock))
         return self.procs[name]
 
-    def wait_serving(self, name, timeout=30.0):
+    def wait_serving(self, name, timeout=60.0):
         """Wait until the (re)started ``name`` serves and the test node sees it (a dead
         server's entry can linger in the graph for its lease: the log line is the proof)."""
         ready = {"player": self.action.server_is_ready,

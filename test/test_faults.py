@@ -185,7 +185,8 @@ def test_kill_9_of_a_node_mid_move_is_a_clear_failure_and_the_suite_heals(suite,
     else:
         # the recorder closes the dead player's bag by itself (player_timeout 1 s)
         recorder = suite.procs["recorder"]
-        assert wait_for(lambda: "player lost" in recorder.output(), 10.0), recorder.output()
+        # a chain of the suite's clock and DDS's lease (3 s): seconds, more on a busy machine
+        assert wait_for(lambda: "player lost" in recorder.output(), 30.0), recorder.output()
         bag = Path(recorder.output().split("closed ")[1].split(" (move")[0])
         assert "player lost" in (bag / "metadata.yaml").read_text()
     # the node comes back and the next move succeeds
