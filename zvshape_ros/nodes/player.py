@@ -46,6 +46,9 @@ SYNC_REST_SPEED = 2e-3
 #: A stream whose newest tick went out later than this [s] is catching up a backlog (a
 #: machine too busy for the realtime rig): no move starts until it is on time again.
 ON_TIME = 0.01
+#: A realtime rig whose state lags the stream by more than this [s] (or rig_timeout, if
+#: longer) cannot keep up: the move is stopped, or not started (:meth:`rig_lag_limit`).
+RIG_BEHIND = 2.0
 #: Once shutdown is requested, every wait of the move ends this long after the request
 #: [s, wall], whatever the simulation's pace: the goal is answered and the process gone
 #: within common.DRAIN_TIMEOUT, below the 5 s after which launch escalates.
@@ -209,13 +212,19 @@ class PlayerNode(common.SuiteNode):
         now = self.stream.epoch_wall_ns + self.stream.seq * self.stream.period_ns
         return max(0.0, (now - stamp) * 1e-9)
 
+    def rig_lag_limit(self):
+        """How far [s] the rig's state may lag the stream: a realtime rig applies each
+        setpoint its latency budget (``realtime_delay``) late on purpose, more after a
+        starved start; ``rig_timeout``, but at least RIG_BEHIND."""
+        return max(self.params["rig_timeout"], RIG_BEHIND)
+
     def _sync_hold(self):
         """Take the measured position as the hold when there is none, or when the rig at
         rest has disagreed with it for SYNC_AFTER (a restarted rig, a refused step).
         Only while nothing streams. Returns the disagreement [m] (NaN without a state)."""
         age, pos, vel = self._carriage_state()
         if age > self.params["rig_timeout"] or self.stream.busy \
-                or self.rig_lag() > self.params["rig_timeout"]:   # stale: not where it is
+                or self.rig_lag() > self.rig_lag_limit():   # stale: not where it is
             self._mismatch_since = None
             return math.nan
         hold = self.stream.hold_position
@@ -327,7 +336,7 @@ class PlayerNode(common.SuiteNode):
             lag = self.rig_lag()
             if age <= self.params["rig_timeout"] and off <= self.params["sync_tolerance"] \
                     and abs(vel) <= SYNC_REST_SPEED and self._stream_late() <= ON_TIME \
-                    and lag <= self.params["rig_timeout"]:
+                    and lag <= self.rig_lag_limit():
                 return
             if deadline.passed() or self._shutting_down.is_set():
                 break
@@ -341,9 +350,9 @@ class PlayerNode(common.SuiteNode):
                                 " (the player streams nothing before it knows where the "
                                 "carriage is)")
                              + "; start the rig simulator (or the rig driver) first")
-        if lag > self.params["rig_timeout"]:
+        if lag > self.rig_lag_limit():
             raise MoveFailed(f"the rig's state is {lag:.2f} s behind the stream (more than "
-                             f"rig_timeout {self.params['rig_timeout']:g} s) "
+                             f"{self.rig_lag_limit():g} s) "
                              f"{self.params['rig_wait']:g} s (rig_wait) after the goal came: the "
                              "machine is too slow for the realtime rig; not moving until it "
                              "keeps up")

@@ -443,10 +443,10 @@ class MoveRun:
                                        f"{carriage} for {age:.2f} s (the rig stopped or "
                                        "restarted, or the network to it is down)")
         lag = node.rig_lag()
-        if lag > self.params["rig_timeout"]:
+        if lag > node.rig_lag_limit():
             return MoveEvent.ABORTED, (f"the rig's state is {lag:.2f} s behind the stream at "
-                                       f"t = {self.t():.2f} s (more than rig_timeout "
-                                       f"{self.params['rig_timeout']:g} s): the machine is too "
+                                       f"t = {self.t():.2f} s (more than "
+                                       f"{node.rig_lag_limit():g} s): the machine is too "
                                        "slow for the realtime rig, which applies the setpoints "
                                        "late")
         return None, ""
