@@ -422,16 +422,25 @@ def test_a_host_too_slow_for_the_realtime_rig_fails_the_move_safely_and_waits_to
             os.kill(child, signal.SIGCONT)
     response = wait_future(suite.node, result, 60.0)
     first = response.result
-    print(f"stream stopped: {stopped}; first move: {first.message}")
-    assert response.status == GoalStatus.STATUS_ABORTED and not first.success, first.message
+    print(f"stream stopped: {stopped}; first move: {first.message!r}\nthe rig: "
+          + " | ".join(ln for ln in suite.procs["rig_simulator"].output().splitlines()
+                       if "behind" in ln or "link" in ln))
     assert "is the evaluator running" not in first.message, first.message
-    if stopped:
+    if stopped and response.status == GoalStatus.STATUS_SUCCEEDED:
+        # Fast DDS's shared memory couples the processes: a stopped participant stalls the
+        # rig's writers too (for up to its port timeout, about 1 s), so the rig may have
+        # stalled with the stream and caught up: then nothing may be lost
+        stats = first.setpoint_stats
+        assert stats.missing == 0 and stats.received == stats.planned, first.message
+    elif stopped:
+        assert response.status == GoalStatus.STATUS_ABORTED, first.message
         # the rig stopped the carriage itself (its watchdog saw the stream stop), or the
         # player saw the rig fall behind and stopped it
         assert "brought the carriage to rest itself" in first.message \
             or any(w in first.message for w in too_slow), first.message
         assert known[0] <= feedback[-1].carriage_position < known[0] + 0.2
     else:
+        assert response.status == GoalStatus.STATUS_ABORTED, first.message
         assert any(w in first.message for w in too_slow), first.message
         assert "nothing moved" in first.message or "not moving" in first.message, first.message
     # the next move waits for rest and an on-time stream and rig

@@ -85,6 +85,20 @@ def trajectory_from_msg(msg):
     return t, pos, vel, acc
 
 
+def merge_rig_stats(old, new):
+    """``RigMoveStats`` of one move that came in two parts: the rig's own stop (its
+    watchdog's, with the reason) closes a move's count, and setpoints of that move that
+    come afterwards (a stream that was stalled, catching up) open a second one. Counts are
+    summed, the reasons kept."""
+    if old is None or old.move_id != new.move_id:
+        return new
+    new.received += old.received
+    new.applied += old.applied
+    new.refused += old.refused
+    new.message = "; ".join(m for m in (old.message, new.message) if m)
+    return new
+
+
 def resample(t, values, rate):
     """Linear interpolation of ``values`` (rows) onto the grid k / rate, 0 <= k/rate <= t[-1]."""
     n = int(math.floor(t[-1] * rate + 1e-9)) + 1

@@ -81,7 +81,8 @@ class EvaluatorNode(common.SuiteNode):
 
     def _on_rig_stats(self, msg):
         with self._stats_lock:
-            self.rig_stats[msg.move_id] = msg
+            self.rig_stats[msg.move_id] = common.merge_rig_stats(
+                self.rig_stats.get(msg.move_id), msg)
             while len(self.rig_stats) > 64:
                 self.rig_stats.popitem(last=False)
 

@@ -48,7 +48,8 @@ SYNC_REST_SPEED = 2e-3
 ON_TIME = 0.01
 #: A realtime rig whose state lags the stream by more than this [s] (or rig_timeout, if
 #: longer) cannot keep up: the move is stopped, or not started (:meth:`rig_lag_limit`).
-RIG_BEHIND = 2.0
+#: Less is a move merely delayed, which still gets its report (settle_time + 5 s).
+RIG_BEHIND = 5.0
 #: Once shutdown is requested, every wait of the move ends this long after the request
 #: [s, wall], whatever the simulation's pace: the goal is answered and the process gone
 #: within common.DRAIN_TIMEOUT, below the 5 s after which launch escalates.
@@ -252,7 +253,8 @@ class PlayerNode(common.SuiteNode):
             self._sync_hold()
 
     def _on_rig_stats(self, msg):
-        self._rig_stats[msg.move_id] = msg
+        self._rig_stats[msg.move_id] = common.merge_rig_stats(self._rig_stats.get(msg.move_id),
+                                                              msg)
         while len(self._rig_stats) > 16:
             self._rig_stats.pop(next(iter(self._rig_stats)))
 
