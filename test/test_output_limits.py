@@ -132,9 +132,8 @@ def test_the_trajectory_controller_hand_off_never_steps(ros_node, seed):
     apart than the limit, and a controller that takes each trajectory when it is
     published (the lead of MIN_LEAD covers the transport) goes from its state to the first
     point within the limit: after a retaken hold (it may be at either position), after a
-    program that jumped (clamped, ending at rest), on a splice (sent from just ahead of
-    the controller's sample, so it joins the same path). Between the points, the spline
-    is the controller's own."""
+    program that jumped (clamped, ending at rest), on a splice (its stop clamped from the
+    point before it). Between the points, the spline is the controller's own."""
     from trajectory_msgs.msg import JointTrajectory
 
     from zvshape_ros.nodes import qos

@@ -580,6 +580,9 @@ class MoveRun:
             problems.append(f"the rig missed {st.missing} of {st.planned} setpoints (received "
                             f"{st.received}; late or lost on the way: is the link fast "
                             "enough?)")
+            said = self.node._rig_stats.get(self.move_id)
+            if said is not None and said.message and said.message not in "; ".join(problems):
+                problems.append(f"the rig reports: {said.message}")   # its own stop
         problems += [text for text in self.lost.values() if text not in problems]
         result.success = kind == MoveEvent.FINISHED and not problems
         # a swinging start is said, not failed: the move ran as asked (swinging_start)

@@ -152,7 +152,6 @@ class TrajectoryOutput:
         self._vmax, self._amax = max_velocity, max_acceleration
         self._last = None            # the last position sent to the controller [m]
         self._sent = None            # the move's (position, velocity, acceleration) as sent
-        self._first_sent = 0         # the sample its first trajectory starts at
         self.clamped = 0             # points clamped to the axis' speed limit
         self._stop = threading.Event()
         self.seq = 0
@@ -218,9 +217,7 @@ class TrajectoryOutput:
         return program
 
     def replace(self, program, at, stop):
-        """Replace the program from sample ``at`` on by ``stop`` and send the rest of the
-        move: from a sample just ahead of the controller's (the points up to ``at``
-        unchanged), so the controller's spline from its state joins the same path."""
+        """Replace the program from sample ``at`` on by ``stop`` and send that part."""
         with self._lock:
             if self._program is not program:
                 return False
@@ -228,8 +225,7 @@ class TrajectoryOutput:
             if now > at - SPLICE_MARGIN * self.rate:
                 return False
             splice(program, at, stop)
-            first = max(self._first_sent, min(at, now + int(math.ceil(SPLICE_MARGIN * self.rate))))
-        self._send(program, first, self._first_seq + first, at)
+        self._send(program, at, self._first_seq + at, at)
         return True
 
     def _send(self, program, first, seq, at=None):
@@ -257,8 +253,6 @@ class TrajectoryOutput:
         if at is None and k > 0 and (self._sent[1][k] or self._sent[2][k]):
             # a program that starts moving: the controller approaches the hold at rest
             first, seq = k - 1, seq - 1
-        if at is None:
-            self._first_sent = first
         msg = trajectory_message(self.joints, self.epoch_wall_ns + seq * self.period_ns,
                                  self.rate, *(arr[first:] for arr in self._sent), self.every)
         self._pub.publish(msg)
