@@ -162,7 +162,10 @@ def test_kill_9_of_a_node_mid_move_is_a_clear_failure_and_the_suite_heals(suite,
         # the trajectory is already in the player: the move completes
         assert status == GoalStatus.STATUS_SUCCEEDED, result.message
     elif name == "rig_simulator":
-        assert status == GoalStatus.STATUS_ABORTED and "rig lost at t = 1." in result.message
+        assert status == GoalStatus.STATUS_ABORTED and "rig lost at t = " in result.message
+        # the rig's last state, applied a window (20 ms) behind the stream the kill came by
+        lost_t = float(result.message.split("rig lost at t = ")[1].split(" s")[0])
+        assert 0.9 < lost_t < 1.5, result.message
         # the lockstep rig is the suite's clock: its clock is taken for stopped (rather
         # than slowed down by a busy machine) after CLOCK_STALL, then rig_timeout counts
         assert said is not None and said < CLOCK_STALL + SAID_WITHIN, said

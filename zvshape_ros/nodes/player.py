@@ -46,10 +46,11 @@ SYNC_REST_SPEED = 2e-3
 #: A stream whose newest tick went out later than this [s] is catching up a backlog (a
 #: machine too busy for the realtime rig): no move starts until it is on time again.
 ON_TIME = 0.01
-#: A realtime rig whose state lags the stream by more than this [s] (or rig_timeout, if
-#: longer) cannot keep up: the move is stopped, or not started (:meth:`rig_lag_limit`).
-#: Less is a move merely delayed, which still gets its report (settle_time + 5 s).
-RIG_BEHIND = 5.0
+#: A realtime rig whose state lags the stream by more than this [s] cannot keep up: the
+#: move is stopped, or not started (:meth:`rig_lag_limit`). Less is a move delayed (the
+#: rig applies every setpoint by its number), which still gets its report (the settle
+#: time, 5 s and the evaluator's REPORT_WORK).
+RIG_BEHIND = 30.0
 #: Once shutdown is requested, every wait of the move ends this long after the request
 #: [s, wall], whatever the simulation's pace: the goal is answered and the process gone
 #: within common.DRAIN_TIMEOUT, below the 5 s after which launch escalates.
@@ -224,8 +225,7 @@ class PlayerNode(common.SuiteNode):
         rest has disagreed with it for SYNC_AFTER (a restarted rig, a refused step).
         Only while nothing streams. Returns the disagreement [m] (NaN without a state)."""
         age, pos, vel = self._carriage_state()
-        if age > self.params["rig_timeout"] or self.stream.busy \
-                or self.rig_lag() > self.rig_lag_limit():   # stale: not where it is
+        if age > self.params["rig_timeout"] or self.stream.busy:
             self._mismatch_since = None
             return math.nan
         hold = self.stream.hold_position

@@ -452,13 +452,14 @@ class MoveRun:
         return None, ""
 
     def _rig_last_t(self, age):
-        """The move's time of the rig's newest state: from its stamp where the rig stamps
-        on the stream's time line (the setpoint it applied, stamped a period later), else
-        the move's time ``age`` ago (a lockstep rig's clock stands still once it is gone,
-        and with it the move's time)."""
+        """The move's time when the rig was last heard of: on a lockstep rig's clock (which
+        stands still once it is gone, and with it the move's time) from its newest state's
+        stamp (the setpoint it applied, stamped a period later); on the wall clock the
+        move's time ``age`` ago (a realtime rig's states lag by its latency budget)."""
         node, prog = self.node, self.prog
         msg = node._carriage.msg
-        if msg is not None and prog is not None and prog.started and node.rig_follows():
+        if msg is not None and prog is not None and prog.started and node._sim_time \
+                and node.rig_follows():
             stamp = common.stamp_ns(msg.header.stamp)
             return (stamp - prog.start_stamp_ns - node.stream.period_ns) * 1e-9
         return self.t() - age
