@@ -140,7 +140,7 @@
     settling_threshold_deg: 0.5
     # gyro samples kept (in [1, 3600] s; read-only)
     history: 60.0
-    # rig config whose modes decompose a two-mode crane's hook and payload gyros into a per-mode report (issue 13); none or a one-mode rig: no report (read-only)
+    # rig config whose modes decompose a two-mode crane's hook and payload gyros into a per-mode report; none or a one-mode rig: no report (read-only)
     rig_config: none
 
 /**/zvshape_recorder:

@@ -60,21 +60,21 @@ LEGACY_TRAJECTORY_TOPIC = "planned_trajectory"
 
 JOINT = "carriage"
 
-# --- issue 13 (two-mode crane): relative names, resolved in the nodes' namespace ---
+# --- the two-mode crane: relative names, resolved in the nodes' namespace ---
 PAYLOAD_GYRO_TOPIC = "payload/gyro"      # sensor_msgs/Imu of the payload's gyro (1 kHz)
 MODAL_REPORT_TOPIC = "modal_report"      # ModalReport per move, latched (depth 1)
 
-# --- issue 11 §2/§3: trajectory controllers and the live view (relative names) ---
+# --- trajectory controllers and the live view (relative names) ---
 #: where a ros2_control JointTrajectoryController named carriage_controller listens
 CONTROLLER_TRAJECTORY_TOPIC = "carriage_controller/joint_trajectory"
 #: where a joint_state_broadcaster publishes (every joint of the controller manager)
 JOINT_STATES_TOPIC = "joint_states"
 VIEWER_NODE = "zvshape_viewer"
 
-# --- issue 12: the player's setpoint loop in a process of its own (nodes/stream_proc.py) ---
+# --- the player's setpoint loop in a process of its own (nodes/stream_proc.py) ---
 PLAYER_STREAM_NODE = "player_stream"
 
-# --- issue 11 §1: shape any trajectory (relative names: resolved in the node's namespace) ---
+# --- shape any trajectory (relative names: resolved in the node's namespace) ---
 SHAPE_SERVICE = "shape_trajectory"
 SHAPE_IN_TOPIC = "shaper/trajectory_in"
 SHAPE_OUT_TOPIC = "shaper/trajectory_shaped"
@@ -89,7 +89,7 @@ SUITE_CLOCK_TOPIC = "clock"
 #: The ``--ros-args -r`` rule that does it.
 CLOCK_REMAP = f"{CLOCK_TOPIC}:={SUITE_CLOCK_TOPIC}"
 
-# --- namespaces (issue 10 §2) ---
+# --- namespaces ---
 #: Where the suite's nodes are unless a ``__ns`` remap moves them (bags recorded before
 #: names were relative hold ``/zvshape/...`` too).
 DEFAULT_NAMESPACE = "/zvshape"

@@ -1,4 +1,4 @@
-"""Residual per angle and per mode of a two-mode crane (issue 13), from its two gyros.
+"""Residual per angle and per mode of a two-mode crane, from its two gyros.
 
 After t_f the carriage is at rest and the linearised hook/payload system swings freely:
 

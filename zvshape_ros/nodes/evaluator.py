@@ -50,7 +50,7 @@ class EvaluatorNode(common.SuiteNode):
         self.create_subscription(RigMoveStats, names.RIG_STATS_TOPIC, self._on_rig_stats,
                                  qos.EVENT_QOS)
         self._angle = PendulumAngle()
-        # issue 13: per-angle and per-mode report on a two-mode rig (None otherwise)
+        # per-angle and per-mode report on a two-mode rig (None otherwise)
         self.modal = ModalEvaluator.create(self, self.params["rig_config"], self.params["history"])
         self.get_logger().info(f"integrating {self.resolved(names.GYRO_TOPIC)} into {self.resolved(names.THETA_TOPIC)}")
 

@@ -128,7 +128,7 @@ SHAPER = (
           100000),
     Param("design_workers", 2, "design processes (a design that runs over its time is killed "
           "with its process)", 1, 16, dynamic=False),
-    # issue 11 §1: the joints ShapeTrajectory and the trajectory filter accept
+    # the joints ShapeTrajectory and the trajectory filter accept
     Param("shape_joints", ["carriage"], "joint names a trajectory to shape may name (each is "
           "held to the stroke, velocity and acceleration limits above)"),
 )
@@ -256,7 +256,7 @@ EVALUATOR = (
     Param("settling_threshold_deg", 0.5, "settled below this |theta|", 0.0, 90.0, unit="deg"),
     Param("history", 60.0, "gyro samples kept", 1.0, 3600.0, dynamic=False, unit="s"),
     Param("rig_config", "none", "rig config whose modes decompose a two-mode crane's hook and "
-          "payload gyros into a per-mode report (issue 13); none or a one-mode rig: no report",
+          "payload gyros into a per-mode report; none or a one-mode rig: no report",
           dynamic=False),
 )
 

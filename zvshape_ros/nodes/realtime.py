@@ -1,4 +1,4 @@
-"""Process settings that keep the player's 1 kHz loop on time (issue 12).
+"""Process settings that keep the player's 1 kHz loop on time.
 
 Measured with ``bench/bench_ticks.py`` (the loop traced from inside): the late ticks of
 the setpoint loop are ticks whose ``time.sleep`` came back late while the thread was not

@@ -57,7 +57,7 @@ STREAMS = {
     names.GYRO_TOPIC: (Imu, "sensor_msgs/msg/Imu"),
     names.THETA_TOPIC: (PendulumAngle, "zvshape_interfaces/msg/PendulumAngle"),
     names.TRUTH_TOPIC: (JointState, "sensor_msgs/msg/JointState"),
-    names.PAYLOAD_GYRO_TOPIC: (Imu, "sensor_msgs/msg/Imu"),  # issue 13: two-mode rig only
+    names.PAYLOAD_GYRO_TOPIC: (Imu, "sensor_msgs/msg/Imu"),  # two-mode rig only
 }
 #: Per-move messages (each carries move_id): relative topic -> (type, bag type name, QoS)
 PER_MOVE = {

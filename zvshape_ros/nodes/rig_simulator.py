@@ -76,7 +76,7 @@ class RigSimulatorNode(common.SuiteNode):
         self.gyro_pub = self.create_publisher(Imu, names.GYRO_TOPIC, qos.STREAM_QOS)
         self.carriage_pub = self.create_publisher(JointState, names.CARRIAGE_TOPIC, qos.STREAM_QOS)
         self.truth_pub = self.create_publisher(JointState, names.TRUTH_TOPIC, qos.STREAM_QOS)
-        # issue 13: a hook and a payload gyro on the two-mode crane
+        # a hook and a payload gyro on the two-mode crane
         self.payload_gyro = PayloadGyro(self, self.config) if is_two_mode(self.config) else None
         self.stats_pub = self.create_publisher(RigMoveStats, names.RIG_STATS_TOPIC, qos.EVENT_QOS)
         self._tally = MoveTally()

@@ -1,4 +1,4 @@
-"""The shaper's ShapeTrajectory service and trajectory filter (issue 11 §1): thin glue.
+"""The shaper's ShapeTrajectory service and trajectory filter: thin glue.
 
 Both take a ``trajectory_msgs/JointTrajectory``, hand it as plain lists to a design
 worker of the shaper's pool (:mod:`zvshape_ros.nodes.shape_job`: the shaping library's

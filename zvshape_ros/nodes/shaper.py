@@ -98,7 +98,7 @@ class ShaperNode(common.SuiteNode):
         self._cb = ReentrantCallbackGroup()
         self.srv = self.create_service(PlanMove, names.PLAN_SERVICE, self.on_plan,
                                        qos_profile=qos.SERVICE_QOS, callback_group=self._cb)
-        self.shape = ShapeServer(self, self.pool, self._cb, LIMIT_PARAMS)  # issue 11 §1
+        self.shape = ShapeServer(self, self.pool, self._cb, LIMIT_PARAMS)  # ShapeTrajectory and the filter
         self.get_logger().info(
             f"serving {self.resolved(names.PLAN_SERVICE)}; modes f_d={self.params['mode_frequencies']} Hz, "
             f"zeta={self.params['damping_ratios']}; {self.params['design_workers']} design "

@@ -1,4 +1,4 @@
-"""The player's setpoint loop in a process of its own, holding only the publisher (issue 12).
+"""The player's setpoint loop in a process of its own, holding only the publisher.
 
 Traced from inside (``bench/bench_ticks.py``), the loop's late ticks in the player's
 process were ticks waiting for the GIL, held by the player's other threads (the action

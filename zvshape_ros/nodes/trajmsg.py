@@ -1,4 +1,4 @@
-"""Sampled trajectories <-> messages, fast (issue 12).
+"""Sampled trajectories <-> messages, fast.
 
 A 2 s move at 1 kHz is 2,001 ``JointTrajectoryPoint`` messages. Building them through
 their constructors took about 25 ms on these machines (each ``__init__`` parses keyword

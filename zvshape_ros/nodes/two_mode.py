@@ -1,4 +1,4 @@
-"""Glue of the two-mode crane (issue 13) for the rig simulator and the evaluator nodes.
+"""Glue of the two-mode crane for the rig simulator and the evaluator nodes.
 
 - :class:`PayloadGyro`: the rig simulator's second ``sensor_msgs/Imu`` (the payload's
   gyro, :data:`~zvshape_ros.names.PAYLOAD_GYRO_TOPIC`), published beside the hook's.

@@ -468,7 +468,7 @@ def load_rig_config(path_or_name="measured"):
     if not isinstance(doc, dict) or "rig" not in doc:
         raise InputError("config", str(path), "a YAML mapping with a top-level 'rig' key")
     name = path.stem[4:] if path.stem.startswith("rig_") else path.stem
-    for section, loader in SECTION_LOADERS.items():  # issue 13: e.g. the two-mode crane
+    for section, loader in SECTION_LOADERS.items():  # e.g. the two-mode crane
         if isinstance(doc["rig"], dict) and section in doc["rig"]:
             return loader(doc["rig"], name)
     return rig_config_from_dict(doc["rig"], name)

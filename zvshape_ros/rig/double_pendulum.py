@@ -1,4 +1,4 @@
-"""A two-mode crane: carriage, hook and payload on two cables (issue 13), one tick at a time.
+"""A two-mode crane: carriage, hook and payload on two cables, one tick at a time.
 
 Model
 -----

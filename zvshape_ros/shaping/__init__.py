@@ -12,8 +12,8 @@ error type, :class:`zvshape_ros.errors.InputError`.
 import importlib
 
 #: Where each public name lives. Imported on first use (PEP 562), so a node that needs
-#: only ``METHODS`` does not import the design modules.  (The library imports numpy only
-#: since issue 11 §4: ``_numeric`` replaces scipy's brentq, fsolve, lfilter and expm, which
+#: only ``METHODS`` does not import the design modules.  (The library imports numpy only:
+#: ``_numeric`` replaces scipy's brentq, fsolve, lfilter and expm, which
 #: cost ~0.9 s of imports, several s under load.)
 _HOME = {
     "design": ("USES", "Trajectory", "design_move"),
