@@ -136,18 +136,19 @@ class ShaperNode(common.SuiteNode):
                                           "retry later")
         why = self.modes_problem(request.move.mode_frequencies, request.move.damping_ratios)
         if why:
-            return self._refuse(response, why)
+            return self._refuse(response, why, "mode_frequencies")
         future = Future(executor=self.executor)
         future.add_done_callback(lambda _: None)  # completing it from a pool thread wakes us
         self.pool.submit(self.job(request.move), future.set_result)
         outcome = await future
         if outcome[0] == "ok":
             return self._answer(request, response, outcome[1])
-        return self._refuse(response, outcome[-1])
+        return self._refuse(response, outcome[-1], outcome[1] if outcome[0] == "refused" else "")
 
-    def _refuse(self, response, message):
+    def _refuse(self, response, message, field=""):
         response.success = False
         response.message = message
+        response.field = field or ""
         self.get_logger().warning(f"refused: {message}")
         return response
 
