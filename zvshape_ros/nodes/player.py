@@ -18,7 +18,9 @@ import time
 
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import MultiThreadedExecutor
+from rclpy.task import Future
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
@@ -27,34 +29,26 @@ from zvshape_interfaces.msg import (MoveEvent, MovePlan, PendulumAngle, Recorder
                                     ResidualReport, RigMoveStats, Setpoint)
 from zvshape_interfaces.srv import PlanMove, Record
 from zvshape_ros import names, shaping
-from zvshape_ros.nodes import common, qos, realtime, trajmsg
+from zvshape_ros.nodes import common, qos, realtime
 from zvshape_ros.nodes.parameters import Parameters
-from zvshape_ros.nodes.player_move import MoveFailed, MoveRun
+from zvshape_ros.nodes.player_machine import SYNC_REST_SPEED, Move
+from zvshape_ros.nodes.player_ports import MovePort, MoveView
 from zvshape_ros.nodes.player_rest import SwingMeter
 from zvshape_ros.nodes.player_trajectory import TrajectoryOutput, joint_index
 from zvshape_ros.nodes.stream import SetpointStream
 from zvshape_ros.nodes.stream_proc import StreamProcess
 
-#: A carriage slower than this is at rest (for taking its position as the hold) [m/s].
-REST_SPEED = 1e-4
 #: The rig at rest must disagree with the hold this long before the hold is retaken [s].
 SYNC_AFTER = 0.5
-#: At rest for retaking the hold: slower than this [m/s]. A PI carriage at rest
-#: limit-cycles by an encoder count or two (seen: +-0.3 mm/s about where the rig's own stop
-#: left it), which REST_SPEED would take for motion forever.
-SYNC_REST_SPEED = 2e-3
-#: A stream whose newest tick went out later than this [s] is catching up a backlog (a
-#: machine too busy for the realtime rig): no move starts until it is on time again.
-ON_TIME = 0.01
 #: A realtime rig whose state lags the stream by more than this [s] cannot keep up: the
-#: move is stopped, or not started (:meth:`rig_lag_limit`). Less is a move delayed (the
-#: rig applies every setpoint by its number), which still gets its report (the settle
-#: time, 5 s and the evaluator's REPORT_WORK).
+#: move is stopped, or not started (:meth:`PlayerNode.rig_lag_limit`). Less is a move
+#: delayed (the rig applies every setpoint by its number), which still gets its report.
 RIG_BEHIND = 30.0
-#: Once shutdown is requested, every wait of the move ends this long after the request
-#: [s, wall], whatever the simulation's pace: the goal is answered and the process gone
-#: within common.DRAIN_TIMEOUT, below the 5 s after which launch escalates.
-SHUTDOWN_WAIT = 2.5
+#: The move's state machine is stepped this often [s, steady clock]: the finest of the
+#: waits it replaced (5-20 ms), and 1 % of a core for the timer.
+STEP = 0.01
+#: With no move, the hold is checked against the carriage every this many steps.
+IDLE_SYNC_STEPS = 5
 
 
 class _Polled:
@@ -91,12 +85,12 @@ class PlayerNode(common.SuiteNode):
                                                 qos_profile=qos.SERVICE_QOS)
         self._lock = threading.Lock()
         self._reserved = False        # a goal (or topic trajectory) holds the stream
-        self._shutting_down = threading.Event()
-        self._shutdown_at = math.inf  # monotonic time shutdown was requested
+        self._shutdown_at = None      # steady time shutdown was requested
         self._last_id = 0
         self._mismatch_since = None
         self._reports = {}
-        self._report_cv = threading.Condition()
+        self._move, self._move_done = None, None   # the move being stepped, its answer
+        self._idle_steps = 0
         # The 1 kHz carriage and angle streams are only polled (newest sample) on a node no
         # executor spins: a callback per message would take the GIL 2000 times a second
         # away from the setpoint loop.
@@ -112,7 +106,8 @@ class PlayerNode(common.SuiteNode):
         self._recorder = _Polled(self.monitor, RecorderStatus, names.RECORDER_STATUS_TOPIC, now)
         self.swing = SwingMeter()     # the angle's rates as polled: is the pendulum at rest?
         self._poll_lock = threading.Lock()
-        #: set once the rig showed it stamps its own clock, not the stream's (MoveRun)
+        #: set once the rig showed it stamps its own clock, not the stream's (a move's
+        #: ``follow`` state)
         self.rig_own_clock = False
         self.create_subscription(ResidualReport, names.REPORT_TOPIC, self._on_report,
                                  qos.STATE_QOS, callback_group=self._io)
@@ -122,8 +117,9 @@ class PlayerNode(common.SuiteNode):
                                  qos.EVENT_QOS, callback_group=self._io)
         self.create_subscription(JointTrajectory, names.TRAJECTORY_IN_TOPIC, self._on_trajectory,
                                  qos.COMMAND_QOS, callback_group=self._cb)
-        self._modes = [shaping.Mode.from_damped(1.42, 0.15)]
-        sim_time = self._sim_time = self.get_parameter("use_sim_time").value
+        #: the modes of the latest plan (a stop ramp, the rest meter): the shaper's default
+        self.modes = [shaping.Mode.from_damped(1.42, 0.15)]
+        sim_time = self.sim_time = self.get_parameter("use_sim_time").value
         if self.to_controller:
             self.stream = TrajectoryOutput(self, p["rate"], p["trajectory_topic"], p["joint_names"],
                                            p["trajectory_rate"], logger=self.get_logger(),
@@ -146,7 +142,8 @@ class PlayerNode(common.SuiteNode):
         self.stream.start()
         if not p["stream_process"]:
             realtime.tune_interpreter()
-        self.create_timer(0.05, self._tick, callback_group=self._io)
+        self.create_timer(STEP, self._step, callback_group=self._io,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.action = ActionServer(
             self, ExecuteMove, names.EXECUTE_ACTION, execute_callback=self._execute,
             goal_callback=self._on_goal, cancel_callback=lambda handle: CancelResponse.ACCEPT,
@@ -170,7 +167,7 @@ class PlayerNode(common.SuiteNode):
             if theta is not None:
                 self.swing.add(common.stamp_ns(theta.header.stamp), theta.rate)
 
-    def _carriage_state(self):
+    def carriage_state(self):
         """(age [s], position [m], velocity [m/s]) of the newest carriage state."""
         self._poll()
         msg = self._carriage.msg
@@ -180,8 +177,20 @@ class PlayerNode(common.SuiteNode):
         vel = msg.velocity[j] if len(msg.velocity) > j else 0.0
         return self._carriage.age(), msg.position[j], vel
 
-    def rig_age(self):
-        return self._carriage_state()[0]
+    def carriage_stamp_ns(self):
+        msg = self._carriage.msg
+        return None if msg is None else common.stamp_ns(msg.header.stamp)
+
+    def theta_state(self):
+        """(age [s], angle [rad]) of the newest pendulum angle (NaN without one)."""
+        self._poll()
+        msg = self._theta.msg
+        return self._theta.age(), (math.nan if msg is None else float(msg.angle))
+
+    def recorder_state(self):
+        """(newest RecorderStatus or None, when it came [s of the suite's time] or None)."""
+        self._poll()
+        return self._recorder.msg, self._recorder.seen
 
     def rig_follows(self):
         """True if the newest carriage state is stamped on the stream's time line (one of
@@ -208,7 +217,7 @@ class PlayerNode(common.SuiteNode):
         rig stamps on the stream's time line on the wall clock (a realtime rig); 0
         otherwise. A lockstep rig sets the pace itself (the stream waits for it); a
         realtime rig on a host too slow for it falls behind and applies setpoints late."""
-        if self._sim_time or not self.rig_follows():
+        if self.sim_time or not self.rig_follows():
             return 0.0
         stamp = common.stamp_ns(self._carriage.msg.header.stamp)
         now = self.stream.epoch_wall_ns + self.stream.seq * self.stream.period_ns
@@ -220,11 +229,11 @@ class PlayerNode(common.SuiteNode):
         starved start; ``rig_timeout``, but at least RIG_BEHIND."""
         return max(self.params["rig_timeout"], RIG_BEHIND)
 
-    def _sync_hold(self):
+    def sync_hold(self):
         """Take the measured position as the hold when there is none, or when the rig at
         rest has disagreed with it for SYNC_AFTER (a restarted rig, a refused step).
         Only while nothing streams. Returns the disagreement [m] (NaN without a state)."""
-        age, pos, vel = self._carriage_state()
+        age, pos, vel = self.carriage_state()
         if age > self.params["rig_timeout"] or self.stream.busy:
             self._mismatch_since = None
             return math.nan
@@ -248,37 +257,38 @@ class PlayerNode(common.SuiteNode):
             return 0.0
         return off
 
-    def _tick(self):
-        if not self._reserved:
-            self._sync_hold()
-
     def _on_rig_stats(self, msg):
         self._rig_stats[msg.move_id] = common.merge_rig_stats(self._rig_stats.get(msg.move_id),
                                                               msg)
         while len(self._rig_stats) > 16:
             self._rig_stats.pop(next(iter(self._rig_stats)))
 
+    def rig_stats(self, move_id):
+        return self._rig_stats.get(move_id)
+
     def _on_report(self, msg):
-        with self._report_cv:
+        with self._lock:
             self._reports[msg.move_id] = msg
             while len(self._reports) > 16:
                 self._reports.pop(next(iter(self._reports)))
-            self._report_cv.notify_all()
 
-    # --- goals ---
+    def take_report(self, move_id):
+        with self._lock:
+            return self._reports.pop(move_id, None)
+
+    def shutdown_since(self):
+        return self._shutdown_at
+
+    # --- moves ---
     def _reserve(self):
         """Reserve the stream for one move; the reason it is not free, or ""."""
         with self._lock:
-            if self._shutting_down.is_set():
+            if self._shutdown_at is not None:
                 return "the player is shutting down"
             if self._reserved:
                 return "a move is executing (one goal at a time)"
             self._reserved = True
             return ""
-
-    def _release(self):
-        with self._lock:
-            self._reserved = False
 
     def _on_goal(self, goal_request):
         why = self._reserve()
@@ -287,137 +297,43 @@ class PlayerNode(common.SuiteNode):
             return GoalResponse.REJECT
         return GoalResponse.ACCEPT
 
-    def _wait(self, done, timeout, on_wait=None):
-        """Wait for ``done()`` for at most ``timeout`` [s] (less once shutting down),
-        calling ``on_wait()`` every 50 ms (the goal's feedback goes on meanwhile)."""
-        deadline = self.suite_time.deadline(timeout)
-        while not done() and not deadline.passed():
-            if self._shutting_down.is_set() and \
-                    time.monotonic() > self._shutdown_at + SHUTDOWN_WAIT:
-                break
-            time.sleep(0.005)
-            if on_wait is not None:
-                on_wait()
-        return done()
-
-    def _call(self, client, request, what, attempts=1, on_wait=None):
-        """Call a service; MoveFailed in one line naming it if it does not answer.
-
-        Each attempt waits for the service to be there first (within ``service_wait`` in
-        all): a request sent to a server that died is lost, and a killed node stays in
-        the graph for the discovery lease (3 s with the shipped profile)."""
-        timeout = self.params["service_timeout"]
-        deadline = self.suite_time.deadline(self.params["service_wait"])
-        for attempt in range(attempts):
-            if not self._wait(client.service_is_ready, max(deadline.remaining(), 0.1), on_wait):
-                raise MoveFailed(f"{what} {client.srv_name} is not available: is its node "
-                                 "running?")
-            future = client.call_async(request)
-            if self._wait(future.done, timeout, on_wait):
-                return future.result()
-            client.remove_pending_request(future)
-            if attempt + 1 < attempts:
-                self.get_logger().warning(f"{what} {client.srv_name} did not answer within "
-                                          f"{timeout:g} s; calling it once more")
-        raise MoveFailed(f"{what} {client.srv_name} did not answer within {timeout:g} s"
-                         + (f" ({attempts} calls)" if attempts > 1 else ""))
-
-    def _stream_late(self):
-        """How late the stream's newest tick went out [s] (0 on a simulated clock, which
-        sets the pace itself, and for a trajectory controller)."""
-        return getattr(self.stream, "lateness_ns", 0) * 1e-9
-
-    def _wait_for_rig(self, on_wait=None):
-        """A fresh carriage state at rest that agrees with the hold, and a stream on time
-        (not catching up: the machine keeps up with the realtime rig again), within
-        ``rig_wait``."""
-        deadline = self.suite_time.deadline(self.params["rig_wait"])
-        while True:
-            off = self._sync_hold()
-            age, _, vel = self._carriage_state()
-            lag = self.rig_lag()
-            if age <= self.params["rig_timeout"] and off <= self.params["sync_tolerance"] \
-                    and abs(vel) <= SYNC_REST_SPEED and self._stream_late() <= ON_TIME \
-                    and lag <= self.rig_lag_limit():
-                return
-            if deadline.passed() or self._shutting_down.is_set():
-                break
-            time.sleep(0.02)
-            if on_wait is not None:
-                on_wait()
-        if age > self.params["rig_timeout"]:
-            raise MoveFailed(f"no rig: no {self.resolved(self.carriage_topic)} received for "
-                             f"{'ever' if math.isinf(age) else f'{age:.1f} s'}"
-                             + ("" if self.stream.hold_position is not None else
-                                " (the player streams nothing before it knows where the "
-                                "carriage is)")
-                             + "; start the rig simulator (or the rig driver) first")
-        if lag > self.rig_lag_limit():
-            raise MoveFailed(f"the rig's state is {lag:.2f} s behind the stream (more than "
-                             f"{self.rig_lag_limit():g} s) "
-                             f"{self.params['rig_wait']:g} s (rig_wait) after the goal came: the "
-                             "machine is too slow for the realtime rig; not moving until it "
-                             "keeps up")
-        _, pos, vel = self._carriage_state()
-        if abs(vel) > SYNC_REST_SPEED:
-            raise MoveFailed(f"the carriage still moves at {vel:.4f} m/s {self.params['rig_wait']:g} "
-                             "s (rig_wait) after the goal came: not starting a move from motion")
-        if self._stream_late() > ON_TIME:
-            raise MoveFailed(f"the setpoint stream runs {self._stream_late() * 1e3:.0f} ms behind "
-                             f"its deadlines (more than {ON_TIME * 1e3:g} ms) {self.params['rig_wait']:g} s "
-                             "(rig_wait) after the goal came: the machine is too busy for the "
-                             "realtime rig; not moving until the stream is on time")
-        raise MoveFailed(f"the carriage is at {pos:.5f} m but the player holds "
-                         f"{self.stream.hold_position:.5f} m (more than sync_tolerance "
-                         f"{self.params['sync_tolerance']:g} m apart, and not at rest): not "
-                         "moving until the two agree")
-
-    def _plan(self, move, on_wait=None):
-        request = PlanMove.Request()
-        request.move = move
-        request.move.start_position = self.stream.hold_position
-        request.move.sample_rate = self.stream.rate
-        request.arrays_only = True     # no message per sample: answered in milliseconds
-        plan = self._call(self.plan_client, request, "the shaper service", attempts=2,
-                          on_wait=on_wait)
-        if not plan.success:
-            raise MoveFailed(f"shaper refused the move: {plan.message}")
-        if plan.mode_frequencies:
-            self._modes = [shaping.Mode.from_damped(f, z) for f, z in
-                           zip(plan.mode_frequencies, plan.damping_ratios)]
-        try:
-            t, pos, vel, acc = trajmsg.arrays_from_plan(plan)
-        except ValueError as err:
-            raise MoveFailed(f"the shaper's plan is unusable: {err}") from None
-        # the MovePlan topic (and its bag) carries the points, as before
-        stamp = plan.trajectory.header.stamp
-        plan.trajectory = trajmsg.trajectory_to_msg(t, pos, vel, acc)
-        plan.trajectory.header.stamp = stamp
-        return request.move, plan, (pos, vel, acc)
-
-    def _check_playable(self, pos, vel):
-        hold, tol = self.stream.hold_position, self.params["sync_tolerance"]
-        if abs(pos[0] - hold) > tol:
-            raise MoveFailed(f"points[0].positions = {pos[0]:.5f} m: must start at the held "
-                             f"position {hold:.5f} m (within sync_tolerance {tol:g} m)")
-        for k in (0, -1):
-            if abs(vel[k]) > REST_SPEED:
-                raise MoveFailed(
-                    f"velocity at the {'start' if k == 0 else 'end'} = {vel[k]:.4g} m/s: must be 0 "
-                    "(a move goes from rest to rest; a use = acceleration design changes the "
-                    "velocity by velocity_change and ends moving)")
-
-    def _new_move_id(self):
+    def new_move_id(self):
         """Microseconds since the epoch, strictly increasing: unique across restarts."""
         with self._lock:
             self._last_id = max(self._last_id + 1, time.time_ns() // 1000)
             return self._last_id
 
-    def _execute(self, goal_handle):
-        try:
-            return MoveRun(self, goal_handle).execute()
-        finally:
-            self._release()
+    def _begin(self, goal=None, ready=None, done=None):
+        """Hand the reserved stream to a move; the step timer runs it to its end."""
+        move = Move(MoveView(self), MovePort(self), self.stream, self.params, self.suite_time,
+                    time.monotonic, goal=goal, ready=ready)
+        with self._lock:
+            self._move, self._move_done = move, done
+
+    def _step(self):
+        """The one place a move advances: one step of its state machine."""
+        move = self._move
+        if move is None:
+            self._idle_steps += 1
+            if self._idle_steps % IDLE_SYNC_STEPS == 0 and not self._reserved:
+                self.sync_hold()
+            return
+        if not move.step():
+            return
+        with self._lock:
+            done, self._move, self._move_done = self._move_done, None, None
+            self._reserved = False
+        if done is not None:
+            done.set_result(move.result)
+        elif move.failure is not None:
+            self.get_logger().error(f"trajectory on {self.resolved(names.TRAJECTORY_IN_TOPIC)} "
+                                    f"refused: {move.failure[1]}")
+
+    async def _execute(self, goal_handle):
+        done = Future(executor=self.executor)
+        done.add_done_callback(lambda _: None)  # completing it from the step timer wakes us
+        self._begin(goal=goal_handle, done=done)
+        return await done
 
     def _on_trajectory(self, msg):
         """Stream a ready trajectory (positions absolute) if no move is running."""
@@ -431,28 +347,23 @@ class PlayerNode(common.SuiteNode):
         if why:
             self.get_logger().error(f"trajectory on {self.resolved(names.TRAJECTORY_IN_TOPIC)} refused: {why}")
             return
-        try:
-            MoveRun(self, None).stream_ready(pos, vel, acc)
-        except MoveFailed as err:
-            self.get_logger().error(f"trajectory on {self.resolved(names.TRAJECTORY_IN_TOPIC)} refused: {err}")
-        finally:
-            self._release()
+        self._begin(ready=(pos, vel, acc))
 
     # --- life cycle ---
     def spin(self):
         common.spin(self, MultiThreadedExecutor(num_threads=4, context=self.context))
 
     def begin_shutdown(self):
-        self._shutdown_at = time.monotonic()
-        self._shutting_down.set()
+        with self._lock:
+            self._shutdown_at = time.monotonic()
+            reserved = self._reserved
         # the stop ramp goes out at the wall clock's pace, whatever the simulation's: the
         # goal is answered and the process gone within launch's few seconds at any load
         # (the rig, draining too, steps what it got)
         getattr(self.stream, "stop_following", lambda: None)()
-        with self._lock:
-            if self._reserved:
-                self.get_logger().warning("shutdown requested: bringing the move to rest and "
-                                          "answering its goal first")
+        if reserved:
+            self.get_logger().warning("shutdown requested: bringing the move to rest and "
+                                      "answering its goal first")
 
     def drained(self):
         with self._lock:
