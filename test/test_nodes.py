@@ -68,12 +68,14 @@ def test_a_move_waits_for_the_pendulum_at_rest_and_says_when_it_starts_swinging(
     set_player(rest_wait=0.0, swinging_start="refuse")
     status, refused, _ = suite.execute(distance=-0.16, duration=0.76, settle_time=0.3)
     assert status == GoalStatus.STATUS_ABORTED and refused.move_id == 0, refused.message
+    assert refused.code == refused.SWINGING, refused.message
     assert "not starting with the pendulum swinging" in refused.message, refused.message
     assert "swinging_start = refuse" in refused.message and "nothing moved" in refused.message
     # started, and said so (the move itself succeeded)
     set_player(swinging_start="start")
     _, started, _ = suite.execute(distance=-0.16, duration=0.76, settle_time=0.3)
-    assert started.success, started.message
+    assert started.success and started.code == started.SUCCEEDED, started.message
+    assert list(started.problems) == []     # a note, not a problem
     assert "started with the pendulum swinging" in started.message, started.message
     # waited for: the next move starts once the swing has died down, and says nothing
     set_player(rest_wait=30.0)
@@ -151,6 +153,7 @@ def test_bad_plan_requests_are_refused_naming_the_field_and_the_shaper_keeps_ser
     suite.start(nodes=("shaper",))
     response = suite.plan(**{"distance": 0.16, "duration": 0.76, **fields})
     assert not response.success
+    assert response.field.split("[")[0] == field_name.split("[")[0], (response.field, response.message)
     assert field_name in response.message and "must be" in response.message, response.message
     good = suite.plan(distance=0.16, duration=0.76)
     assert good.success, good.message
@@ -165,6 +168,8 @@ def test_bad_goals_abort_with_the_field_and_the_player_keeps_serving(suite):
                          ({"settle_time": -2.0}, "settle_time")):
         status, result, _ = suite.execute(**{"distance": 0.1, "duration": 0.8, **fields})
         assert status == GoalStatus.STATUS_ABORTED
+        assert result.field.split("[")[0] == name, (result.field, result.message)
+        assert result.code in (result.INVALID_GOAL, result.PLAN_REFUSED), result.message
         assert name in result.message, result.message
     status, result, _ = suite.execute(distance=0.1, duration=0.8)
     assert status == GoalStatus.STATUS_SUCCEEDED, result.message
@@ -176,6 +181,7 @@ def test_player_without_a_simulator_says_so(suite):
     suite.start(nodes=("shaper", "evaluator", "recorder", "player"), player={"rig_wait": 1.0})
     status, result, _ = suite.execute(distance=0.1, duration=0.8)
     assert status == GoalStatus.STATUS_ABORTED
+    assert result.code == result.NO_RIG and list(result.problem_codes) == [result.NO_RIG]
     assert "no rig" in result.message and CARRIAGE in result.message
     assert result.bag_path == ""
 
@@ -196,6 +202,7 @@ def test_cancel_mid_move_brings_the_carriage_to_rest_smoothly(suite):
     suite.start("ideal")
     status, result, _ = suite.execute(cancel_after=0.25, distance=0.3, duration=3.0)
     assert status == GoalStatus.STATUS_CANCELED, result.message
+    assert result.code == result.CANCELLED, result.message
     assert "cancel requested at t = " in result.message, result.message
     said = float(result.message.split("cancel requested at t = ")[1].split(" s")[0])
     bag = Path(result.bag_path)
@@ -227,6 +234,7 @@ def test_simulator_killed_mid_move_aborts_and_the_bag_stays_readable(suite):
     suite.procs["rig_simulator"].kill()
     response = wait_future(suite.node, handle.get_result_async(), 60.0)
     assert response.status == GoalStatus.STATUS_ABORTED
+    assert response.result.code == response.result.RIG_LOST, response.result.message
     assert "rig lost" in response.result.message
     bag = Path(response.result.bag_path)
     assert wait_for(lambda: (bag / "metadata.yaml").is_file(), 10.0)

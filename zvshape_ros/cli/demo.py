@@ -114,6 +114,22 @@ def _move(method, unshaped, duration, distance, modes=()):
                        damping_ratios=[float(m[1]) for m in modes])
 
 
+def outside_stroke(result, codes):
+    """True if ``result`` (an ``ExecuteMove.Result``; ``codes`` its class) is the shaper's
+    refusal of the distance from where the carriage stands: the demo's distances are valid
+    from the middle, so only the stroke refuses one. Decided by code and field, not text.
+
+    >>> from types import SimpleNamespace as NS
+    >>> codes = NS(PLAN_REFUSED=7)
+    >>> outside_stroke(NS(success=False, code=7, field="distance"), codes)
+    True
+    >>> outside_stroke(NS(success=False, code=7, field="duration"), codes)
+    False
+    """
+    return not result.success and result.code == codes.PLAN_REFUSED and \
+        result.field == "distance"
+
+
 def _fmt(x, digits=3):
     return "nan" if x is None or not math.isfinite(x) else f"{x:.{digits}f}"
 
@@ -180,7 +196,7 @@ def _run_suite(rig, rows, args, out, results):
                                           progress=bar)
                 finally:
                     bar.close()
-                if result.success or "outside the stroke" not in result.message:
+                if not outside_stroke(result, demo.ExecuteMove.Result):
                     break
                 sign = -sign  # a move before failed where the carriage was: go the other way
             if not result.success:
