@@ -16,7 +16,7 @@ Nothing is published while no move runs: the controller holds its last point.
 
 The axis' limits hold on what the controller gets, whatever the player believes: no two
 points of a trajectory differ by more than ``max_velocity`` per second (a program that
-would is clamped, as the stream clamps), and a move that starts away from the last point
+would is clamped, by the stream's own clamp), and a move that starts away from the last point
 sent (a retaken hold: a restarted controller, or a disagreement) starts late enough that
 the controller's own spline from its state to the first point stays within the speed and
 acceleration limits (:func:`approach_time`).
@@ -31,7 +31,7 @@ from builtin_interfaces.msg import Duration
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from zvshape_ros.nodes import common, qos
-from zvshape_ros.nodes.stream import splice
+from zvshape_ros.nodes.stream import clamp_step, max_step, splice, spliced
 
 #: The trajectory is stamped at least this far ahead of its publication [s]: the
 #: controller must have it before its first point is due.
@@ -66,17 +66,18 @@ def limited(position, velocity, acceleration, start, max_velocity, max_accelerat
     """The arrays with every position within ``max_velocity`` / ``rate`` of the one before
     (``start`` before the first), and the number of positions clamped; where any was, the
     velocities and accelerations are the clamped path's own differences (within the
-    limits), so the controller's spline through the points stays on it."""
+    limits), so the controller's spline through the points stays on it. Each position is
+    clamped as the setpoint stream clamps it (:func:`~zvshape_ros.nodes.stream.clamp_step`)."""
     if not max_velocity or start is None:
         return position, velocity, acceleration, 0
-    step = max_velocity / rate * (1.0 + 1e-9)
+    step = max_step(max_velocity, rate)
     d = np.diff(np.r_[start, position])
     if np.all(np.abs(d) <= step):
         return position, velocity, acceleration, 0
     out = np.empty(len(position))
     last = start
     for k, p in enumerate(position.tolist()):
-        last = min(max(p, last - step), last + step)
+        last = clamp_step(p, last, step)[0]
         out[k] = last
     clamped = int(np.count_nonzero(np.abs(out - position) > 0.0))
     v = np.diff(np.r_[start, out]) * rate
@@ -235,14 +236,16 @@ class TrajectoryOutput:
             # from the pre-roll (the hold); the way from the last point sent to it is
             # the controller's approach (play's lead)
             k, before = program.preroll, program.position[max(program.preroll - 1, 0)]
-            old = (program.position[:k], program.velocity[:k], program.acceleration[:k])
+            old = (program.position, program.velocity, program.acceleration)
         else:
             k, before = at, self._sent[0][at - 1]
-            old = tuple(arr[:at] for arr in self._sent)
+            old = self._sent
         pos, vel, acc, clamped = limited(program.position[k:], program.velocity[k:],
                                          program.acceleration[k:], before, self._vmax,
                                          self._amax, self.rate)
-        self._sent = tuple(np.concatenate([o, n]) for o, n in zip(old, (pos, vel, acc)))
+        # what the controller has: the program (or what it was sent) before sample k, then
+        # the clamped rest: the same splice as the program's
+        self._sent = spliced(old, k, (pos, vel, acc))
         if clamped:
             if not self.clamped and self._logger is not None:
                 self._logger.error(f"move {program.move_id}: {clamped} points further than "

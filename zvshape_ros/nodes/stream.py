@@ -133,6 +133,7 @@ class SetpointStream:
         self._program = None
         self._hold = None            # (position, velocity, acceleration) or None: silent
         self._vmax, self._amax = max_velocity, max_acceleration
+        self._step = max_step(max_velocity, rate) if max_velocity else None
         self._ramp = None            # positions of a ramp to a new hold, streamed first
         self._ramp_done = threading.Event()
         self._ramp_done.set()
@@ -241,15 +242,15 @@ class SetpointStream:
         """``p`` [m], or the nearest position within ``max_velocity`` / ``rate`` of the
         setpoint before (under the lock)."""
         last = self._last_position
-        if self._vmax and last is not None:
-            step = self._vmax / self.rate * (1.0 + 1e-9)
-            if abs(p - last) > step:
+        if self._step and last is not None:
+            q, clamped = clamp_step(p, last, self._step)
+            if clamped:
                 if not self.clamped and self._logger is not None:
                     self._logger.error(f"setpoint {p:.5f} m is {abs(p - last) * 1e3:.2f} mm from "
                                        f"the one before: clamped to max_velocity "
                                        f"{self._vmax:g} m/s")
                 self.clamped += 1
-                p = last + step if p > last else last - step
+            p = q
         self._last_position = p
         return p
 
@@ -387,6 +388,24 @@ class SetpointStream:
                         prog.done.set()
 
 
+def max_step(max_velocity, rate):
+    """The furthest [m] a setpoint may be from the one before within ``max_velocity``
+    [m/s] at ``rate`` [Hz] (and 1e-9 of it more, for rounding)."""
+    return max_velocity / rate * (1.0 + 1e-9)
+
+
+def clamp_step(position, last, step):
+    """``(position, False)`` [m], or, if it is further than ``step`` from ``last``, the
+    nearest position that is not and True: the one clamp of every output.
+
+    >>> clamp_step(0.5, 0.0, 0.1), clamp_step(-0.5, 0.0, 0.1), clamp_step(0.05, 0.0, 0.1)
+    ((0.1, True), (-0.1, True), (0.05, False))
+    """
+    if abs(position - last) > step:
+        return (last + step if position > last else last - step), True
+    return position, False
+
+
 def retake_ramp(start, end, max_velocity, max_acceleration, rate):
     """Positions from ``start`` to ``end`` [m], one per tick after ``start``: a cycloid
     (velocity a versine, acceleration a full sine) as short as the limits allow.
@@ -439,11 +458,16 @@ class StopRamp:
         return p + v * (u.t + u.position), v * (1.0 + u.velocity), v * u.acceleration
 
 
+def spliced(arrays, at, stop):
+    """``(position, velocity, acceleration)``: the ``arrays`` before sample ``at``, then
+    the three ``stop`` arrays."""
+    return tuple(np.concatenate([old[:at], new]) for old, new in zip(arrays, stop))
+
+
 def splice(program, at, stop):
     """Samples ``at`` and after of ``program``'s arrays replaced by the ``stop`` arrays."""
-    program.position = np.concatenate([program.position[:at], stop[0]])
-    program.velocity = np.concatenate([program.velocity[:at], stop[1]])
-    program.acceleration = np.concatenate([program.acceleration[:at], stop[2]])
+    program.position, program.velocity, program.acceleration = spliced(
+        (program.position, program.velocity, program.acceleration), at, stop)
     program.stop_index = at
 
 
