@@ -8,10 +8,10 @@ velocities and accelerations (the controller then interpolates with its quintic 
 (cancel, lost axis, shutdown) sends a second trajectory that replaces the rest by the
 shaped stop ramp, from a sample ahead of now.
 
-:class:`TrajectoryOutput` has the interface of :class:`~zvshape_ros.nodes.stream.SetpointStream`
-that the move sequence (:mod:`zvshape_ros.nodes.player_move`) uses: its thread only keeps
-time (which sample the controller is at, in the same ``seq`` numbers the stream would
-use), so progress, events, the evaluator's time line and the stop splice work unchanged.
+:class:`TrajectoryOutput` is a :class:`~zvshape_ros.nodes.output.SetpointOutput`, as
+:class:`~zvshape_ros.nodes.stream.SetpointStream` is: its thread only keeps time (which
+sample the controller is at, in the same ``seq`` numbers the stream would use), so
+progress, events, the evaluator's time line and the stop splice work unchanged.
 Nothing is published while no move runs: the controller holds its last point.
 
 The axis' limits hold on what the controller gets, whatever the player believes: no two
@@ -31,6 +31,7 @@ from builtin_interfaces.msg import Duration
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from zvshape_ros.nodes import common, qos
+from zvshape_ros.nodes.output import SetpointOutput
 from zvshape_ros.nodes.stream import clamp_step, max_step, splice, spliced
 
 #: The trajectory is stamped at least this far ahead of its publication [s]: the
@@ -116,7 +117,7 @@ def trajectory_message(joints, start_ns, rate, position, velocity, acceleration,
     return msg
 
 
-class TrajectoryOutput:
+class TrajectoryOutput(SetpointOutput):
     """Publishes each move as one ``JointTrajectory`` and follows its time line.
 
     Parameters
@@ -173,7 +174,7 @@ class TrajectoryOutput:
         if self._thread.is_alive():
             self._thread.join(2.0)
 
-    # --- the interface of SetpointStream ---
+    # --- the rest of the SetpointOutput ---
     @property
     def hold_position(self):
         with self._lock:

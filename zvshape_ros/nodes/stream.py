@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from zvshape_interfaces.msg import Setpoint, SetpointStats
+from zvshape_ros.nodes.output import Program, SetpointOutput
 from zvshape_ros.nodes.suite_time import CLOCK_STALL
 
 PREROLL, MOVE, STOP = Setpoint.PHASE_PREROLL, Setpoint.PHASE_MOVE, Setpoint.PHASE_STOP
@@ -37,9 +38,10 @@ FOLLOW_POLL = 0.0002
 
 
 @dataclass
-class MoveProgram:
+class MoveProgram(Program):
     """The samples to stream for one move -- ``preroll`` samples of rest at the start
-    position, then the trajectory -- and what happened while streaming them.
+    position, then the trajectory -- and what happened while streaming them (the members
+    are described in :class:`~zvshape_ros.nodes.output.Program`).
 
     Indices are into the whole program; ``move_sample = index - preroll``.
     """
@@ -72,22 +74,8 @@ class MoveProgram:
         return cls(move_id, np.concatenate([rest, position]), np.concatenate([zeros, velocity]),
                    np.concatenate([zeros, acceleration]), preroll=int(preroll))
 
-    @property
-    def length(self):
-        """Samples in the program now (a splice shortens or lengthens it)."""
-        return len(self.position)
 
-    @property
-    def started(self):
-        return self.start_seq >= 0
-
-    @property
-    def move_index(self):
-        """Trajectory samples already sent (0 during the pre-roll)."""
-        return max(self.index - self.preroll, 0)
-
-
-class SetpointStream:
+class SetpointStream(SetpointOutput):
     """Publishes one ``Setpoint`` per tick from its own thread, once a hold is known.
 
     Parameters

@@ -8,10 +8,11 @@ but the holder, an ordinary thread, was not. Here the loop runs the same
 Python thread sleeps on its control socket; with ``realtime_priority`` the whole child
 (its DDS threads too) runs SCHED_FIFO and locks its memory.
 
-:class:`StreamProcess` is the player's side, with the methods of ``SetpointStream`` the
-player uses; its programs (:class:`RemoteProgram`) show the loop's progress through a
-small shared status block the loop updates after each publication (one tick behind at
-most) and get their final figures when the loop reports them done. Commands (play, a
+:class:`StreamProcess` is the player's side, a
+:class:`~zvshape_ros.nodes.output.SetpointOutput` as ``SetpointStream`` is; its programs
+(:class:`RemoteProgram`) show the loop's progress through a small shared status block the
+loop updates after each publication (one tick behind at most) and get their final
+figures when the loop reports them done. Commands (play, a
 splice, a hold) are answered by the child within a tick. The child ignores SIGINT and
 SIGTERM -- the player still streams its stop ramp after them -- and dies with the player
 (``PR_SET_PDEATHSIG``, and EOF on its socket).
@@ -29,6 +30,7 @@ from multiprocessing.connection import Connection
 
 import numpy as np
 
+from zvshape_ros.nodes.output import Program, SetpointOutput
 from zvshape_ros.nodes.stream import PREROLL as _PREROLL
 from zvshape_ros.nodes.stream import splice
 
@@ -39,10 +41,15 @@ SLOTS = 9
 START_TIMEOUT = 60.0
 
 
-class RemoteProgram:
+class RemoteProgram(Program):
     """A move program streamed by the child: the arrays here, the progress from the child.
 
-    Has what :class:`~zvshape_ros.nodes.stream.MoveProgram` offers its readers."""
+    The :class:`~zvshape_ros.nodes.output.Program` of a
+    :class:`~zvshape_ros.nodes.stream.MoveProgram` sent to the child: ``index``,
+    ``start_seq``, ``start_stamp_ns`` and ``sent`` from the status block while it streams
+    (one tick behind at most), every count from the child's final figures once it is done
+    (``late``, ``missed``, ``max_lateness_ns`` and ``publish_ns`` only then: 0 and []
+    before)."""
 
     def __init__(self, program, status):
         self.move_id, self.preroll = program.move_id, program.preroll
@@ -60,6 +67,10 @@ class RemoteProgram:
         st = self._status
         return int(st[slot]) if int(st[PROG_ID]) == self.move_id else default
 
+    def _when_done(self, name, default):
+        final = self._final
+        return final[name] if final is not None and name in final else default
+
     @property
     def index(self):
         return self._live("index", 0)
@@ -76,23 +87,26 @@ class RemoteProgram:
     def sent(self):
         return self._live("sent", 0)
 
-    def __getattr__(self, name):   # late, missed, max_lateness_ns, publish_ns: when done
-        final = self.__dict__.get("_final")
-        if final is not None and name in final:
-            return final[name]
-        if name in ("late", "missed", "max_lateness_ns"):
-            return 0
-        if name == "publish_ns":
-            return []
-        raise AttributeError(name)
+    @property
+    def late(self):
+        return self._when_done("late", 0)
+
+    @property
+    def missed(self):
+        return self._when_done("missed", 0)
+
+    @property
+    def max_lateness_ns(self):
+        return self._when_done("max_lateness_ns", 0)
+
+    @property
+    def publish_ns(self):
+        return self._when_done("publish_ns", [])
 
     def finish(self, final):
+        """The child's final figures (all of them, or the live four if the child died)."""
         self._final = final
         self.done.set()
-
-    length = property(lambda self: len(self.position))
-    started = property(lambda self: self.start_seq >= 0)
-    move_index = property(lambda self: max(self.index - self.preroll, 0))
 
 
 _LIVE = {"index": INDEX, "start_seq": START_SEQ, "start_stamp_ns": START_STAMP, "sent": SENT}
@@ -116,7 +130,7 @@ class _Status:
         return self.a[_LIVE.get(key, key)]
 
 
-class StreamProcess:
+class StreamProcess(SetpointOutput):
     """The loop in a child process; the interface of ``SetpointStream`` for the player.
 
     Parameters are those of ``SetpointStream``, with the topic (its resolved name) and the
@@ -224,7 +238,7 @@ class StreamProcess:
             raise RuntimeError("the setpoint stream process exited")
         return reply
 
-    # --- what SetpointStream offers ---
+    # --- the rest of the SetpointOutput ---
     @property
     def seq(self):
         return int(self._status.a[SEQ])
