@@ -8,8 +8,9 @@
   ``JointTrajectory`` for a trajectory controller (``output: joint_trajectory``), whose
   thread only keeps the controller's time in the same tick numbers.
 
-Each is a :class:`SetpointOutput`. What the player reads of a move while it plays is a
-:class:`Program`.
+Each is a :class:`SetpointOutput`; :mod:`zvshape_ros.nodes.player_output` picks one by
+name (``OUTPUTS``) and builds it from the player's parameters. What the player reads of a
+move while it plays is a :class:`Program`.
 
 Times: a *tick* is one sample period (``period_ns``) of the output's time line; tick
 ``n`` is stamped ``epoch_wall_ns + n * period_ns`` on the node's clock (the wall clock,
@@ -102,6 +103,13 @@ class SetpointOutput(abc.ABC):
     #: How late the newest tick went out [ns]: 0 for an output that sends no ticks (the
     #: trajectory controller) and on a simulated clock (which sets the pace itself).
     lateness_ns = 0
+
+    @classmethod
+    @abc.abstractmethod
+    def for_player(cls, node, params, sim_time):
+        """The output as the player node ``node`` wants it, from its ``params``
+        (:class:`~zvshape_ros.nodes.parameters.Parameters`) and its ``use_sim_time``;
+        not started yet."""
 
     # --- life cycle ---
     @abc.abstractmethod

@@ -162,6 +162,15 @@ class TrajectoryOutput(SetpointOutput):
         self.published = 0
         self._thread = threading.Thread(target=self._run, name="trajectory-clock", daemon=True)
 
+    @classmethod
+    def for_player(cls, node, params, sim_time):
+        """The player's output ``joint_trajectory``: on the node's own publisher, timed by
+        the steady clock (``sim_time`` is not used)."""
+        p = params
+        return cls(node, p["rate"], p["trajectory_topic"], p["joint_names"],
+                   p["trajectory_rate"], logger=node.get_logger(),
+                   max_velocity=p["max_velocity"], max_acceleration=p["max_acceleration"])
+
     def subscription_count(self):
         """Subscriptions matched to the trajectory publisher (the controller's)."""
         return self._pub.get_subscription_count()

@@ -27,6 +27,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from zvshape_interfaces.msg import Setpoint, SetpointStats
+from zvshape_ros import names
+from zvshape_ros.nodes import qos
 from zvshape_ros.nodes.output import Program, SetpointOutput
 from zvshape_ros.nodes.suite_time import CLOCK_STALL
 
@@ -133,6 +135,18 @@ class SetpointStream(SetpointOutput):
         self.lateness_ns = 0         # how late the newest tick went out [ns]
         self.epoch_wall_ns = 0
         self._thread = threading.Thread(target=self._run, name="setpoint-stream", daemon=True)
+
+    @classmethod
+    def for_player(cls, node, params, sim_time):
+        """The player's stream thread; on ``use_sim_time`` (a lockstep rig's clock) it
+        follows the simulation."""
+        p = params
+        return cls(node.create_publisher(Setpoint, names.SETPOINT_TOPIC, qos.STREAM_QOS),
+                   p["rate"], p["late_threshold"], p["max_catch_up"],
+                   priority=p["realtime_priority"], logger=node.get_logger(),
+                   clock_ns=lambda: node.get_clock().now().nanoseconds,
+                   follow=p["lockstep_window"] if sim_time else None,
+                   max_velocity=p["max_velocity"], max_acceleration=p["max_acceleration"])
 
     # --- control, from other threads ---
     def start(self):

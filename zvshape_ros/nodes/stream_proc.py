@@ -30,6 +30,7 @@ from multiprocessing.connection import Connection
 
 import numpy as np
 
+from zvshape_ros import names
 from zvshape_ros.nodes.output import Program, SetpointOutput
 from zvshape_ros.nodes.stream import PREROLL as _PREROLL
 from zvshape_ros.nodes.stream import splice
@@ -165,6 +166,16 @@ class StreamProcess(SetpointOutput):
         self._lost = False
         self._reader = threading.Thread(target=self._read, name="stream-process-reader",
                                         daemon=True)
+
+    @classmethod
+    def for_player(cls, node, params, sim_time):
+        """The player's stream process (node ``player_stream`` in the player's namespace);
+        it cannot follow a simulated clock: ``sim_time`` is not used."""
+        p = params
+        return cls(node.resolve_topic_name(names.SETPOINT_TOPIC), names.PLAYER_STREAM_NODE,
+                   node.get_namespace(), p["rate"], p["late_threshold"], p["max_catch_up"],
+                   priority=p["realtime_priority"], logger=node.get_logger(),
+                   limits=(p["max_velocity"], p["max_acceleration"]))
 
     # --- life cycle ---
     def start(self):
