@@ -19,14 +19,14 @@ from zvshape_ros.nodes.output import Program, SetpointOutput
 from zvshape_ros.nodes.player_output import OUTPUTS, open_output, output_kind
 from zvshape_ros.nodes.player_trajectory import TrajectoryOutput, limited
 from zvshape_ros.nodes.stream import MoveProgram, SetpointStream, splice
-from zvshape_ros.nodes.stream_proc import (INDEX, PROG_ID, SENT, START_SEQ, START_STAMP,
-                                           RemoteProgram, StreamProcess, _Status)
+from zvshape_ros.nodes.stream_proc import (EPOCH, INDEX, PROG_ID, SENT, START_SEQ,
+                                           START_STAMP, RemoteProgram, StreamProcess, _Status)
 
 #: What the player reads and calls on its output (player.py, player_move.py).
 ATTRIBUTES = ("rate", "period_ns", "seq", "epoch_wall_ns", "late_threshold", "max_catch_up",
               "lateness_ns", "hold_position", "busy")
 METHODS = ("start", "close", "play", "replace", "set_hold", "subscription_count",
-           "sent_stamps", "stop_following")
+           "on_time_line", "stop_following")
 #: What the player reads of a program an output plays (player_move.py, program_stats).
 PROGRAM = ("move_id", "position", "velocity", "acceleration", "preroll", "planned",
            "stop_index", "done", "index", "start_seq", "start_stamp_ns", "sent", "late",
@@ -109,9 +109,7 @@ def test_every_output_is_a_setpoint_output_with_what_the_player_uses(kind):
         assert out.rate == 1000.0 and out.period_ns == 1_000_000
         assert out.hold_position is None and not out.busy
         assert isinstance(out.lateness_ns, int)
-        # the defaults: no time line of its own, nothing to stop following
-        if kind != "thread":
-            assert out.sent_stamps() is None
+        assert out.on_time_line(0) is False
         out.stop_following()
     finally:
         _close(out)
@@ -121,12 +119,53 @@ def test_the_defaults_are_what_an_output_without_them_has_to_say():
     _, out = _open("joint_trajectory")
     try:
         assert out.lateness_ns == 0                     # nothing streamed: never late
-        assert type(out).sent_stamps is SetpointOutput.sent_stamps
+        assert type(out).on_time_line is SetpointOutput.on_time_line
         assert type(out).stop_following is SetpointOutput.stop_following
     finally:
         out.close()
-    assert SetpointStream.sent_stamps is not SetpointOutput.sent_stamps
+    assert StreamProcess.on_time_line is SetpointOutput.on_time_line
+    assert SetpointStream.on_time_line is not SetpointOutput.on_time_line
     assert SetpointStream.stop_following is not SetpointOutput.stop_following
+
+
+def _player_rig_follows(stream, stamp):
+    """PlayerNode.rig_follows as it stands, for a rig state stamped ``stamp``."""
+    epoch = stream.epoch_wall_ns
+    if not epoch:
+        return False
+    sent = getattr(stream, "sent_stamps", None)
+    if sent is not None:
+        first, last = sent()
+        return first is not None and first <= stamp - stream.period_ns <= last
+    return stamp > epoch and (stamp - epoch) % stream.period_ns == 0
+
+
+@pytest.mark.parametrize("kind", sorted(OUTPUTS))
+def test_on_time_line_answers_what_the_player_asks_today(kind):
+    """The rig's state stamped ``s`` follows the output iff the setpoint it comes from,
+    stamped ``s - period_ns``, is on the output's time line: the player's getattr on
+    ``sent_stamps`` and its grid test become one call."""
+    _, out = _open(kind)
+    try:
+        if kind == "thread":
+            assert out.set_hold(0.0)
+            out.start()
+            deadline = time.monotonic() + 5.0
+            while out.seq < 20 and time.monotonic() < deadline:
+                time.sleep(0.005)
+            out.close()
+            assert out.sent_stamps()[0] == out.epoch_wall_ns
+        elif kind == "process":
+            out._status.a[EPOCH] = 1_700_000_000_123_000_000    # as the child writes it
+        epoch, period = out.epoch_wall_ns, out.period_ns
+        assert epoch
+        rng = np.random.default_rng(5)
+        stamps = epoch + np.r_[rng.integers(-5, 60, 200) * period,
+                               rng.integers(-5 * period, 60 * period, 200)]
+        for stamp in [0, epoch, *stamps.tolist()]:
+            assert out.on_time_line(stamp - period) == _player_rig_follows(out, stamp), stamp
+    finally:
+        _close(out)
 
 
 @pytest.mark.parametrize("output,stream_process,sim_time,kind", [

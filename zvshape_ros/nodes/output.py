@@ -93,8 +93,9 @@ class SetpointOutput(abc.ABC):
         trajectory controller keeps them and has no use for them).
 
     Attributes with a default here (an output without them has nothing to say):
-    ``epoch_wall_ns``, ``lateness_ns``; methods with a default: :meth:`sent_stamps`,
-    :meth:`stop_following`.
+    ``epoch_wall_ns``, ``lateness_ns``; methods with a default: :meth:`on_time_line`,
+    :meth:`stop_following`. An output may have more, outside the protocol (the stream
+    thread's ``sent_stamps()``, which its :meth:`on_time_line` reads).
     """
 
     #: The stamp of tick 0 [ns on the node's clock]; 0 until it is known (following a
@@ -161,14 +162,14 @@ class SetpointOutput(abc.ABC):
     def subscription_count(self):
         """Subscriptions matched by the output's publisher (int)."""
 
-    def sent_stamps(self):
-        """``(first, last)`` stamps [ns] of the ticks sent on the present time line (since
-        the start, or since the stream last moved forward past a simulated clock),
-        ``(None, None)`` before the first tick.
+    def on_time_line(self, stamp_ns):
+        """True if ``stamp_ns`` [ns] is a tick of the output's present time line: a rig
+        whose state comes from the setpoint of that stamp follows the output (it stamps
+        the output's time, not its own clock). False while the epoch is not known.
 
-        Default None: the output keeps no time line other than its grid, and a stamp
-        ``epoch_wall_ns + n * period_ns`` (n > 0) is one of its ticks."""
-        return None
+        Default: a tick of the grid ``epoch_wall_ns + n * period_ns``, n >= 0."""
+        epoch = self.epoch_wall_ns
+        return bool(epoch) and stamp_ns >= epoch and (stamp_ns - epoch) % self.period_ns == 0
 
     def stop_following(self):
         """From now on pace by the steady clock only, not a simulated clock (a shutdown:

@@ -163,6 +163,13 @@ class SetpointStream(SetpointOutput):
         with self._lock:
             return self._line_first, self._line_last
 
+    def on_time_line(self, stamp_ns):
+        """True if ``stamp_ns`` lies within the stamps sent on the present time line
+        (:meth:`sent_stamps`): following a clock, a rig running free steps on the same
+        grid, so the grid alone does not tell."""
+        first, last = self.sent_stamps()
+        return bool(self.epoch_wall_ns) and first is not None and first <= stamp_ns <= last
+
     def stop_following(self):
         """From now on pace by the steady clock only (a shutdown: the stop ramp must go
         out whatever the simulation's pace)."""
