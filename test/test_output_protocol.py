@@ -325,9 +325,10 @@ def test_the_process_splices_its_copy_with_the_one_splice():
 def test_the_trajectory_output_splices_program_and_sent_points_with_the_one_splice():
     node = _Node()
     out = TrajectoryOutput(node, 1000.0, "/jt", ["carriage"], 1000.0)
+    out._now_seq = lambda: 0        # the controller's clock held still: never past the splice
     assert out.set_hold(0.1)
     prog = out.play(_program())
-    at = 300                                            # beyond the lead of MIN_LEAD
+    at = 300
     assert out.replace(prog, at, _stop(prog, at))
     expected = _expected(at)
     _same_arrays(prog, expected)
