@@ -76,7 +76,11 @@ class Program:
 class SetpointOutput(abc.ABC):
     """What the player uses of its output. All methods may be called from any thread but
     the output's own; the output's thread (or process) writes the numbers below, which
-    are read without a lock (each is one int or float).
+    are read without a lock (each is one int or float). The stream process has
+    :meth:`play`, :meth:`replace`, :meth:`set_hold` and the setters of
+    ``late_threshold`` and ``max_catch_up`` answered by its child (within a tick once it
+    streams; before, they wait for it up to its ``START_TIMEOUT``), and raises
+    RuntimeError from them once the child is gone.
 
     Attributes every output has (instance attributes or properties):
 
@@ -154,8 +158,9 @@ class SetpointOutput(abc.ABC):
         ``stop`` arrays (position, velocity, acceleration: a ramp to rest from the
         program's state at sample ``at``) instead; the program's arrays are spliced
         (:func:`~zvshape_ros.nodes.stream.splice`). True if done; False, and nothing
-        changes, if the output is already at or past ``at`` (the trajectory controller:
-        closer than ``SPLICE_MARGIN`` to it) or the program no longer plays."""
+        changes, if the output has already sent sample ``at`` (the trajectory controller:
+        if its controller is less than ``SPLICE_MARGIN`` before it) or the program no
+        longer plays."""
 
     # --- what the player watches ---
     @abc.abstractmethod
