@@ -106,7 +106,8 @@ class SetpointOutput(abc.ABC):
     #: clock: until the first ``/clock``; the stream process: until it streams).
     epoch_wall_ns = 0
     #: How late the newest tick went out [ns]: 0 for an output that sends no ticks (the
-    #: trajectory controller) and on a simulated clock (which sets the pace itself).
+    #: trajectory controller); following a simulated clock, which sets the pace, 0 after
+    #: a tick that waited for it.
     lateness_ns = 0
 
     @classmethod
