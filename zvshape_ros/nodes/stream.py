@@ -27,6 +27,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from zvshape_interfaces.msg import Setpoint, SetpointStats
+from zvshape_ros import names
+from zvshape_ros.nodes import qos
+from zvshape_ros.nodes.output import Program, SetpointOutput
 from zvshape_ros.nodes.suite_time import CLOCK_STALL
 
 PREROLL, MOVE, STOP = Setpoint.PHASE_PREROLL, Setpoint.PHASE_MOVE, Setpoint.PHASE_STOP
@@ -37,9 +40,10 @@ FOLLOW_POLL = 0.0002
 
 
 @dataclass
-class MoveProgram:
+class MoveProgram(Program):
     """The samples to stream for one move -- ``preroll`` samples of rest at the start
-    position, then the trajectory -- and what happened while streaming them.
+    position, then the trajectory -- and what happened while streaming them (the members
+    are described in :class:`~zvshape_ros.nodes.output.Program`).
 
     Indices are into the whole program; ``move_sample = index - preroll``.
     """
@@ -72,22 +76,8 @@ class MoveProgram:
         return cls(move_id, np.concatenate([rest, position]), np.concatenate([zeros, velocity]),
                    np.concatenate([zeros, acceleration]), preroll=int(preroll))
 
-    @property
-    def length(self):
-        """Samples in the program now (a splice shortens or lengthens it)."""
-        return len(self.position)
 
-    @property
-    def started(self):
-        return self.start_seq >= 0
-
-    @property
-    def move_index(self):
-        """Trajectory samples already sent (0 during the pre-roll)."""
-        return max(self.index - self.preroll, 0)
-
-
-class SetpointStream:
+class SetpointStream(SetpointOutput):
     """Publishes one ``Setpoint`` per tick from its own thread, once a hold is known.
 
     Parameters
@@ -133,6 +123,7 @@ class SetpointStream:
         self._program = None
         self._hold = None            # (position, velocity, acceleration) or None: silent
         self._vmax, self._amax = max_velocity, max_acceleration
+        self._step = max_step(max_velocity, rate) if max_velocity else None
         self._ramp = None            # positions of a ramp to a new hold, streamed first
         self._ramp_done = threading.Event()
         self._ramp_done.set()
@@ -144,6 +135,18 @@ class SetpointStream:
         self.lateness_ns = 0         # how late the newest tick went out [ns]
         self.epoch_wall_ns = 0
         self._thread = threading.Thread(target=self._run, name="setpoint-stream", daemon=True)
+
+    @classmethod
+    def for_player(cls, node, params, sim_time):
+        """The player's stream thread; on ``use_sim_time`` (a lockstep rig's clock) it
+        follows the simulation."""
+        p = params
+        return cls(node.create_publisher(Setpoint, names.SETPOINT_TOPIC, qos.STREAM_QOS),
+                   p["rate"], p["late_threshold"], p["max_catch_up"],
+                   priority=p["realtime_priority"], logger=node.get_logger(),
+                   clock_ns=lambda: node.get_clock().now().nanoseconds,
+                   follow=p["lockstep_window"] if sim_time else None,
+                   max_velocity=p["max_velocity"], max_acceleration=p["max_acceleration"])
 
     # --- control, from other threads ---
     def start(self):
@@ -159,6 +162,13 @@ class SetpointStream:
         newest move forward past a clock), ``(None, None)`` before the first tick."""
         with self._lock:
             return self._line_first, self._line_last
+
+    def on_time_line(self, stamp_ns):
+        """True if ``stamp_ns`` lies within the stamps sent on the present time line
+        (:meth:`sent_stamps`): following a clock, a rig running free steps on the same
+        grid, so the grid alone does not tell."""
+        first, last = self.sent_stamps()
+        return bool(self.epoch_wall_ns) and first is not None and first <= stamp_ns <= last
 
     def stop_following(self):
         """From now on pace by the steady clock only (a shutdown: the stop ramp must go
@@ -241,15 +251,15 @@ class SetpointStream:
         """``p`` [m], or the nearest position within ``max_velocity`` / ``rate`` of the
         setpoint before (under the lock)."""
         last = self._last_position
-        if self._vmax and last is not None:
-            step = self._vmax / self.rate * (1.0 + 1e-9)
-            if abs(p - last) > step:
+        if self._step and last is not None:
+            q, clamped = clamp_step(p, last, self._step)
+            if clamped:
                 if not self.clamped and self._logger is not None:
                     self._logger.error(f"setpoint {p:.5f} m is {abs(p - last) * 1e3:.2f} mm from "
                                        f"the one before: clamped to max_velocity "
                                        f"{self._vmax:g} m/s")
                 self.clamped += 1
-                p = last + step if p > last else last - step
+            p = q
         self._last_position = p
         return p
 
@@ -387,6 +397,24 @@ class SetpointStream:
                         prog.done.set()
 
 
+def max_step(max_velocity, rate):
+    """The furthest [m] a setpoint may be from the one before within ``max_velocity``
+    [m/s] at ``rate`` [Hz] (and 1e-9 of it more, for rounding)."""
+    return max_velocity / rate * (1.0 + 1e-9)
+
+
+def clamp_step(position, last, step):
+    """``(position, False)`` [m], or, if it is further than ``step`` from ``last``, the
+    nearest position that is not and True: the one clamp of every output.
+
+    >>> clamp_step(0.5, 0.0, 0.1), clamp_step(-0.5, 0.0, 0.1), clamp_step(0.05, 0.0, 0.1)
+    ((0.1, True), (-0.1, True), (0.05, False))
+    """
+    if abs(position - last) > step:
+        return (last + step if position > last else last - step), True
+    return position, False
+
+
 def retake_ramp(start, end, max_velocity, max_acceleration, rate):
     """Positions from ``start`` to ``end`` [m], one per tick after ``start``: a cycloid
     (velocity a versine, acceleration a full sine) as short as the limits allow.
@@ -439,11 +467,16 @@ class StopRamp:
         return p + v * (u.t + u.position), v * (1.0 + u.velocity), v * u.acceleration
 
 
+def spliced(arrays, at, stop):
+    """``(position, velocity, acceleration)``: the ``arrays`` before sample ``at``, then
+    the three ``stop`` arrays."""
+    return tuple(np.concatenate([old[:at], new]) for old, new in zip(arrays, stop))
+
+
 def splice(program, at, stop):
     """Samples ``at`` and after of ``program``'s arrays replaced by the ``stop`` arrays."""
-    program.position = np.concatenate([program.position[:at], stop[0]])
-    program.velocity = np.concatenate([program.velocity[:at], stop[1]])
-    program.acceleration = np.concatenate([program.acceleration[:at], stop[2]])
+    program.position, program.velocity, program.acceleration = spliced(
+        (program.position, program.velocity, program.acceleration), at, stop)
     program.stop_index = at
 
 
