@@ -1,8 +1,11 @@
 """The README's lists against the code that holds the facts: the interfaces, the nodes in
-the graph, the recorded topics, the launch file's arguments."""
+the graph, the recorded topics, the launch file's arguments; docs/parameters.md against the
+parameter table it is generated from."""
 
 import ast
 import re
+import subprocess
+import sys
 
 import pytest
 
@@ -38,6 +41,30 @@ def test_the_number_of_topics_in_a_bag_is_the_recorders():
     assert said, "the namespaces section no longer says how many topics a bag holds"
     assert tuple(map(int, said.groups())) == (len(STREAMS) + len(PER_MOVE), len(STREAMS),
                                               len(PER_MOVE))
+
+
+def test_the_parameter_reference_is_generated_from_the_table():
+    from zvshape_ros.nodes.parameters import TABLE, markdown
+
+    text = markdown()
+    assert (REPO / "docs" / "parameters.md").read_text() == text, \
+        "regenerate with: python -m zvshape_ros.nodes.parameters --markdown > docs/parameters.md"
+    for node_name, specs in TABLE.items():
+        start = text.index(f"## {node_name}\n")
+        rows = re.findall(r"^\| `(\w+)` \|", text[start:text.find("\n## ", start + 1)], re.M)
+        assert rows == [p.name for p in specs], node_name
+
+
+def test_the_module_writes_the_reference_with_markdown_and_the_yaml_without():
+    from zvshape_ros import rosenv
+
+    def run(*args):
+        return subprocess.run([sys.executable, "-m", "zvshape_ros.nodes.parameters", *args],
+                              cwd=REPO, capture_output=True, text=True, check=True,
+                              env=rosenv.child_env()).stdout
+
+    assert run("--markdown") == (REPO / "docs" / "parameters.md").read_text()
+    assert run() == (REPO / "config" / "zvshape.yaml").read_text()
 
 
 def _launch_calls():
