@@ -26,7 +26,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from zvshape_interfaces.action import ExecuteMove
 from zvshape_interfaces.msg import (MoveEvent, MovePlan, PendulumAngle, RecorderStatus,
-                                    ResidualReport, RigMoveStats, Setpoint)
+                                    ResidualReport, RigMoveStats)
 from zvshape_interfaces.srv import PlanMove, Record
 from zvshape_ros import names, shaping
 from zvshape_ros.nodes import common, qos, realtime
@@ -34,9 +34,8 @@ from zvshape_ros.nodes.parameters import Parameters
 from zvshape_ros.nodes.player_machine import SYNC_REST_SPEED, Move
 from zvshape_ros.nodes.player_ports import MovePort, MoveView
 from zvshape_ros.nodes.player_rest import SwingMeter
-from zvshape_ros.nodes.player_trajectory import TrajectoryOutput, joint_index
-from zvshape_ros.nodes.stream import SetpointStream
-from zvshape_ros.nodes.stream_proc import StreamProcess
+from zvshape_ros.nodes.player_output import open_output
+from zvshape_ros.nodes.player_trajectory import joint_index
 
 #: The rig at rest must disagree with the hold this long before the hold is retaken [s].
 SYNC_AFTER = 0.5
@@ -120,25 +119,9 @@ class PlayerNode(common.SuiteNode):
         #: the modes of the latest plan (a stop ramp, the rest meter): the shaper's default
         self.modes = [shaping.Mode.from_damped(1.42, 0.15)]
         sim_time = self.sim_time = self.get_parameter("use_sim_time").value
-        if self.to_controller:
-            self.stream = TrajectoryOutput(self, p["rate"], p["trajectory_topic"], p["joint_names"],
-                                           p["trajectory_rate"], logger=self.get_logger(),
-                                           max_velocity=p["max_velocity"],
-                                           max_acceleration=p["max_acceleration"])
-        elif p["stream_process"] and not sim_time:
-            self.stream = StreamProcess(self.resolve_topic_name(names.SETPOINT_TOPIC),
-                                        names.PLAYER_STREAM_NODE, self.get_namespace(),
-                                        p["rate"], p["late_threshold"], p["max_catch_up"],
-                                        priority=p["realtime_priority"], logger=self.get_logger(),
-                                        limits=(p["max_velocity"], p["max_acceleration"]))
-        else:
-            # on use_sim_time (a lockstep rig's clock) the stream follows the simulation
-            self.stream = SetpointStream(
-                self.create_publisher(Setpoint, names.SETPOINT_TOPIC, qos.STREAM_QOS), p["rate"],
-                p["late_threshold"], p["max_catch_up"], priority=p["realtime_priority"],
-                logger=self.get_logger(), clock_ns=lambda: self.get_clock().now().nanoseconds,
-                follow=p["lockstep_window"] if sim_time else None,
-                max_velocity=p["max_velocity"], max_acceleration=p["max_acceleration"])
+        # the output chosen from player_output.OUTPUTS: on use_sim_time (a lockstep rig's
+        # clock) the stream thread follows the simulation
+        self.stream = open_output(self, p, sim_time)
         self.stream.start()
         if not p["stream_process"]:
             realtime.tune_interpreter()
@@ -199,18 +182,12 @@ class PlayerNode(common.SuiteNode):
         stamps, a jump as large as the two hosts' clock offset; a recording started before
         would hold it."""
         self._poll()
-        msg, epoch = self._carriage.msg, self.stream.epoch_wall_ns
-        if msg is None or not epoch:
-            return False
-        stamp = common.stamp_ns(msg.header.stamp)
-        sent = getattr(self.stream, "sent_stamps", None)
-        if sent is not None:
-            # following a clock, the rig's own steps lie on the same grid: it follows us
-            # when the setpoint its state comes from (stamped a period earlier) is one of
-            # the stream's present time line, not one it ran past while running free
-            first, last = sent()
-            return first is not None and first <= stamp - self.stream.period_ns <= last
-        return stamp > epoch and (stamp - epoch) % self.stream.period_ns == 0
+        msg = self._carriage.msg
+        # the state comes from the setpoint stamped a period earlier: following a clock, the
+        # rig's own steps lie on the same grid, so it follows us when that setpoint is one of
+        # the stream's present time line, not one it ran past while running free
+        return msg is not None and self.stream.on_time_line(
+            common.stamp_ns(msg.header.stamp) - self.stream.period_ns)
 
     def rig_lag(self):
         """How far [s] the rig's newest state lags the stream's present tick, where the
@@ -360,7 +337,7 @@ class PlayerNode(common.SuiteNode):
         # the stop ramp goes out at the wall clock's pace, whatever the simulation's: the
         # goal is answered and the process gone within launch's few seconds at any load
         # (the rig, draining too, steps what it got)
-        getattr(self.stream, "stop_following", lambda: None)()
+        self.stream.stop_following()
         if reserved:
             self.get_logger().warning("shutdown requested: bringing the move to rest and "
                                       "answering its goal first")

@@ -52,7 +52,7 @@ class MoveView:
 
     def stream_late(self):
         """How late the stream's newest tick went out [s]."""
-        return getattr(self._n.stream, "lateness_ns", 0) * 1e-9
+        return self._n.stream.lateness_ns * 1e-9
 
     def theta(self):
         """(age [s], angle [rad]) of the newest pendulum angle (NaN without one)."""
