@@ -22,12 +22,12 @@ from zvshape_ros.nodes.stream import MoveProgram, SetpointStream, splice
 from zvshape_ros.nodes.stream_proc import (EPOCH, INDEX, PROG_ID, SENT, START_SEQ,
                                            START_STAMP, RemoteProgram, StreamProcess, _Status)
 
-#: What the player reads and calls on its output (player.py, player_move.py).
+#: What the player reads and calls on its output (player.py, player_machine.py, player_ports.py).
 ATTRIBUTES = ("rate", "period_ns", "seq", "epoch_wall_ns", "late_threshold", "max_catch_up",
               "lateness_ns", "hold_position", "busy")
 METHODS = ("start", "close", "play", "replace", "set_hold", "subscription_count",
            "on_time_line", "stop_following")
-#: What the player reads of a program an output plays (player_move.py, program_stats).
+#: What the player reads of a program an output plays (player_machine.py, player_outcome.py, program_stats).
 PROGRAM = ("move_id", "position", "velocity", "acceleration", "preroll", "planned",
            "stop_index", "done", "index", "start_seq", "start_stamp_ns", "sent", "late",
            "missed", "max_lateness_ns", "publish_ns", "length", "started", "move_index")

@@ -85,7 +85,7 @@ def on_stream_time_line(name, stamps):
     A realtime rig stamps what it publishes before its first setpoint on its own clock,
     then on the setpoints' time line: a jump back as large as the clocks' offset. The
     player starts a recording only once the rig's state is on that time line
-    (``MoveRun._wait_followed``), so no bag holds the jump."""
+    (the move's ``follow`` state), so no bag holds the jump."""
     s = np.asarray(stamps)
     back = np.flatnonzero(np.diff(s) < 0)
     assert back.size == 0, (f"{name}: the stamps go back {back.size} times, first by "
