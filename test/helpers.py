@@ -15,6 +15,7 @@ import pytest
 
 from zvshape_ros import names
 from zvshape_ros.nodes.launcher import spawn, stop_processes
+from zvshape_ros.nodes.suite_time import wait_until
 
 REPO = Path(__file__).resolve().parent.parent
 #: `make soak` sets this: the long versions of the fuzz and many-clients tests
@@ -42,13 +43,7 @@ THETA = names.resolve(names.THETA_TOPIC)
 
 def wait_for(predicate, timeout, period=0.02):
     """Poll ``predicate`` on a steady clock until true or ``timeout`` seconds pass."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(period)
-    return predicate()
+    return wait_until(predicate, timeout, lambda: time.sleep(period))
 
 
 def install_prefix():
@@ -120,12 +115,8 @@ class NodeProcess:
 
 def spin_until(node, predicate, timeout):
     """Spin the test node's executor until ``predicate()`` is true or ``timeout`` passes."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        node.executor_for_test.spin_once(timeout_sec=0.05)
-    return bool(predicate())
+    return bool(wait_until(predicate, timeout,
+                           lambda: node.executor_for_test.spin_once(timeout_sec=0.05)))
 
 
 def wait_future(node, future, timeout):

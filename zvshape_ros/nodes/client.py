@@ -23,6 +23,7 @@ import time
 
 from zvshape_ros import names, rosenv
 from zvshape_ros.nodes import qos
+from zvshape_ros.nodes.suite_time import wait_until
 
 #: The player publishes feedback at 20 Hz from the goal's start to its answer. None for
 #: PLAYER_SILENT_AFTER is reported at once (a warning); none for PLAYER_LOST_AFTER ends the
@@ -102,12 +103,11 @@ class MoveClient:
 
     def spin_until(self, done, timeout):
         """Spin until ``done()`` is true or ``timeout`` [s] passes; return ``done()``."""
-        deadline = time.monotonic() + timeout
-        while not done() and time.monotonic() < deadline:
+        def step():
             if self.interrupted.is_set():
                 raise KeyboardInterrupt
             self.executor.spin_once(timeout_sec=0.05)
-        return bool(done())
+        return bool(wait_until(done, timeout, step))
 
     def wait(self, future, timeout, what):
         """The future's result, or :class:`NoAnswer` naming ``what`` after ``timeout`` [s]."""

@@ -49,6 +49,7 @@ from zvshape_ros.bag.errors import BagError
 from zvshape_ros.bag.writer import BagRecorder, qos_profile
 from zvshape_ros.nodes import common, qos
 from zvshape_ros.nodes.parameters import Parameters
+from zvshape_ros.nodes.suite_time import wait_until
 
 #: 1 kHz streams: relative topic -> (rclpy type, bag type name)
 STREAMS = {
@@ -381,13 +382,11 @@ class RecorderNode(common.SuiteNode):
                                                    int(sub.topic_name in essential))]
 
     def _wait(self, predicate, timeout):
-        deadline = self.suite_time.deadline(timeout)
         wall_end = time.monotonic() + SHUTDOWN_WAIT
-        while not predicate() and not deadline.passed():
-            if self._shutting_down and time.monotonic() > wall_end:
-                break      # closing on shutdown: what came is in the bag
-            time.sleep(0.005)
-        return predicate()
+        # closing on shutdown: what came is in the bag
+        return wait_until(predicate, timeout, lambda: time.sleep(0.005),
+                          give_up=lambda: self._shutting_down and time.monotonic() > wall_end,
+                          on=self.suite_time)
 
     def _start(self, request, response):
         stuck = self._stuck()

@@ -121,3 +121,42 @@ class Deadline:
 
     def passed(self):
         return self.remaining() <= 0.0
+
+
+class WallTime:
+    """The steady clock as a time line (:meth:`now`, :meth:`deadline`), for what waits on
+    wall time: a client, a test, a start-up."""
+
+    def now(self):
+        return time.monotonic()
+
+    def deadline(self, timeout):
+        return Deadline(self, timeout)
+
+
+WALL = WallTime()
+
+
+def wait_until(done, timeout, step, give_up=None, on=WALL):
+    """The one blocking wait: call ``step()`` (sleep a little, or spin an executor once)
+    until ``done()`` is true, ``timeout`` [s on the time line ``on``] passes or
+    ``give_up()`` is true; return ``done()``'s last value.
+
+    A node's own work never blocks on this (the player's move is a state machine); what
+    must block does: a client waiting for an answer, a test, a node's start-up, the
+    recorder's STOP while the writer catches up.
+
+    >>> calls = []
+    >>> wait_until(lambda: len(calls) >= 3, 1.0, lambda: calls.append(1))
+    True
+    >>> wait_until(lambda: False, 0.01, lambda: time.sleep(0.001))
+    False
+    >>> wait_until(lambda: 0, 10.0, lambda: None, give_up=lambda: True)
+    0
+    """
+    deadline = on.deadline(timeout)
+    while True:
+        value = done()
+        if value or deadline.passed() or (give_up is not None and give_up()):
+            return value
+        step()
