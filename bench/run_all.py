@@ -15,7 +15,7 @@ HERE = Path(__file__).resolve().parent
 BENCHES = ("bench_cli.py", "bench_filter.py", "bench_shaping.py", "bench_rig.py", "bench_bags.py", "bench_decode.py", "bench_analyze.py",
            "bench_player.py", "bench_ticks.py", "bench_memory.py", "bench_soak.py",
            "bench_two_mode.py", "bench_controller.py", "bench_view.py", "bench_two_hosts.py",
-           "bench_sim_clock.py", "bench_reader_death.py")
+           "bench_sim_clock.py", "bench_reader_death.py", "bench_many_clients.py")
 
 
 def main(argv=None):

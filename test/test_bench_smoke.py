@@ -47,10 +47,12 @@ FIGURES = {
     "bench_two_hosts.py": "across the link / one host:",
     "bench_sim_clock.py": "SIGINT, 1 suite(s)",
     "bench_reader_death.py": "SHM + UDPv4 (default)    idle",
+    "bench_many_clients.py": "processes, discovery server",
 }
 #: the ones that start ROS nodes
 ROS = {"bench_player.py", "bench_ticks.py", "bench_memory.py", "bench_soak.py", "bench_view.py",
-       "bench_two_hosts.py", "bench_sim_clock.py", "bench_reader_death.py"}
+       "bench_two_hosts.py", "bench_sim_clock.py", "bench_reader_death.py",
+       "bench_many_clients.py"}
 
 
 #: what a benchmark prints when a part of it did not work (it reports and goes on)
