@@ -65,12 +65,12 @@ def one_run(env, n, processes):
     procs = ([subprocess.Popen(me, env=env, stdout=subprocess.PIPE, text=True)
               for _ in range(n)] if processes else
              [subprocess.Popen(me + [str(n)], env=env, stdout=subprocess.PIPE, text=True)])
-    rows = []
+    rows, end = [], time.monotonic() + 2 * WAIT + 30     # one deadline for them all
     for p in procs:
         try:
-            out, _ = p.communicate(timeout=2 * WAIT + 60)
-        except subprocess.TimeoutExpired:
-            p.kill()
+            out, _ = p.communicate(timeout=max(end - time.monotonic(), 1.0))
+        except subprocess.TimeoutExpired:    # a client that hangs (in its shutdown): its
+            p.kill()                         # lines so far count
             out, _ = p.communicate()
         rows += [json.loads(line) for line in out.splitlines() if line.startswith("{")]
     rows += [{"ready": None, "answered": None}] * (n - len(rows))
