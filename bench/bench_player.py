@@ -139,7 +139,7 @@ def player_and_shaper(priority=0):
 
 def design_time(method, repeat=size(9, 1)):
     """Median time of the design alone (what a design worker does) for the bench's move [s]."""
-    from zvshape_ros.nodes.design_job import WARM_UP, run_job
+    from zvshape_ros.jobs.design import WARM_UP, run_job
 
     job = {**WARM_UP, "fields": {**WARM_UP["fields"], "method": method, "distance": 0.3,
                                  "duration": 2.0}}

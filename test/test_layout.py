@@ -15,16 +15,20 @@ from zvshape_ros.errors import InputError
 PACKAGE = Path(__file__).resolve().parents[1] / "zvshape_ros"
 #: Third-party imports the pure floors may use (the rig reads its YAML configuration).
 PURE_FLOORS = {"zvshape_ros.shaping": {"numpy", "scipy"},
-               "zvshape_ros.rig": {"numpy", "scipy", "yaml"}}
+               "zvshape_ros.rig": {"numpy", "scipy", "yaml"},
+               "zvshape_ros.jobs": {"numpy", "scipy"}}
+#: The package's floors a pure floor may use besides itself and the error type: the
+#: shaper's design jobs run the shaping library in worker processes without ROS.
+PURE_USES = {"zvshape_ros.jobs": ("zvshape_ros.shaping",)}
 MAX_LINES = 600
 #: The floors, bottom up: a module may import its own floor and the floors below it only.
 FLOORS = {"zvshape_ros.errors": 0, "zvshape_ros.names": 0, "zvshape_ros.rosenv": 0,
-          "zvshape_ros.shaping": 1, "zvshape_ros.rig": 1,
+          "zvshape_ros.shaping": 1, "zvshape_ros.rig": 1, "zvshape_ros.jobs": 1,
           "zvshape_ros.bag": 2, "zvshape_ros.analysis": 3,
           "zvshape_ros.nodes": 4, "zvshape_ros.cli": 4}
 #: Floors that run without ROS (a bag is read and analysed on a machine without rclpy).
 WITHOUT_ROS = ("zvshape_ros.errors", "zvshape_ros.names", "zvshape_ros.shaping",
-               "zvshape_ros.rig", "zvshape_ros.bag", "zvshape_ros.analysis")
+               "zvshape_ros.rig", "zvshape_ros.jobs", "zvshape_ros.bag", "zvshape_ros.analysis")
 
 
 def _modules():
@@ -92,13 +96,14 @@ def test_no_import_cycle_in_the_package():
 @pytest.mark.parametrize("floor", sorted(PURE_FLOORS))
 def test_pure_floors_import_numpy_scipy_and_the_error_type_only(floor):
     allowed = PURE_FLOORS[floor] | set(sys.stdlib_module_names)
+    uses = ("zvshape_ros.errors", floor) + PURE_USES.get(floor, ())
     wrong = {}
     for name in MODULES:
         if name != floor and not name.startswith(floor + "."):
             continue
         for target in _imports(name):
             if target.split(".")[0] == "zvshape_ros":
-                ok = target in ("zvshape_ros.errors", floor) or target.startswith(floor + ".")
+                ok = any(target == use or target.startswith(use + ".") for use in uses)
             else:
                 ok = target.split(".")[0] in allowed
             if not ok:

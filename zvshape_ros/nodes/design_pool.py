@@ -41,7 +41,7 @@ def _worker_main(fd, memory_limit):
     ctypes.CDLL(None).prctl(1, signal.SIGKILL)   # PR_SET_PDEATHSIG
     if memory_limit:
         resource.setrlimit(resource.RLIMIT_AS, (memory_limit, memory_limit))
-    from zvshape_ros.nodes.design_job import WARM_UP, run_job
+    from zvshape_ros.jobs.design import WARM_UP, run_job
 
     run_job(WARM_UP)
     conn = Connection(fd)
@@ -108,7 +108,7 @@ class DesignPool:
         Address-space limit of each worker [bytes], 0 for none.
 
     ``submit(job, done)`` queues ``job`` (a dict for
-    :func:`zvshape_ros.nodes.design_job.run_job`); ``done(outcome)`` is called from a
+    :func:`zvshape_ros.jobs.design.run_job`); ``done(outcome)`` is called from a
     pool thread with the worker's outcome tuple, or ``("failed", reason)`` if the job ran
     out of time or its worker died.
     """

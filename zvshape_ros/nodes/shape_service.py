@@ -1,7 +1,7 @@
 """The shaper's ShapeTrajectory service and trajectory filter: thin glue.
 
 Both take a ``trajectory_msgs/JointTrajectory``, hand it as plain lists to a design
-worker of the shaper's pool (:mod:`zvshape_ros.nodes.shape_job`: the shaping library's
+worker of the shaper's pool (:mod:`zvshape_ros.jobs.shape`: the shaping library's
 ``filter``, with the time limit ``design_timeout``) and answer with the shaped
 trajectory: the service with ok/refusal, field and reason; the filter (subscribes to
 ``names.SHAPE_IN_TOPIC``, publishes on ``names.SHAPE_OUT_TOPIC``) publishes the shaped

@@ -2,7 +2,7 @@
 
 A job is a plain dict -- the trajectory as Python lists, the request's options with the
 shaper's defaults already applied, the limits -- and the outcome a plain tuple, as for
-PlanMove (:mod:`zvshape_ros.nodes.design_job`):
+PlanMove (:mod:`zvshape_ros.jobs.design`):
 
 - ``("ok", dict)``: arrays ``t``, ``positions``, ``velocities``, ``accelerations`` (or
   None) and the response's scalar fields;

@@ -33,7 +33,7 @@ WARM_UP = {"fields": {"distance": 0.1, "velocity_change": 0.0, "duration": 1.0,
 def run_job(job):
     """Design one job; never raises."""
     if job.get("kind") == "shape":  # ShapeTrajectory
-        from zvshape_ros.nodes.shape_job import run_shape_job
+        from zvshape_ros.jobs.shape import run_shape_job
         return run_shape_job(job)
 
     start = time.perf_counter()
