@@ -42,8 +42,8 @@ KEEP = tuple(names.resolve(t) for t in (
 def record(rig, method, distance, duration, settle, root, log_dir):
     """Run one move on the suite; return the bag folder the recorder wrote."""
     from zvshape_ros import rosenv
-    from zvshape_ros.nodes.client import MoveClient
-    from zvshape_ros.nodes.launcher import Suite, run_parameters
+    from zvshape_ros.suite.client import MoveClient
+    from zvshape_ros.suite.launcher import Suite, run_parameters
 
     domain = rosenv.claim_domain()
     overrides = run_parameters(rig, "lockstep", root)

@@ -9,7 +9,7 @@ rig's state, so a setpoint seen means both are up.
 
 
 def wait_streaming(client, timeout=120.0):
-    """Spin ``client`` (a :class:`~zvshape_ros.nodes.client.MoveClient`) until a setpoint of
+    """Spin ``client`` (a :class:`~zvshape_ros.suite.client.MoveClient`) until a setpoint of
     its suite arrives; ``""`` then, else what is missing."""
     from zvshape_interfaces.msg import Setpoint
     from zvshape_ros import names

@@ -49,8 +49,8 @@ def main():
     ap.add_argument("--moves", type=int, default=size(1000, 2))
     a = ap.parse_args()
     from zvshape_interfaces.msg import MoveRequest
-    from zvshape_ros.nodes.client import MoveClient
-    from zvshape_ros.nodes.launcher import Suite, run_parameters
+    from zvshape_ros.suite.client import MoveClient
+    from zvshape_ros.suite.launcher import Suite, run_parameters
 
     _, domain = rosenv.apply_for_run()
     root = Path(tempfile.mkdtemp(prefix="zvshape-bench-memory-"))

@@ -88,8 +88,8 @@ def plain_timer():
 
 def plain_timer_beside_suite():
     """The plain timer while shaper, player, rig and evaluator run (idle, streaming holds)."""
-    from zvshape_ros.nodes.client import MoveClient
-    from zvshape_ros.nodes.launcher import Suite, run_parameters
+    from zvshape_ros.suite.client import MoveClient
+    from zvshape_ros.suite.launcher import Suite, run_parameters
 
     suite = Suite(run_parameters("ideal", "lockstep"),
                   nodes=("shaper", "rig_simulator", "evaluator", "player")).start()
@@ -105,8 +105,8 @@ def plain_timer_beside_suite():
 
 def player_and_shaper(priority=0):
     from zvshape_interfaces.msg import MoveRequest
-    from zvshape_ros.nodes.client import MoveClient
-    from zvshape_ros.nodes.launcher import Suite, run_parameters
+    from zvshape_ros.suite.client import MoveClient
+    from zvshape_ros.suite.launcher import Suite, run_parameters
 
     overrides = run_parameters("ideal", "lockstep")
     overrides.setdefault("player", {})["realtime_priority"] = priority

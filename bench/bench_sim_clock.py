@@ -30,8 +30,8 @@ def _one(ns, root, out, move=0.76, sigint_at=None):
 
     from zvshape_ros import names
     from zvshape_ros.nodes import qos
-    from zvshape_ros.nodes.client import MoveClient
-    from zvshape_ros.nodes.launcher import Suite, run_parameters, stop_processes
+    from zvshape_ros.suite.client import MoveClient
+    from zvshape_ros.suite.launcher import Suite, run_parameters, stop_processes
 
     suite = Suite(run_parameters("measured", "lockstep", root / "bags"), namespace=ns,
                   log_dir=root / f"logs_{ns}")

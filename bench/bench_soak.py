@@ -40,8 +40,8 @@ def stop(procs):
 
 def lost_samples(root):
     from zvshape_ros.bag.run import load_run
-    from zvshape_ros.nodes.client import MoveClient
-    from zvshape_ros.nodes.launcher import Suite, run_parameters
+    from zvshape_ros.suite.client import MoveClient
+    from zvshape_ros.suite.launcher import Suite, run_parameters
 
     suite = Suite(run_parameters("ideal", "lockstep", root / "bags"), log_dir=root / "logs")
     loops = busy()
@@ -77,7 +77,7 @@ def fuzz_service(root, loaded):
     from zvshape_interfaces.srv import PlanMove
     from zvshape_ros import names
     from zvshape_ros.nodes import qos
-    from zvshape_ros.nodes.launcher import Suite
+    from zvshape_ros.suite.launcher import Suite
     from zvshape_ros.shaping import fuzz
 
     suite = Suite(nodes=("shaper",), log_dir=root / "logs_fuzz").start()

@@ -42,8 +42,8 @@ def busy(n=2):
 
 def traced_run(priority, loaded, root, in_process=True):
     from zvshape_interfaces.msg import Setpoint
-    from zvshape_ros.nodes.client import MoveClient
-    from zvshape_ros.nodes.launcher import Suite, run_parameters
+    from zvshape_ros.suite.client import MoveClient
+    from zvshape_ros.suite.launcher import Suite, run_parameters
 
     trace = root / f"trace_{priority}_{int(loaded)}_{int(in_process)}.npz"
 

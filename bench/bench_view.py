@@ -57,8 +57,8 @@ def line(label, st):
 
 
 def main():
-    from zvshape_ros.nodes.client import MoveClient
-    from zvshape_ros.nodes.launcher import Suite, run_parameters
+    from zvshape_ros.suite.client import MoveClient
+    from zvshape_ros.suite.launcher import Suite, run_parameters
     from zvshape_ros.nodes.view_client import ViewClient
 
     _, domain = rosenv.apply_for_run()

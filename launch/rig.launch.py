@@ -7,10 +7,10 @@ the action under /zvshape/...; ``namespace:=crane_a`` moves the whole suite to
 /crane_a/..., so several suites, one per rig, share a graph), ``view:=true|false``
 (default false: the live view, a Foxglove WebSocket server on 127.0.0.1:``view_port``,
 default 8765). The per-node parameters
-come from the same function as ``zvshape launch`` uses (:func:`zvshape_ros.nodes.launcher.run_parameters`), on top of
+come from the same function as ``zvshape launch`` uses (:func:`zvshape_ros.suite.launcher.run_parameters`), on top of
 the installed ``config/zvshape.yaml``. A bad argument (``rig:=bogus``, ``clock:=fast``)
 is refused before any node starts, with the line the node would stop with
-(:func:`zvshape_ros.nodes.launcher.check_parameters`; launch prints it and exits 1).
+(:func:`zvshape_ros.suite.launcher.check_parameters`; launch prints it and exits 1).
 Ctrl-C: each node stops in a controlled way within 3 s idle and 5 s with three
 simulated suites on two cores (a move in progress is brought to rest and its goal
 answered), below the 5 s after which ``ros2 launch`` escalates to SIGTERM. The nodes obey the ROS environment
@@ -27,7 +27,7 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 from zvshape_ros import names
-from zvshape_ros.nodes.launcher import (LAUNCH_ARGUMENTS, NODES, check_parameters, launch_flag,
+from zvshape_ros.suite.launcher import (LAUNCH_ARGUMENTS, NODES, check_parameters, launch_flag,
                                         launch_port, run_parameters)
 
 

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from zvshape_ros import names
-from zvshape_ros.nodes.launcher import spawn, stop_processes
+from zvshape_ros.suite.launcher import spawn, stop_processes
 from zvshape_ros.nodes.suite_time import wait_until
 
 REPO = Path(__file__).resolve().parent.parent
@@ -217,7 +217,7 @@ class SuiteUnderTest:
               **overrides):
         """Start ``nodes``; ``overrides`` maps a node name to its extra parameters; wait up
         to ``serve_timeout`` [s] for each to serve."""
-        from zvshape_ros.nodes.launcher import params_file, run_parameters
+        from zvshape_ros.suite.launcher import params_file, run_parameters
 
         self.clock = clock
         base = run_parameters(rig, clock, self.bag_root)
@@ -233,7 +233,7 @@ class SuiteUnderTest:
         return self
 
     def launch(self, name, *extra):
-        from zvshape_ros.nodes.launcher import nice_for
+        from zvshape_ros.suite.launcher import nice_for
 
         self.procs[name] = self._start_node(name, *self.args[name], *extra,
                                             nice=nice_for(name, self.clock))

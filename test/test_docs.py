@@ -151,7 +151,7 @@ def _launch_calls():
 def test_every_launch_argument_has_a_description_and_every_one_used_is_declared():
     """``--show-args`` says "no description given" for an argument declared without one
     (the ``launch`` package is not on PyPI: the file is read, not run)."""
-    from zvshape_ros.nodes.launcher import LAUNCH_ARGUMENTS
+    from zvshape_ros.suite.launcher import LAUNCH_ARGUMENTS
 
     declared = [call for name, call in _launch_calls() if name == "DeclareLaunchArgument"]
     assert declared and all("description" in {k.arg for k in call.keywords} for call in declared)
@@ -164,7 +164,7 @@ def test_every_launch_argument_has_a_description_and_every_one_used_is_declared(
 
 
 def test_the_deploying_page_documents_every_launch_argument_with_its_default():
-    from zvshape_ros.nodes.launcher import LAUNCH_ARGUMENTS
+    from zvshape_ros.suite.launcher import LAUNCH_ARGUMENTS
 
     rows = dict(re.findall(r"^\| `(\w+)` \| `([^`]*)` \|", _section("Launch", _page("deploying.md")),
                            re.M))
@@ -176,7 +176,7 @@ def test_the_node_tables_name_every_helper_node_in_the_source(page):
     """Each ``helper_node(suffix)`` of a node module is ``<its node name><suffix>``; the
     README's tables and the architecture's name them all."""
     from zvshape_ros import names
-    from zvshape_ros.nodes.launcher import NODE_NAMES
+    from zvshape_ros.suite.launcher import NODE_NAMES
 
     text = (REPO / page).read_text()
     section = _section("Nodes, topics, services, action") if page == "README.md" else \

@@ -25,7 +25,7 @@ MAX_LINES = 600
 FLOORS = {"zvshape_ros.errors": 0, "zvshape_ros.names": 0, "zvshape_ros.rosenv": 0,
           "zvshape_ros.shaping": 1, "zvshape_ros.rig": 1, "zvshape_ros.jobs": 1,
           "zvshape_ros.bag": 2, "zvshape_ros.analysis": 3,
-          "zvshape_ros.nodes": 4, "zvshape_ros.cli": 4}
+          "zvshape_ros.nodes": 4, "zvshape_ros.cli": 4, "zvshape_ros.suite": 4}
 #: Floors that run without ROS (a bag is read and analysed on a machine without rclpy).
 WITHOUT_ROS = ("zvshape_ros.errors", "zvshape_ros.names", "zvshape_ros.shaping",
                "zvshape_ros.rig", "zvshape_ros.jobs", "zvshape_ros.bag", "zvshape_ros.analysis")

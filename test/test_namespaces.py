@@ -239,7 +239,7 @@ def test_names_are_relative_and_namespaces_validated():
 
 
 def test_the_launcher_puts_every_node_in_the_namespace_asked_for():
-    from zvshape_ros.nodes.launcher import NODES, Suite
+    from zvshape_ros.suite.launcher import NODES, Suite
 
     default, moved = Suite(), Suite(namespace="crane_a")
     for name in NODES:

@@ -94,7 +94,7 @@ def test_zvshape_launch_refuses_a_rig_the_simulator_would_stop_with_and_starts_n
 def test_launch_arguments_are_checked_by_the_nodes_own_rules():
     """What ``launch/rig.launch.py`` calls before it starts a node (the ``launch``
     package is not on PyPI: the file itself is checked by ``test_docs``)."""
-    from zvshape_ros.nodes.launcher import check_parameters, launch_flag, launch_port, run_parameters
+    from zvshape_ros.suite.launcher import check_parameters, launch_flag, launch_port, run_parameters
     from zvshape_ros.nodes.parameters import ConfigError
 
     with pytest.raises(ConfigError, match=r"^rig_simulator: clock = 'fast': must be one of "

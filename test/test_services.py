@@ -88,7 +88,7 @@ def test_the_client_refuses_a_name_rclpy_would_cut_at_a_nul(ros_domain, field, v
     """rclpy sends a string up to its first NUL, so the shaper would serve "zv\\x00garbage"
     as zv: the client refuses it, naming the field, before anything is sent."""
     from zvshape_ros.errors import InputError
-    from zvshape_ros.nodes.client import MoveClient
+    from zvshape_ros.suite.client import MoveClient
 
     with MoveClient("nul_client") as client:
         with pytest.raises(InputError, match="NUL") as err:

@@ -39,7 +39,7 @@ def trajectory(times=TIMES, pos=POS, joints=("carriage", "hoist")):
 def start_shaper(suite, **params):
     """The shaper alone, as ``suite.start`` starts it, waiting longer for it to serve: on a
     loaded machine its design processes can take over 30 s to import the library."""
-    from zvshape_ros.nodes.launcher import params_file, run_parameters
+    from zvshape_ros.suite.launcher import params_file, run_parameters
 
     params = {**run_parameters("ideal", "lockstep", suite.bag_root).get("shaper", {}), **params}
     suite.args["shaper"] = ["--ros-args", "--params-file", str(params_file()),

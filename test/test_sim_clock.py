@@ -159,8 +159,8 @@ def test_the_lockstep_line_waits_for_a_followed_stream_and_runs_free_without_one
 def _move_from_rest(namespace, bag_root, log_dir, results, key):
     """Start a measured-rig suite in ``namespace``, run one move from rest, stop it."""
     from zvshape_ros.bag.run import load_run
-    from zvshape_ros.nodes.client import MoveClient
-    from zvshape_ros.nodes.launcher import Suite, run_parameters
+    from zvshape_ros.suite.client import MoveClient
+    from zvshape_ros.suite.launcher import Suite, run_parameters
 
     suite = Suite(run_parameters("measured", "lockstep", bag_root), namespace=namespace,
                   log_dir=log_dir)

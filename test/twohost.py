@@ -17,7 +17,7 @@ from pathlib import Path
 from helpers import ros_args
 from netns import PacketCounter
 from zvshape_ros import names
-from zvshape_ros.nodes.launcher import (_die_with_parent, child_setup, nice_for, params_file,
+from zvshape_ros.suite.launcher import (_die_with_parent, child_setup, nice_for, params_file,
                                         run_parameters, stop_processes)
 
 HERE = Path(__file__).resolve().parent

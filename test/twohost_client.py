@@ -32,7 +32,7 @@ def main():
     parser.add_argument("--marks", type=float, nargs="*", default=[])
     parser.add_argument("--ready", type=float, default=60.0)
     args = parser.parse_args()
-    from zvshape_ros.nodes.client import MoveClient
+    from zvshape_ros.suite.client import MoveClient
 
     with MoveClient(f"twohost_client_{int(time.time() * 1e3) % 100000}") as client:
         missing = client.wait_ready(args.ready)

@@ -161,8 +161,8 @@ def _design_modes(spec, method, config, cache):
 def _run_suite(rig, rows, args, out, results):
     """Start a suite on ``rig``, execute ``rows``; append (row, plan, result, config)."""
     from zvshape_ros.cli.progress import MoveProgress
-    from zvshape_ros.nodes.client import MoveClient
-    from zvshape_ros.nodes.launcher import Suite, run_parameters
+    from zvshape_ros.suite.client import MoveClient
+    from zvshape_ros.suite.launcher import Suite, run_parameters
     from zvshape_ros.rig import load_rig_config
 
     config = load_rig_config(rig)

@@ -75,7 +75,7 @@ def execute_move(*, method, distance, duration, settle, timeout=90.0, namespace=
         No action server, no answer, or the move failed (the message says why).
     """
     from zvshape_ros.cli.progress import MoveProgress
-    from zvshape_ros.nodes.client import MoveClient
+    from zvshape_ros.suite.client import MoveClient
 
     with MoveClient(f"zvshape_identify_{int(time.time() * 1e3) % 10**8}",
                     namespace=namespace) as client:
@@ -101,7 +101,7 @@ def excite(args):
     suite, domain, tmp = None, None, None
     root = Path(args.bag_root) if args.bag_root else Path(tempfile.mkdtemp(prefix="zvshape-identify-"))
     if not args.live:
-        from zvshape_ros.nodes.launcher import Suite, run_parameters
+        from zvshape_ros.suite.launcher import Suite, run_parameters
         domain = rosenv.claim_domain()  # our own suite must not meet the user's graph
         tmp = root / "logs"
         suite = Suite(run_parameters(args.rig, "lockstep", root.resolve()), log_dir=tmp,

@@ -14,7 +14,7 @@ import time
 
 from zvshape_ros import names, rosenv
 from zvshape_ros.cli.analyze import add_namespace_argument
-from zvshape_ros.nodes.launcher import NODES, Suite, check_parameters, run_parameters
+from zvshape_ros.suite.launcher import NODES, Suite, check_parameters, run_parameters
 from zvshape_ros.nodes.parameters import ConfigError
 
 

@@ -177,7 +177,7 @@ def run(args):
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
-    from zvshape_ros.nodes.replayer import ReplayerNode
+    from zvshape_ros.suite.replayer import ReplayerNode
 
     rclpy.init()
     node = None
