@@ -30,7 +30,8 @@ import time as _time
 
 import numpy as np
 
-from zvshape_ros.nodes import common, player, stream, stream_proc
+from zvshape_ros.nodes import common
+from zvshape_ros.nodes.player import node as player, stream, stream_proc
 
 ROWS = []
 GC_NS = [0, 0]          # total collected ns, start of the running collection

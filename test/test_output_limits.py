@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from helpers import spin_until
-from zvshape_ros.nodes.stream import MoveProgram, SetpointStream
+from zvshape_ros.nodes.player.stream import MoveProgram, SetpointStream
 
 VMAX, AMAX, RATE = 1.5, 20.0, 1000.0
 STEP = VMAX / RATE * (1 + 1e-6)
@@ -79,7 +79,7 @@ def test_the_stream_thread_never_steps(seed):
 def test_the_stream_process_never_steps(ros_node, seed):
     from zvshape_interfaces.msg import Setpoint
     from zvshape_ros.nodes import qos
-    from zvshape_ros.nodes.stream_proc import StreamProcess
+    from zvshape_ros.nodes.player.stream_proc import StreamProcess
 
     got = []
     ros_node.create_subscription(Setpoint, "/test/limits", got.append, qos.STREAM_IN_QOS)
@@ -137,7 +137,7 @@ def test_the_trajectory_controller_hand_off_never_steps(ros_node, seed):
     from trajectory_msgs.msg import JointTrajectory
 
     from zvshape_ros.nodes import qos
-    from zvshape_ros.nodes.player_trajectory import TrajectoryOutput
+    from zvshape_ros.nodes.player.trajectory import TrajectoryOutput
     from zvshape_ros.rig.trajectory_axis import TrajectoryAxis
 
     got = []

@@ -1,9 +1,9 @@
 """The player's three outputs behind one protocol (no ROS node is started).
 
-Every output the player can choose (:data:`~zvshape_ros.nodes.player_output.OUTPUTS`) is a
-:class:`~zvshape_ros.nodes.output.SetpointOutput` with every member the player uses; the
+Every output the player can choose (:data:`~zvshape_ros.nodes.player.outputs.OUTPUTS`) is a
+:class:`~zvshape_ros.nodes.player.output.SetpointOutput` with every member the player uses; the
 factory builds the one the parameters ask for, with the player's arguments; what an
-output's ``play`` returns is a :class:`~zvshape_ros.nodes.output.Program`; a splice and the
+output's ``play`` returns is a :class:`~zvshape_ros.nodes.player.output.Program`; a splice and the
 speed clamp are the same whichever output does them.
 """
 
@@ -15,19 +15,19 @@ import pytest
 
 from zvshape_ros import names
 from zvshape_ros.nodes import parameters, qos
-from zvshape_ros.nodes.output import Program, SetpointOutput
-from zvshape_ros.nodes.player_output import OUTPUTS, open_output, output_kind
-from zvshape_ros.nodes.player_trajectory import TrajectoryOutput, limited
-from zvshape_ros.nodes.stream import MoveProgram, SetpointStream, splice
-from zvshape_ros.nodes.stream_proc import (EPOCH, INDEX, PROG_ID, SENT, START_SEQ,
+from zvshape_ros.nodes.player.output import Program, SetpointOutput
+from zvshape_ros.nodes.player.outputs import OUTPUTS, open_output, output_kind
+from zvshape_ros.nodes.player.trajectory import TrajectoryOutput, limited
+from zvshape_ros.nodes.player.stream import MoveProgram, SetpointStream, splice
+from zvshape_ros.nodes.player.stream_proc import (EPOCH, INDEX, PROG_ID, SENT, START_SEQ,
                                            START_STAMP, RemoteProgram, StreamProcess, _Status)
 
-#: What the player reads and calls on its output (player.py, player_machine.py, player_ports.py).
+#: What the player reads and calls on its output (player/node.py, machine.py, ports.py).
 ATTRIBUTES = ("rate", "period_ns", "seq", "epoch_wall_ns", "late_threshold", "max_catch_up",
               "lateness_ns", "hold_position", "busy")
 METHODS = ("start", "close", "play", "replace", "set_hold", "subscription_count",
            "on_time_line", "stop_following")
-#: What the player reads of a program an output plays (player_machine.py, player_outcome.py, program_stats).
+#: What the player reads of a program an output plays (player/machine.py, outcome.py, program_stats).
 PROGRAM = ("move_id", "position", "velocity", "acceleration", "preroll", "planned",
            "stop_index", "done", "index", "start_seq", "start_stamp_ns", "sent", "late",
            "missed", "max_lateness_ns", "publish_ns", "length", "started", "move_index")

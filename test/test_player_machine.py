@@ -1,6 +1,6 @@
 """The player's move state machine stepped in process, on a fake clock with a fake output.
 
-No ROS node starts here: :class:`~zvshape_ros.nodes.player_machine.Move` is given fakes of
+No ROS node starts here: :class:`~zvshape_ros.nodes.player.machine.Move` is given fakes of
 the view, the port, the output and the service clients (as ros2_controllers' tests step
 ``update()``), so every path of a move (success, each refusal, each loss, a cancel, a
 shutdown) is checked in milliseconds, state by state, with its outcome code.
@@ -17,9 +17,9 @@ from zvshape_interfaces.msg import MoveEvent, RecorderStatus, ResidualReport, Ri
 from zvshape_interfaces.srv import PlanMove, Record
 from zvshape_ros import names, shaping
 from zvshape_ros.nodes import parameters, trajmsg
-from zvshape_ros.nodes.player_machine import Move
-from zvshape_ros.nodes.player_outcome import REPORT_AFTER, REPORT_WORK
-from zvshape_ros.nodes.stream import splice
+from zvshape_ros.nodes.player.machine import Move
+from zvshape_ros.nodes.player.outcome import REPORT_AFTER, REPORT_WORK
+from zvshape_ros.nodes.player.stream import splice
 from zvshape_ros.nodes.suite_time import SuiteTime
 
 R = ExecuteMove.Result

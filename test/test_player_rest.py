@@ -6,7 +6,7 @@ import math
 import pytest
 
 from zvshape_ros.nodes.parameters import spec
-from zvshape_ros.nodes.player_rest import SwingMeter
+from zvshape_ros.nodes.player.rest import SwingMeter
 from zvshape_ros.rig import load_rig_config, make_simulator
 
 REST = math.radians(spec("zvshape_player", "rest_amplitude_deg").default)

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from zvshape_interfaces.msg import Setpoint
-from zvshape_ros.nodes.stream import MoveProgram, SetpointStream
+from zvshape_ros.nodes.player.stream import MoveProgram, SetpointStream
 from zvshape_ros.rig.lockstep import FREE, GAP, SETPOINT, LockstepLine
 
 PERIOD = 1_000_000

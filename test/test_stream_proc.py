@@ -13,8 +13,8 @@ from helpers import spin_until
 def test_stream_process_streams_splices_and_reports_like_the_thread(ros_node):
     from zvshape_interfaces.msg import Setpoint
     from zvshape_ros.nodes import qos
-    from zvshape_ros.nodes.stream import MoveProgram, program_stats
-    from zvshape_ros.nodes.stream_proc import StreamProcess
+    from zvshape_ros.nodes.player.stream import MoveProgram, program_stats
+    from zvshape_ros.nodes.player.stream_proc import StreamProcess
 
     got = []
     ros_node.create_subscription(Setpoint, "/test/setpoint", got.append, qos.STREAM_IN_QOS)

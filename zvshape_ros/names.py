@@ -71,7 +71,7 @@ CONTROLLER_TRAJECTORY_TOPIC = "carriage_controller/joint_trajectory"
 JOINT_STATES_TOPIC = "joint_states"
 VIEWER_NODE = "zvshape_viewer"
 
-# --- the player's setpoint loop in a process of its own (nodes/stream_proc.py) ---
+# --- the player's setpoint loop in a process of its own (nodes/player/stream_proc.py) ---
 PLAYER_STREAM_NODE = "player_stream"
 
 # --- shape any trajectory (relative names: resolved in the node's namespace) ---

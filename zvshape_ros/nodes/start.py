@@ -13,6 +13,14 @@ import importlib
 import signal
 import sys
 
+#: executable -> the module of its node, whose ``main()`` runs it (``python -m`` too)
+MODULES = {"shaper": "zvshape_ros.nodes.shaper",
+           "player": "zvshape_ros.nodes.player.node",
+           "rig_simulator": "zvshape_ros.nodes.rig_simulator",
+           "evaluator": "zvshape_ros.nodes.evaluator",
+           "recorder": "zvshape_ros.nodes.recorder",
+           "viewer": "zvshape_ros.nodes.viewer"}
+
 
 def _exit_quietly(signum, frame):
     sys.exit(0)
@@ -20,7 +28,7 @@ def _exit_quietly(signum, frame):
 
 def _run(name):
     signal.signal(signal.SIGINT, _exit_quietly)
-    return importlib.import_module(f"zvshape_ros.nodes.{name}").main()
+    return importlib.import_module(MODULES[name]).main()
 
 
 def shaper():

@@ -5,7 +5,7 @@ machine slows it down, and every deadline counted on it stretches with it instea
 tripping. A clock that does not move at all is another matter -- the simulation is not
 there yet, or it died -- and a wait for it must still end: after :data:`CLOCK_STALL` of
 wall time without the clock moving, the wall clock counts on (and the stream stops
-waiting for it, :class:`~zvshape_ros.nodes.stream.SetpointStream`).
+waiting for it, :class:`~zvshape_ros.nodes.player.stream.SetpointStream`).
 
 No rclpy import: a node hands in its clock (``node.get_clock()``).
 

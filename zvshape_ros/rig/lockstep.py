@@ -19,7 +19,7 @@ happens at a step when that setpoint is not there (:meth:`LockstepLine.take`):
 
 A setpoint stamped before the step (the rig ran free past it) is dropped and counted
 late; the player sees the clock ahead of its stamps and moves its stream's time line
-forward (:class:`~zvshape_ros.nodes.stream.SetpointStream`). Stamps are matched to the
+forward (:class:`~zvshape_ros.nodes.player.stream.SetpointStream`). Stamps are matched to the
 step to half a period.
 
 No ROS here: the node feeds :meth:`LockstepLine.push` from its subscription and steps

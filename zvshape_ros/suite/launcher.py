@@ -16,12 +16,14 @@ import time
 from pathlib import Path
 
 from zvshape_ros import names, rosenv
+from zvshape_ros.nodes.start import MODULES as NODE_MODULES
 from zvshape_ros.rig.config import RIG_NAMES, config_dirs
 
 NODES = ("shaper", "player", "rig_simulator", "evaluator", "recorder")
 #: started only on request (``zvshape launch --view``)
 OPTIONAL = ("viewer",)
-MODULES = {name: f"zvshape_ros.nodes.{name}" for name in NODES + OPTIONAL}
+#: executable -> its node's module (``python -m`` where no executable is installed)
+MODULES = {name: NODE_MODULES[name] for name in NODES + OPTIONAL}
 #: executable -> node name (the parameter table's key)
 NODE_NAMES = {"shaper": names.SHAPER_NODE, "player": names.PLAYER_NODE,
               "rig_simulator": names.RIG_NODE, "evaluator": names.EVALUATOR_NODE,

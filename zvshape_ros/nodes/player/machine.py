@@ -28,7 +28,7 @@ answer. Every outcome is a code of ``ExecuteMove.Result`` (:class:`MoveFailed`).
 
 The machine touches no ROS entity itself: the node hands it a read-only ``view`` of what
 it observes, a ``port`` for its services and topics, the setpoint output and its clocks
-(:mod:`zvshape_ros.nodes.player_ports` documents both). Each call of :meth:`Move.step`
+(:mod:`zvshape_ros.nodes.player.ports` documents both). Each call of :meth:`Move.step`
 does the present state's work and returns at once, so the tests step it on a fake clock
 with a fake output, as ros2_controllers' tests step ``update()``.
 """
@@ -41,11 +41,11 @@ from zvshape_interfaces.msg import MoveEvent, MovePlan
 from zvshape_interfaces.srv import PlanMove, Record
 from zvshape_ros import names, shaping
 from zvshape_ros.nodes import common, trajmsg
-from zvshape_ros.nodes.player_outcome import (REPORT_AFTER, REPORT_WORK, answer, bag_stop,
+from zvshape_ros.nodes.player.outcome import (REPORT_AFTER, REPORT_WORK, answer, bag_stop,
                                                publish_event, stop_reason, watch_evaluator,
                                                watch_recorder)
-from zvshape_ros.nodes.player_ports import MoveFailed, ServiceCall
-from zvshape_ros.nodes.stream import MoveProgram, StopRamp, program_stats
+from zvshape_ros.nodes.player.ports import MoveFailed, ServiceCall
+from zvshape_ros.nodes.player.stream import MoveProgram, StopRamp, program_stats
 
 R = ExecuteMove.Result
 
@@ -78,7 +78,7 @@ class Move:
     (``goal`` None, ``ready`` its (position, velocity, acceleration) arrays), stepped by
     :meth:`step` until :attr:`done`.
 
-    ``view``, ``port``: see :mod:`zvshape_ros.nodes.player_ports`; ``output``: the
+    ``view``, ``port``: see :mod:`zvshape_ros.nodes.player.ports`; ``output``: the
     setpoint output; ``time``: a :class:`~zvshape_ros.nodes.suite_time.SuiteTime`;
     ``wall``: the steady clock [s] (feedback, the shutdown and report allowances).
     """
@@ -481,7 +481,7 @@ class Move:
         return False
 
     def _unit_stop(self):
-        """This move's :class:`~zvshape_ros.nodes.stream.StopRamp`, designed once."""
+        """This move's :class:`~zvshape_ros.nodes.player.stream.StopRamp`, designed once."""
         if self._stop_ramp is None:
             self._stop_ramp = StopRamp(self.view.modes(), self.params["stop_time"], self.out.rate)
         return self._stop_ramp

@@ -1,14 +1,14 @@
 """The player's output: the one interface of the three ways a move leaves the player.
 
-- :class:`~zvshape_ros.nodes.stream.SetpointStream`: a ``Setpoint`` per tick at ``rate``
+- :class:`~zvshape_ros.nodes.player.stream.SetpointStream`: a ``Setpoint`` per tick at ``rate``
   from a thread of the player (``stream_process: false``, and always on ``use_sim_time``);
-- :class:`~zvshape_ros.nodes.stream_proc.StreamProcess`: the same loop in a process of its
+- :class:`~zvshape_ros.nodes.player.stream_proc.StreamProcess`: the same loop in a process of its
   own (``stream_process: true``);
-- :class:`~zvshape_ros.nodes.player_trajectory.TrajectoryOutput`: each move as one
+- :class:`~zvshape_ros.nodes.player.trajectory.TrajectoryOutput`: each move as one
   ``JointTrajectory`` for a trajectory controller (``output: joint_trajectory``), whose
   thread only keeps the controller's time in the same tick numbers.
 
-Each is a :class:`SetpointOutput`; :mod:`zvshape_ros.nodes.player_output` picks one by
+Each is a :class:`SetpointOutput`; :mod:`zvshape_ros.nodes.player.outputs` picks one by
 name (``OUTPUTS``) and builds it from the player's parameters. What the player reads of a
 move while it plays is a :class:`Program`.
 
@@ -24,8 +24,8 @@ import abc
 class Program:
     """One move's program as the output's caller reads it while it plays.
 
-    :class:`~zvshape_ros.nodes.stream.MoveProgram` holds the samples and counts what
-    happened to them in this process; :class:`~zvshape_ros.nodes.stream_proc.RemoteProgram`
+    :class:`~zvshape_ros.nodes.player.stream.MoveProgram` holds the samples and counts what
+    happened to them in this process; :class:`~zvshape_ros.nodes.player.stream_proc.RemoteProgram`
     holds the same samples and reads the counts from the stream process. Both have:
 
     ``move_id``
@@ -147,7 +147,7 @@ class SetpointOutput(abc.ABC):
 
     @abc.abstractmethod
     def play(self, program):
-        """Play ``program`` (a :class:`~zvshape_ros.nodes.stream.MoveProgram`) from the
+        """Play ``program`` (a :class:`~zvshape_ros.nodes.player.stream.MoveProgram`) from the
         next tick on. Returns the :class:`Program` to read its progress from and wait on
         (``done``): ``program`` itself, or its view in the stream process. Raises
         RuntimeError if there is no hold yet, a program still plays, or the output is
@@ -158,7 +158,7 @@ class SetpointOutput(abc.ABC):
         """From sample ``at`` of ``program`` (the one :meth:`play` returned) on, send the
         ``stop`` arrays (position, velocity, acceleration: a ramp to rest from the
         program's state at sample ``at``) instead; the program's arrays are spliced
-        (:func:`~zvshape_ros.nodes.stream.splice`). True if done; False, and nothing
+        (:func:`~zvshape_ros.nodes.player.stream.splice`). True if done; False, and nothing
         changes, if the output has already sent sample ``at`` (the trajectory controller:
         if its controller is less than ``SPLICE_MARGIN`` before it) or the program no
         longer plays."""

@@ -8,8 +8,8 @@ velocities and accelerations (the controller then interpolates with its quintic 
 (cancel, lost axis, shutdown) sends a second trajectory that replaces the rest by the
 shaped stop ramp, from a sample ahead of now.
 
-:class:`TrajectoryOutput` is a :class:`~zvshape_ros.nodes.output.SetpointOutput`, as
-:class:`~zvshape_ros.nodes.stream.SetpointStream` is: its thread only keeps time (which
+:class:`TrajectoryOutput` is a :class:`~zvshape_ros.nodes.player.output.SetpointOutput`, as
+:class:`~zvshape_ros.nodes.player.stream.SetpointStream` is: its thread only keeps time (which
 sample the controller is at, in the same ``seq`` numbers the stream would use), so
 progress, events, the evaluator's time line and the stop splice work unchanged.
 Nothing is published while no move runs: the controller holds its last point.
@@ -31,8 +31,8 @@ from builtin_interfaces.msg import Duration
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from zvshape_ros.nodes import common, qos
-from zvshape_ros.nodes.output import SetpointOutput
-from zvshape_ros.nodes.stream import clamp_step, max_step, splice, spliced
+from zvshape_ros.nodes.player.output import SetpointOutput
+from zvshape_ros.nodes.player.stream import clamp_step, max_step, splice, spliced
 
 #: The trajectory is stamped at least this far ahead of its publication [s]: the
 #: controller must have it before its first point is due.
@@ -68,7 +68,8 @@ def limited(position, velocity, acceleration, start, max_velocity, max_accelerat
     (``start`` before the first), and the number of positions clamped; where any was, the
     velocities and accelerations are the clamped path's own differences (within the
     limits), so the controller's spline through the points stays on it. Each position is
-    clamped as the setpoint stream clamps it (:func:`~zvshape_ros.nodes.stream.clamp_step`)."""
+    clamped as the setpoint stream clamps it
+    (:func:`~zvshape_ros.nodes.player.stream.clamp_step`)."""
     if not max_velocity or start is None:
         return position, velocity, acceleration, 0
     step = max_step(max_velocity, rate)

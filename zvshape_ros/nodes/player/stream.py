@@ -29,7 +29,7 @@ import numpy as np
 from zvshape_interfaces.msg import Setpoint, SetpointStats
 from zvshape_ros import names
 from zvshape_ros.nodes import qos
-from zvshape_ros.nodes.output import Program, SetpointOutput
+from zvshape_ros.nodes.player.output import Program, SetpointOutput
 from zvshape_ros.nodes.suite_time import CLOCK_STALL
 
 PREROLL, MOVE, STOP = Setpoint.PHASE_PREROLL, Setpoint.PHASE_MOVE, Setpoint.PHASE_STOP
@@ -43,7 +43,7 @@ FOLLOW_POLL = 0.0002
 class MoveProgram(Program):
     """The samples to stream for one move -- ``preroll`` samples of rest at the start
     position, then the trajectory -- and what happened while streaming them (the members
-    are described in :class:`~zvshape_ros.nodes.output.Program`).
+    are described in :class:`~zvshape_ros.nodes.player.output.Program`).
 
     Indices are into the whole program; ``move_sample = index - preroll``.
     """

@@ -1,6 +1,6 @@
 """Which output the player sends its moves through, chosen by name from :data:`OUTPUTS`
 (as rosbags chooses a storage plugin), each a
-:class:`~zvshape_ros.nodes.output.SetpointOutput`.
+:class:`~zvshape_ros.nodes.player.output.SetpointOutput`.
 
 The name follows from the player's parameters (:func:`output_kind`): ``output:
 joint_trajectory`` is the trajectory controller's; ``output: stream`` is the stream
@@ -8,9 +8,9 @@ process with ``stream_process: true``, and the stream thread with ``stream_proce
 false`` or on ``use_sim_time`` (only a thread follows a simulated clock).
 """
 
-from zvshape_ros.nodes.player_trajectory import TrajectoryOutput
-from zvshape_ros.nodes.stream import SetpointStream
-from zvshape_ros.nodes.stream_proc import StreamProcess
+from zvshape_ros.nodes.player.trajectory import TrajectoryOutput
+from zvshape_ros.nodes.player.stream import SetpointStream
+from zvshape_ros.nodes.player.stream_proc import StreamProcess
 
 #: The player's outputs by name.
 OUTPUTS = {"thread": SetpointStream, "process": StreamProcess,

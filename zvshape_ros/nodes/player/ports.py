@@ -1,11 +1,11 @@
-"""What a move (:class:`~zvshape_ros.nodes.player_machine.Move`) gets of the player node.
+"""What a move (:class:`~zvshape_ros.nodes.player.machine.Move`) gets of the player node.
 
 :class:`MoveView` is what the move reads: the newest carriage state, angle and recorder
 status the node polled, the reports and rig statistics it received, the stream's match,
 shutdown. :class:`MovePort` is what the move may do: call the shaper and the recorder
 (``rclpy`` clients: ``service_is_ready``, ``call_async``, ``remove_pending_request``,
 ``srv_name``), publish its event and plan, take an id, keep the modes of its plan.
-Both wrap a :class:`~zvshape_ros.nodes.player.PlayerNode` through its public members
+Both wrap a :class:`~zvshape_ros.nodes.player.node.PlayerNode` through its public members
 only; the machine's tests give their own objects with the same members.
 """
 

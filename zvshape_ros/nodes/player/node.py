@@ -31,11 +31,11 @@ from zvshape_interfaces.srv import PlanMove, Record
 from zvshape_ros import names, shaping
 from zvshape_ros.nodes import common, qos, realtime
 from zvshape_ros.nodes.parameters import Parameters
-from zvshape_ros.nodes.player_machine import SYNC_REST_SPEED, Move
-from zvshape_ros.nodes.player_ports import MovePort, MoveView
-from zvshape_ros.nodes.player_rest import SwingMeter
-from zvshape_ros.nodes.player_output import open_output
-from zvshape_ros.nodes.player_trajectory import joint_index
+from zvshape_ros.nodes.player.machine import SYNC_REST_SPEED, Move
+from zvshape_ros.nodes.player.ports import MovePort, MoveView
+from zvshape_ros.nodes.player.rest import SwingMeter
+from zvshape_ros.nodes.player.outputs import open_output
+from zvshape_ros.nodes.player.trajectory import joint_index
 
 #: The rig at rest must disagree with the hold this long before the hold is retaken [s].
 SYNC_AFTER = 0.5
@@ -119,7 +119,7 @@ class PlayerNode(common.SuiteNode):
         #: the modes of the latest plan (a stop ramp, the rest meter): the shaper's default
         self.modes = [shaping.Mode.from_damped(1.42, 0.15)]
         sim_time = self.sim_time = self.get_parameter("use_sim_time").value
-        # the output chosen from player_output.OUTPUTS: on use_sim_time (a lockstep rig's
+        # the output chosen from outputs.OUTPUTS: on use_sim_time (a lockstep rig's
         # clock) the stream thread follows the simulation
         self.stream = open_output(self, p, sim_time)
         self.stream.start()

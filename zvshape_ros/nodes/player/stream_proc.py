@@ -4,12 +4,12 @@ Traced from inside (``bench/bench_ticks.py``), the loop's late ticks in the play
 process were ticks waiting for the GIL, held by the player's other threads (the action
 thread watching the move, the executor): with SCHED_FIFO the loop was runnable at once,
 but the holder, an ordinary thread, was not. Here the loop runs the same
-:class:`~zvshape_ros.nodes.stream.SetpointStream` in a child process whose only other
+:class:`~zvshape_ros.nodes.player.stream.SetpointStream` in a child process whose only other
 Python thread sleeps on its control socket; with ``realtime_priority`` the whole child
 (its DDS threads too) runs SCHED_FIFO and locks its memory.
 
 :class:`StreamProcess` is the player's side, a
-:class:`~zvshape_ros.nodes.output.SetpointOutput` as ``SetpointStream`` is; its programs
+:class:`~zvshape_ros.nodes.player.output.SetpointOutput` as ``SetpointStream`` is; its programs
 (:class:`RemoteProgram`) show the loop's progress through a small shared status block the
 loop updates after each publication (one tick behind at most) and get their final
 figures when the loop reports them done. Commands (play, a
@@ -31,9 +31,9 @@ from multiprocessing.connection import Connection
 import numpy as np
 
 from zvshape_ros import names
-from zvshape_ros.nodes.output import Program, SetpointOutput
-from zvshape_ros.nodes.stream import PREROLL as _PREROLL
-from zvshape_ros.nodes.stream import splice
+from zvshape_ros.nodes.player.output import Program, SetpointOutput
+from zvshape_ros.nodes.player.stream import PREROLL as _PREROLL
+from zvshape_ros.nodes.player.stream import splice
 
 # status block: int64 slots
 SEQ, INDEX, START_SEQ, START_STAMP, SENT, PROG_ID, SUBS, EPOCH, LATENESS = range(9)
@@ -45,8 +45,8 @@ START_TIMEOUT = 60.0
 class RemoteProgram(Program):
     """A move program streamed by the child: the arrays here, the progress from the child.
 
-    The :class:`~zvshape_ros.nodes.output.Program` of a
-    :class:`~zvshape_ros.nodes.stream.MoveProgram` sent to the child: ``index``,
+    The :class:`~zvshape_ros.nodes.player.output.Program` of a
+    :class:`~zvshape_ros.nodes.player.stream.MoveProgram` sent to the child: ``index``,
     ``start_seq``, ``start_stamp_ns`` and ``sent`` from the status block while it streams
     (one tick behind at most), every count from the child's final figures once it is done
     (``late``, ``missed``, ``max_lateness_ns`` and ``publish_ns`` only then: 0 and []
@@ -374,7 +374,7 @@ def _child_main(argv):
 
     from zvshape_interfaces.msg import Setpoint
     from zvshape_ros.nodes import qos
-    from zvshape_ros.nodes.stream import MoveProgram, SetpointStream
+    from zvshape_ros.nodes.player.stream import MoveProgram, SetpointStream
 
     rclpy.init(args=[], signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     node = rclpy.create_node(node_name, namespace=namespace)

@@ -1,7 +1,7 @@
 """What a move found, as the player says it: the losses watched while streaming, the bag's
 STOP and the goal's result (codes of ``ExecuteMove.Result`` and a sentence each).
 
-The functions take the :class:`~zvshape_ros.nodes.player_machine.Move` they report on.
+The functions take the :class:`~zvshape_ros.nodes.player.machine.Move` they report on.
 """
 
 import math
@@ -10,8 +10,8 @@ from zvshape_interfaces.action import ExecuteMove
 from zvshape_interfaces.msg import MoveEvent
 from zvshape_ros import names
 from zvshape_ros.nodes import common
-from zvshape_ros.nodes.player_ports import at_time
-from zvshape_ros.nodes.stream import program_stats
+from zvshape_ros.nodes.player.ports import at_time
+from zvshape_ros.nodes.player.stream import program_stats
 
 R = ExecuteMove.Result
 
