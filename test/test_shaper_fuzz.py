@@ -38,7 +38,7 @@ def _outcome(response, elapsed):
 @pytest.mark.timeout(3600 if SOAK else 900)
 def test_fuzzed_requests_through_the_service_are_all_answered_correctly(suite):
     from zvshape_interfaces.srv import PlanMove
-    from zvshape_ros.nodes.shaper import LIMIT_PARAMS
+    from zvshape_ros.nodes.shaper.node import LIMIT_PARAMS
     from zvshape_ros.shaping import fuzz
     from zvshape_ros.shaping.request import Limits
 

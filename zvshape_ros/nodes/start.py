@@ -14,7 +14,7 @@ import signal
 import sys
 
 #: executable -> the module of its node, whose ``main()`` runs it (``python -m`` too)
-MODULES = {"shaper": "zvshape_ros.nodes.shaper",
+MODULES = {"shaper": "zvshape_ros.nodes.shaper.node",
            "player": "zvshape_ros.nodes.player.node",
            "rig_simulator": "zvshape_ros.nodes.rig_simulator",
            "evaluator": "zvshape_ros.nodes.evaluator",

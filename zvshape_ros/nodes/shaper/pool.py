@@ -57,7 +57,7 @@ def _worker_main(fd, memory_limit):
 
 
 class _Worker:
-    """One design process, started as ``python -m zvshape_ros.nodes.design_pool`` (not by
+    """One design process, started as ``python -m zvshape_ros.nodes.shaper.pool`` (not by
     multiprocessing, whose spawn would import the node's main module -- rclpy -- again)."""
 
     def __init__(self, memory_limit):

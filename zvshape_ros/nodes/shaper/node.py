@@ -2,7 +2,7 @@
 
 The design is the shaping library's (:func:`zvshape_ros.shaping.request.plan_request`:
 request fields -> library arguments, every limit checked before work is done); this node
-runs it in worker processes with a time limit (:class:`~zvshape_ros.nodes.design_pool.DesignPool`)
+runs it in worker processes with a time limit (:class:`~zvshape_ros.nodes.shaper.pool.DesignPool`)
 and answers. A bad request gets ``success = false`` and a message naming the field, its
 value and the limit; a request beyond what the shaper can take at once gets "busy". The
 node never dies on input and keeps serving.
@@ -21,9 +21,9 @@ from rclpy.task import Future
 from zvshape_interfaces.srv import PlanMove
 from zvshape_ros import names
 from zvshape_ros.nodes import common, qos, trajmsg
-from zvshape_ros.nodes.design_pool import DesignPool
+from zvshape_ros.nodes.shaper.pool import DesignPool
 from zvshape_ros.nodes.parameters import ConfigError, Parameters
-from zvshape_ros.nodes.shape_service import ShapeServer
+from zvshape_ros.nodes.shaper.shape_service import ShapeServer
 
 #: MoveRequest fields passed to the design (everything but nested messages)
 REQUEST_FIELDS = ("distance", "velocity_change", "duration", "unshaped_duration", "method",
