@@ -16,7 +16,7 @@ import sys
 #: executable -> the module of its node, whose ``main()`` runs it (``python -m`` too)
 MODULES = {"shaper": "zvshape_ros.nodes.shaper.node",
            "player": "zvshape_ros.nodes.player.node",
-           "rig_simulator": "zvshape_ros.nodes.rig_simulator",
+           "rig_simulator": "zvshape_ros.nodes.rig.node",
            "evaluator": "zvshape_ros.nodes.evaluator",
            "recorder": "zvshape_ros.nodes.recorder",
            "viewer": "zvshape_ros.nodes.viewer"}

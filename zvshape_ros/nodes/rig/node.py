@@ -23,7 +23,7 @@ Two clocks:
   says why on ``rig/move_stats``; it takes setpoints again when a new move starts.
 
 The rig's own stops (the watchdog's, and the lockstep rig's when the followed stream stops
-mid-move) are shaped for every mode of the rig (:func:`~zvshape_ros.nodes.rig_link.stop_shaper`).
+mid-move) are shaped for every mode of the rig (:func:`~zvshape_ros.nodes.rig.link.stop_shaper`).
 
 Either way a setpoint that jumps further than ``max_setpoint_step`` per tick from the one
 before (or, for the first, from the carriage) is refused and the rig holds
@@ -43,12 +43,12 @@ from zvshape_interfaces.msg import RigMoveStats, Setpoint
 from zvshape_ros import names
 from zvshape_ros.nodes import common, qos
 from zvshape_ros.nodes.parameters import ConfigError, Parameters, load_rig
-from zvshape_ros.nodes.rig_trajectory import TrajectoryInput
+from zvshape_ros.nodes.rig.trajectory import TrajectoryInput
 from zvshape_ros.nodes.two_mode import PayloadGyro, is_two_mode
 from zvshape_ros.rig import MoveTally, SetpointGuard, make_simulator, move_seed
 from zvshape_ros.rig.link import RealtimeLink, shaped_stop
 from zvshape_ros.rig.lockstep import FREE, GAP, SETPOINT, STOPPED, LockstepLine
-from zvshape_ros.nodes.rig_link import rig_clock_offset_ns, stop_shaper
+from zvshape_ros.nodes.rig.link import rig_clock_offset_ns, stop_shaper
 
 HOLD, PREROLL = Setpoint.PHASE_HOLD, Setpoint.PHASE_PREROLL
 #: Lockstep: /clock goes out every this many steps (200 Hz at 1 kHz: each node on
@@ -291,7 +291,7 @@ class RigSimulatorNode(common.SuiteNode):
         return rows
 
     def _realtime_loop(self):
-        from zvshape_ros.nodes.rig_link import realtime_tick
+        from zvshape_ros.nodes.rig.link import realtime_tick
 
         period, t0 = self.period_ns, self._t0
         # the node's clock (use_sim_time), shifted by the two-host tests' offset hook
