@@ -17,7 +17,7 @@ import sys
 MODULES = {"shaper": "zvshape_ros.nodes.shaper.node",
            "player": "zvshape_ros.nodes.player.node",
            "rig_simulator": "zvshape_ros.nodes.rig.node",
-           "evaluator": "zvshape_ros.nodes.evaluator",
+           "evaluator": "zvshape_ros.nodes.evaluator.node",
            "recorder": "zvshape_ros.nodes.recorder",
            "viewer": "zvshape_ros.nodes.viewer"}
 
