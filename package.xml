@@ -37,7 +37,7 @@
   <exec_depend>python3-rosbags</exec_depend>
   <exec_depend>python3-mcap</exec_depend>
 
-  <!-- the live view (nodes/viewer.py) and its protocol client (nodes/view_client.py) -->
+  <!-- the live view (nodes/viewer/node.py) and its protocol client (nodes/viewer/foxglove_client.py) -->
   <exec_depend>python3-foxglove-sdk-pip</exec_depend>
   <exec_depend>python3-websockets</exec_depend>
 

@@ -59,7 +59,7 @@ def line(label, st):
 def main():
     from zvshape_ros.suite.client import MoveClient
     from zvshape_ros.suite.launcher import Suite, run_parameters
-    from zvshape_ros.nodes.view_client import ViewClient
+    from zvshape_ros.nodes.viewer.foxglove_client import ViewClient
 
     _, domain = rosenv.apply_for_run()
     print(f"bench_view: ROS_DOMAIN_ID={domain}, loopback; {SECONDS:g} s moves, lockstep ideal rig")

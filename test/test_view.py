@@ -1,12 +1,12 @@
 """Issue 11 §3: the live view (Foxglove WebSocket) seen by a WebSocket client that speaks
-the protocol as the Foxglove app does (:mod:`zvshape_ros.nodes.view_client`)."""
+the protocol as the Foxglove app does (:mod:`zvshape_ros.nodes.viewer.foxglove_client`)."""
 
 import re
 
 import pytest
 
 from helpers import ALL_NODES, wait_for
-from zvshape_ros.nodes.view_client import ViewClient
+from zvshape_ros.nodes.viewer.foxglove_client import ViewClient
 
 
 @pytest.mark.ros

@@ -19,7 +19,7 @@ MODULES = {"shaper": "zvshape_ros.nodes.shaper.node",
            "rig_simulator": "zvshape_ros.nodes.rig.node",
            "evaluator": "zvshape_ros.nodes.evaluator.node",
            "recorder": "zvshape_ros.nodes.recorder",
-           "viewer": "zvshape_ros.nodes.viewer"}
+           "viewer": "zvshape_ros.nodes.viewer.node"}
 
 
 def _exit_quietly(signum, frame):

@@ -1,5 +1,5 @@
 """A minimal Foxglove WebSocket client: what the tests and ``bench/bench_view.py`` use to
-watch the live view (:mod:`zvshape_ros.nodes.viewer`) as the Foxglove app does.
+watch the live view (:mod:`zvshape_ros.nodes.viewer.node`) as the Foxglove app does.
 
 Protocol (foxglove-sdk 0.30): the subprotocol ``foxglove.sdk.v1`` (the server refuses the
 older ``foxglove.websocket.v1`` offered alone); JSON ``serverInfo`` and ``advertise`` from
