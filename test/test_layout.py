@@ -1,4 +1,6 @@
-"""The package's floors, read from the source: who may import whom, no cycles, module sizes.
+"""The package's floors, read from the source: who may import whom, no cycles, module sizes;
+inside ``nodes/``, the shared glue and one subpackage per node, which import each other's
+modules only where :data:`CROSS_NODE` lists it.
 
 Every import statement counts, the ones inside functions included (a function-level
 import hides a cycle from Python, not from this test).
@@ -25,7 +27,17 @@ MAX_LINES = 600
 FLOORS = {"zvshape_ros.errors": 0, "zvshape_ros.names": 0, "zvshape_ros.rosenv": 0,
           "zvshape_ros.shaping": 1, "zvshape_ros.rig": 1, "zvshape_ros.jobs": 1,
           "zvshape_ros.bag": 2, "zvshape_ros.analysis": 3,
-          "zvshape_ros.nodes": 4, "zvshape_ros.cli": 4, "zvshape_ros.suite": 4}
+          "zvshape_ros.nodes": 4, "zvshape_ros.cli": 5, "zvshape_ros.suite": 5}
+#: The ROS glue every node may use: the modules at the top of ``zvshape_ros/nodes/``.
+NODE_GLUE = ("common", "parameters", "qos", "realtime", "start", "suite_time", "trajmsg")
+#: The nodes, each a subpackage of ``zvshape_ros/nodes/`` (the recorder: one module).
+NODE_UNITS = ("evaluator", "player", "recorder", "rig", "shaper", "viewer")
+#: What one node imports of another, and why; nothing else crosses between nodes. The
+#: two-mode glue serves the rig simulator (the payload's gyro, ``is_two_mode``) as well as
+#: the evaluator, and reads a message's stamp as the recorder does.
+CROSS_NODE = {("zvshape_ros.nodes.rig.link", "zvshape_ros.nodes.evaluator.two_mode"),
+              ("zvshape_ros.nodes.rig.node", "zvshape_ros.nodes.evaluator.two_mode"),
+              ("zvshape_ros.nodes.evaluator.two_mode", "zvshape_ros.nodes.recorder")}
 #: Floors that run without ROS (a bag is read and analysed on a machine without rclpy).
 WITHOUT_ROS = ("zvshape_ros.errors", "zvshape_ros.names", "zvshape_ros.shaping",
                "zvshape_ros.rig", "zvshape_ros.jobs", "zvshape_ros.bag", "zvshape_ros.analysis")
@@ -133,6 +145,42 @@ def test_no_floor_imports_one_above_it():
             if their is not None and above > level:
                 wrong.append(f"{name} -> {target}")
     assert not wrong, wrong
+
+
+def _node_part(name):
+    """``name``'s part of ``zvshape_ros/nodes/``: a node of :data:`NODE_UNITS`, a glue
+    module of :data:`NODE_GLUE`, or None (outside nodes/, or the package itself)."""
+    parts = name.split(".")
+    return parts[2] if parts[:2] == ["zvshape_ros", "nodes"] and len(parts) > 2 else None
+
+
+def test_every_module_of_the_nodes_is_glue_or_of_one_node():
+    parts = {_node_part(name) for name in MODULES} - {None}
+    assert parts == set(NODE_GLUE) | set(NODE_UNITS)
+    assert not [unit for unit in NODE_UNITS if unit != "recorder"
+                and not MODULES[f"zvshape_ros.nodes.{unit}"][1]]
+
+
+def test_the_glue_imports_no_node():
+    wrong = [f"{name} -> {target}" for name in MODULES if _node_part(name) in NODE_GLUE
+             for target in _package_edges(name) if _node_part(target) in NODE_UNITS]
+    assert not wrong, wrong
+
+
+def test_a_node_imports_another_only_where_listed():
+    crossing = {(name, target) for name in MODULES if _node_part(name) in NODE_UNITS
+                for target in _package_edges(name)
+                if _node_part(target) in NODE_UNITS and _node_part(target) != _node_part(name)}
+    assert crossing == CROSS_NODE
+
+
+@pytest.mark.parametrize("unit", [u for u in NODE_UNITS if u != "recorder"])
+def test_a_node_package_imports_nothing(unit):
+    """``python -m zvshape_ros.nodes.player.stream_proc`` (and the shaper's pool workers)
+    import the package first: it must stay free of rclpy and of the node."""
+    path = MODULES[f"zvshape_ros.nodes.{unit}"][0]
+    tree = ast.parse(path.read_text(), str(path))
+    assert not [n for n in ast.walk(tree) if isinstance(n, (ast.Import, ast.ImportFrom))]
 
 
 @pytest.mark.parametrize("floor", WITHOUT_ROS)
