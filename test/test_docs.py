@@ -176,14 +176,14 @@ def test_the_node_tables_name_every_helper_node_in_the_source(page):
     """Each ``helper_node(suffix)`` of a node module is ``<its node name><suffix>``; the
     README's tables and the architecture's name them all."""
     from zvshape_ros import names
-    from zvshape_ros.suite.launcher import NODE_NAMES
+    from zvshape_ros.suite.launcher import MODULES, NODE_NAMES
 
     text = (REPO / page).read_text()
     section = _section("Nodes, topics, services, action") if page == "README.md" else \
         _section("The nodes", text)
     expected = {names.PLAYER_STREAM_NODE}
     for exe, node_name in NODE_NAMES.items():
-        source = (REPO / "zvshape_ros" / "nodes" / f"{exe}.py").read_text()
+        source = (REPO / (MODULES[exe].replace(".", "/") + ".py")).read_text()
         expected |= {node_name + s for s in re.findall(r'helper_node\("(\w+)"\)', source)}
     assert {"zvshape_player_monitor", "zvshape_recorder_writer"} <= expected
     for node_name in expected | set(NODE_NAMES.values()):
