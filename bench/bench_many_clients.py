@@ -82,7 +82,7 @@ def one_run(env, n, processes):
 
 def main():
     from zvshape_ros import rosenv
-    from zvshape_ros.nodes.launcher import node_command
+    from zvshape_ros.suite.launcher import node_command
 
     rosenv.apply_for_run()
     base = rosenv.child_env()
