@@ -20,12 +20,15 @@ from pathlib import Path
 
 
 def add_arguments(parser):
+    from zvshape_ros.shaping.modes import MEASURED_MODE
+
     parser.add_argument("input", metavar="IN", help="trajectory file (.yaml, .yml or .json)")
     parser.add_argument("--method", default=None, help="default: the file's, else proposed")
     parser.add_argument("--base", default=None, help="base u_b of the proposed methods (pulse)")
     parser.add_argument("--mode", nargs=2, action="append", metavar=("FD", "ZETA"), type=float,
                         default=None, help="a mode: damped frequency (Hz) and damping ratio; "
-                                           "repeatable (default: the file's, else 1.42 0.15)")
+                                           "repeatable (default: the file's, else "
+                                           f"{MEASURED_MODE.fd:g} {MEASURED_MODE.zeta:g})")
     parser.add_argument("--rate", type=float, default=None, help="sample rate (Hz), default 1000")
     parser.add_argument("--oat-delay", type=float, default=None, help="OAT delay T (s)")
     parser.add_argument("--joints", nargs="+", default=None,
@@ -140,7 +143,7 @@ def _plot(path, names, times, pos, sp):
 def run(args):
     from zvshape_ros.errors import InputError
     from zvshape_ros.shaping.filter import check_trajectory, shape_path
-    from zvshape_ros.shaping.modes import Mode
+    from zvshape_ros.shaping.modes import MEASURED_MODE, Mode
     from zvshape_ros.cli.shaper_defaults import limits as shaper_limits
 
     try:
@@ -149,8 +152,9 @@ def run(args):
         limits = shaper_limits(stroke_min=lo, stroke_max=hi, max_velocity=args.max_velocity,
                                max_acceleration=args.max_acceleration)
         times, pos = check_trajectory(names, points, args.joints, limits.max_samples)
-        pairs = args.mode or doc.get("modes") or [[1.42, 0.15]]
-        modes = [Mode.from_damped(float(f), float(z)) for f, z in pairs]
+        pairs = args.mode or doc.get("modes")
+        modes = [Mode.from_damped(float(f), float(z)) for f, z in pairs] if pairs \
+            else [MEASURED_MODE]
         rate = args.rate or float(doc.get("sample_rate") or 1000.0)
         if not math.isfinite(rate):
             raise InputError("sample_rate", rate, "finite")

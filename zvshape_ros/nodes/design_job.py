@@ -14,6 +14,7 @@ import traceback
 
 from zvshape_ros.shaping import Mode
 from zvshape_ros.errors import InputError
+from zvshape_ros.shaping.modes import MEASURED_MODE
 from zvshape_ros.shaping.request import Defaults, Limits, plan_request
 
 #: A small job run once when a worker starts, so the first real request does not pay for
@@ -23,8 +24,8 @@ WARM_UP = {"fields": {"distance": 0.1, "velocity_change": 0.0, "duration": 1.0,
                       "mode_frequencies": [], "damping_ratios": [], "oat_delay": 0.0,
                       "sample_rate": 0.0, "start_position": 0.0},
            "defaults": {"method": "proposed", "unshaped": "versine", "use": "velocity",
-                        "sample_rate": 1000.0, "mode_frequencies": [1.42],
-                        "damping_ratios": [0.15]},
+                        "sample_rate": 1000.0, "mode_frequencies": [MEASURED_MODE.fd],
+                        "damping_ratios": [MEASURED_MODE.zeta]},
            "limits": {"stroke_min": -1.0, "stroke_max": 1.0, "max_velocity": 10.0,
                       "max_acceleration": 100.0, "max_duration": 30.0,
                       "max_sample_rate": 10000.0, "max_samples": 30001, "max_modes": 4}}

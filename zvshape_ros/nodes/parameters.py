@@ -18,6 +18,7 @@ import math
 
 from zvshape_ros import names
 from zvshape_ros.errors import InputError
+from zvshape_ros.shaping.modes import MEASURED_MODE
 
 
 class ConfigError(InputError):
@@ -98,9 +99,9 @@ def _uses():
 
 
 SHAPER = (
-    Param("mode_frequencies", [1.42], "damped frequencies f_d of the modes to cancel (Sec. 5: "
+    Param("mode_frequencies", [MEASURED_MODE.fd], "damped frequencies f_d of the modes to cancel (Sec. 5: "
           "measured)", 0.01, 1000.0, unit="Hz"),
-    Param("damping_ratios", [0.15], "damping ratio of each mode, as many as mode_frequencies",
+    Param("damping_ratios", [MEASURED_MODE.zeta], "damping ratio of each mode, as many as mode_frequencies",
           0.0, 0.99),
     Param("default_method", "proposed", "method of requests that leave it empty",
           choices=_methods()),

@@ -51,7 +51,7 @@ from zvshape_ros.errors import InputError
 from .design import POLE_MERGE, RATE_FACTOR
 from .foh import foh_row
 from .kernels import conv_terms
-from .modes import Mode
+from .modes import MEASURED_MODE, Mode
 from .request import MAX_REQUEST_IMPULSES, Limits
 from .shapers import METHODS, build_kernel
 
@@ -310,7 +310,7 @@ def _zero_residual(y, t, modes):
 
 
 # --------------------------------------------------------------------------- the filter
-def shape_path(times, positions, method="proposed", modes=(Mode.from_damped(1.42, 0.15),),
+def shape_path(times, positions, method="proposed", modes=(MEASURED_MODE,),
                rate=1000.0, limits=None, base="pulse", oat_delay=None):
     """The path through ``positions`` at ``times`` shaped by ``method`` for ``modes``.
 
@@ -323,6 +323,7 @@ def shape_path(times, positions, method="proposed", modes=(Mode.from_damped(1.42
     method : str
         One of ``FILTER_METHODS``.
     modes : sequence of Mode
+        Default: ``MEASURED_MODE`` (f_d = 1.42 Hz, zeta = 0.15).
     rate : float
         Sample rate of the result (Hz), >= 20 x the highest f_d.
     limits : request.Limits, optional

@@ -35,7 +35,7 @@ import numpy as np
 
 from zvshape_ros.errors import InputError
 
-from .modes import Mode
+from .modes import MEASURED_MODE, Mode
 from .request import FLOAT_FIELDS, REQUEST_FIELDS, Defaults, Limits, plan_request
 from .shapers import METHODS, oat_gain
 
@@ -369,7 +369,7 @@ def _c_mismatched(rng, limits):
 def _with_modes(rng, limits):
     f = _valid(rng, limits)
     if not f["mode_frequencies"]:
-        f["mode_frequencies"], f["damping_ratios"] = [1.42], [0.15]
+        f["mode_frequencies"], f["damping_ratios"] = [MEASURED_MODE.fd], [MEASURED_MODE.zeta]
     return f
 
 

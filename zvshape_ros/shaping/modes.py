@@ -2,7 +2,11 @@
 
 ``Mode`` holds f0 and zeta, validated, and the derived f_d, w0, w_d, decay and pole (eq. 3)
 that the rest of the library reads; ``as_modes`` normalises a Mode or a sequence of them;
-``finite_positive`` is the check of every positive physical number the library takes.
+``finite_positive`` is the check of every positive physical number the library takes;
+``MEASURED_MODE`` is the one default mode of the suite.
+
+>>> MEASURED_MODE.fd, MEASURED_MODE.zeta
+(1.42, 0.15)
 """
 
 from __future__ import annotations
@@ -107,3 +111,10 @@ def as_modes(modes):
     if not out or not all(isinstance(m, Mode) for m in out):
         raise InputError("modes", modes, "a Mode or a non-empty sequence of Mode")
     return out
+
+
+#: The default mode wherever none is given (the shaper's parameters, ``Defaults``,
+#: ``shape_path``, ``zvshape shape``): f_d = 1.42 Hz, zeta = 0.15, the pendulum of the
+#: paper's rig as measured in Sec. 5 (``config/rig_measured.yaml``; Table 4's printed
+#: values would give f0 = 1.50 Hz, zeta = 0.157).  Its ``fd`` reads back as exactly 1.42.
+MEASURED_MODE = Mode.from_damped(1.42, 0.15)

@@ -38,7 +38,7 @@ from zvshape_ros.errors import InputError
 
 from .design import RATE_FACTOR, USES, Trajectory, design_move
 from .limits import Limits, check_limits, check_trajectory  # noqa: F401 - check_limits: re-exported
-from .modes import Mode
+from .modes import MEASURED_MODE, Mode
 from .response import predict
 from .shapers import METHODS, oat_delay
 from .unshaped import UNSHAPED
@@ -71,7 +71,7 @@ class Defaults:
     sample_rate : float
         For ``sample_rate`` = 0 (Hz).
     modes : tuple of Mode
-        For empty ``mode_frequencies`` and ``damping_ratios``.
+        For empty ``mode_frequencies`` and ``damping_ratios`` (``MEASURED_MODE``).
 
     Raises
     ------
@@ -83,7 +83,7 @@ class Defaults:
     unshaped: str = "versine"
     use: str = "velocity"
     sample_rate: float = 1000.0
-    modes: tuple = (Mode.from_damped(1.42, 0.15),)
+    modes: tuple = (MEASURED_MODE,)
 
     def __post_init__(self):
         for name, valid in (("method", tuple(METHODS)), ("unshaped", UNSHAPED), ("use", USES)):
