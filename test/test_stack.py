@@ -36,6 +36,24 @@ def test_generated_interfaces_import():
     assert "setpoint_stats" in ResidualReport.get_fields_and_field_types()
 
 
+def test_request_fields_are_the_move_request_messages():
+    """The library's REQUEST_FIELDS (the one list; the shaper's is derived from it) name the
+    fields of MoveRequest in order, each with the message's default."""
+    from zvshape_interfaces.msg import MoveRequest
+
+    from zvshape_ros.nodes.shaper import REQUEST_FIELDS as SHAPER_FIELDS, request_fields
+    from zvshape_ros.shaping.request import REQUEST_FIELDS
+
+    assert list(MoveRequest.get_fields_and_field_types()) == list(REQUEST_FIELDS)
+    assert SHAPER_FIELDS == tuple(REQUEST_FIELDS)
+    fields = request_fields(MoveRequest())
+    assert list(fields) == list(REQUEST_FIELDS)
+    for name, default in REQUEST_FIELDS.items():
+        value = fields[name]
+        assert (list(value) == list(default) if isinstance(default, tuple) else
+                value == default and type(value) is type(default)), name
+
+
 def test_installed_layout_is_what_ros2_run_and_launch_need():
     prefix = install_prefix()
     marker = prefix / "share/ament_index/resource_index/packages/zvshape_ros"

@@ -15,14 +15,11 @@ import traceback
 from zvshape_ros.shaping import Mode
 from zvshape_ros.errors import InputError
 from zvshape_ros.shaping.modes import MEASURED_MODE
-from zvshape_ros.shaping.request import Defaults, Limits, plan_request
+from zvshape_ros.shaping.request import REQUEST_FIELDS, Defaults, Limits, plan_request
 
 #: A small job run once when a worker starts, so the first real request does not pay for
 #: the library's lazy imports and first-call set-up.
-WARM_UP = {"fields": {"distance": 0.1, "velocity_change": 0.0, "duration": 1.0,
-                      "unshaped_duration": 0.0, "method": "", "unshaped": "", "use": "",
-                      "mode_frequencies": [], "damping_ratios": [], "oat_delay": 0.0,
-                      "sample_rate": 0.0, "start_position": 0.0},
+WARM_UP = {"fields": dict(REQUEST_FIELDS, distance=0.1, duration=1.0),
            "defaults": {"method": "proposed", "unshaped": "versine", "use": "velocity",
                         "sample_rate": 1000.0, "mode_frequencies": [MEASURED_MODE.fd],
                         "damping_ratios": [MEASURED_MODE.zeta]},

@@ -24,11 +24,11 @@ from zvshape_ros.nodes import common, qos, trajmsg
 from zvshape_ros.nodes.design_pool import DesignPool
 from zvshape_ros.nodes.parameters import ConfigError, Parameters
 from zvshape_ros.nodes.shape_service import ShapeServer
+from zvshape_ros.shaping.request import REQUEST_FIELDS as _DESIGN_FIELDS
 
-#: MoveRequest fields passed to the design (everything but nested messages)
-REQUEST_FIELDS = ("distance", "velocity_change", "duration", "unshaped_duration", "method",
-                  "unshaped", "use", "mode_frequencies", "damping_ratios", "oat_delay",
-                  "sample_rate", "start_position")
+#: MoveRequest fields passed to the design (everything but nested messages): the ones the
+#: library's ``plan_request`` reads.
+REQUEST_FIELDS = tuple(_DESIGN_FIELDS)
 LIMIT_PARAMS = ("stroke_min", "stroke_max", "max_velocity", "max_acceleration", "max_duration",
                 "max_sample_rate", "max_samples", "max_modes")
 
