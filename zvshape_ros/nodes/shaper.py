@@ -31,6 +31,11 @@ from zvshape_ros.shaping.request import REQUEST_FIELDS as _DESIGN_FIELDS
 REQUEST_FIELDS = tuple(_DESIGN_FIELDS)
 LIMIT_PARAMS = ("stroke_min", "stroke_max", "max_velocity", "max_acceleration", "max_duration",
                 "max_sample_rate", "max_samples", "max_modes")
+#: Longest the node waits at start-up for a design process to answer ready (s), then stops
+#: with a ConfigError. A process loads numpy and the library and designs one warm-up move:
+#: about 1 s on a quiet machine, several s on a loaded one; what has not answered in 60 s
+#: will not (a broken install, the memory limit), and the node must not hang unseen.
+DESIGN_START_TIMEOUT = 60.0
 
 
 def request_fields(move):
@@ -88,13 +93,14 @@ class ShaperNode(common.SuiteNode):
         self._closing = False
         # advertised once a design process can answer: a client that sees the service
         # gets its answer promptly (a design process loads the library in about 1 s)
-        deadline = time.monotonic() + 60.0
+        deadline = time.monotonic() + DESIGN_START_TIMEOUT
         while not self.pool.wait_ready(0.1):
             # (the workers die with this process: PR_SET_PDEATHSIG, EOF on their sockets)
             if common.stop_requested():      # Ctrl-C while starting: exit cleanly, now
                 raise KeyboardInterrupt
             if time.monotonic() > deadline:
-                raise ConfigError("the design processes did not start within 60 s")
+                raise ConfigError("the design processes did not start within "
+                                  f"{DESIGN_START_TIMEOUT:g} s")
         self._cb = ReentrantCallbackGroup()
         self.srv = self.create_service(PlanMove, names.PLAN_SERVICE, self.on_plan,
                                        qos_profile=qos.SERVICE_QOS, callback_group=self._cb)
