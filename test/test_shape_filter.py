@@ -66,7 +66,12 @@ def random_case(rng):
     return times, pos, modes
 
 
-CASES = [(seed, method) for seed in range(60) for method in (ZERO_VIBRATION[seed % 6],)]
+#: 60 seeded trajectories, the methods in turn: the first 12 (two per method) in every run,
+#: the other 48 marked slow (about 0.5 s each; all 60 run in `make test`).
+FAST_SEEDS = 12
+CASES = [pytest.param(seed, ZERO_VIBRATION[seed % 6], id=f"{seed}-{ZERO_VIBRATION[seed % 6]}",
+                      marks=() if seed < FAST_SEEDS else pytest.mark.slow)
+         for seed in range(60)]
 
 
 @pytest.mark.parametrize("seed,method", CASES)
