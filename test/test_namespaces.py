@@ -153,6 +153,15 @@ def test_example_bags_are_found_in_the_default_namespace():
         assert run.resolved["gyro"] == names.resolve(names.GYRO_TOPIC) and run.gyro_t.size > 1000
 
 
+@pytest.fixture(scope="module")
+def two_suites_bag(tmp_path_factory):
+    """A bag of two suites, /crane_a swinging 0.05 rad and /crane_b 0.02 rad (written once,
+    about 2.5 s; the tests only read it)."""
+    return make_bag(tmp_path_factory.mktemp("two"), name="two",
+                    suites={"/crane_a": 0.05, "/crane_b": 0.02})
+
+
+@pytest.mark.slow
 def test_a_bag_of_another_namespace_is_analysed_as_the_default_one(tmp_path):
     plain = make_bag(tmp_path / "plain", name="plain")
     moved = make_bag(tmp_path / "moved", name="moved", namespace="/plant/crane_a")
@@ -170,8 +179,9 @@ def test_a_bag_of_another_namespace_is_analysed_as_the_default_one(tmp_path):
     assert ident["modes"][0]["fd"] == pytest.approx(1.42, rel=0.01)
 
 
-def test_a_bag_of_two_suites_needs_namespace_and_it_picks_one(tmp_path, capsys):
-    bag = make_bag(tmp_path, name="two", suites={"/crane_a": 0.05, "/crane_b": 0.02})
+@pytest.mark.slow
+def test_a_bag_of_two_suites_needs_namespace_and_it_picks_one(two_suites_bag, tmp_path, capsys):
+    bag = two_suites_bag
     assert names.namespaces_in(list_topics(bag)) == ["/crane_a", "/crane_b"]
     with pytest.raises(BagError, match=r"2 suites, under the namespaces /crane_a, /crane_b: "
                                        r"choose one \(--namespace crane_a\)"):
@@ -207,8 +217,8 @@ def test_a_bag_of_two_suites_needs_namespace_and_it_picks_one(tmp_path, capsys):
     assert run.resolved["gyro"] == "/crane_b/gyro" and run.namespace == ""
 
 
-def test_replay_resolves_relative_topics_in_the_bags_suite(tmp_path):
-    bag = make_bag(tmp_path, name="two", suites={"/crane_a": 0.05, "/crane_b": 0.02})
+def test_replay_resolves_relative_topics_in_the_bags_suite(two_suites_bag, tmp_path):
+    bag = two_suites_bag
     with pytest.raises(BagError, match="choose one"):
         load_messages(bag, ["gyro"])
     topics, messages, _ = load_messages(bag, ["gyro", "move_event"], namespace="crane_b")
