@@ -28,7 +28,8 @@ from zvshape_interfaces.action import ExecuteMove
 from zvshape_interfaces.msg import (MoveEvent, MovePlan, PendulumAngle, RecorderStatus,
                                     ResidualReport, RigMoveStats)
 from zvshape_interfaces.srv import PlanMove, Record
-from zvshape_ros import names, shaping
+from zvshape_ros import names
+from zvshape_ros.shaping.modes import MEASURED_MODE
 from zvshape_ros.nodes import common, qos, realtime
 from zvshape_ros.nodes.parameters import Parameters
 from zvshape_ros.nodes.player.machine import SYNC_REST_SPEED, Move
@@ -117,7 +118,7 @@ class PlayerNode(common.SuiteNode):
         self.create_subscription(JointTrajectory, names.TRAJECTORY_IN_TOPIC, self._on_trajectory,
                                  qos.COMMAND_QOS, callback_group=self._cb)
         #: the modes of the latest plan (a stop ramp, the rest meter): the shaper's default
-        self.modes = [shaping.Mode.from_damped(1.42, 0.15)]
+        self.modes = [MEASURED_MODE]
         sim_time = self.sim_time = self.get_parameter("use_sim_time").value
         # the output chosen from outputs.OUTPUTS: on use_sim_time (a lockstep rig's
         # clock) the stream thread follows the simulation
