@@ -88,8 +88,8 @@ def plain_timer():
 
 def plain_timer_beside_suite():
     """The plain timer while shaper, player, rig and evaluator run (idle, streaming holds)."""
-    from zvshape_ros.nodes.client import MoveClient
-    from zvshape_ros.nodes.launcher import Suite, run_parameters
+    from zvshape_ros.suite.client import MoveClient
+    from zvshape_ros.suite.launcher import Suite, run_parameters
 
     suite = Suite(run_parameters("ideal", "lockstep"),
                   nodes=("shaper", "rig_simulator", "evaluator", "player")).start()
@@ -105,8 +105,8 @@ def plain_timer_beside_suite():
 
 def player_and_shaper(priority=0):
     from zvshape_interfaces.msg import MoveRequest
-    from zvshape_ros.nodes.client import MoveClient
-    from zvshape_ros.nodes.launcher import Suite, run_parameters
+    from zvshape_ros.suite.client import MoveClient
+    from zvshape_ros.suite.launcher import Suite, run_parameters
 
     overrides = run_parameters("ideal", "lockstep")
     overrides.setdefault("player", {})["realtime_priority"] = priority
@@ -139,7 +139,7 @@ def player_and_shaper(priority=0):
 
 def design_time(method, repeat=size(9, 1)):
     """Median time of the design alone (what a design worker does) for the bench's move [s]."""
-    from zvshape_ros.nodes.design_job import WARM_UP, run_job
+    from zvshape_ros.jobs.design import WARM_UP, run_job
 
     job = {**WARM_UP, "fields": {**WARM_UP["fields"], "method": method, "distance": 0.3,
                                  "duration": 2.0}}
