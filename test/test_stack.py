@@ -41,7 +41,7 @@ def test_request_fields_are_the_move_request_messages():
     fields of MoveRequest in order, each with the message's default."""
     from zvshape_interfaces.msg import MoveRequest
 
-    from zvshape_ros.nodes.shaper import REQUEST_FIELDS as SHAPER_FIELDS, request_fields
+    from zvshape_ros.nodes.shaper.node import REQUEST_FIELDS as SHAPER_FIELDS, request_fields
     from zvshape_ros.shaping.request import REQUEST_FIELDS
 
     assert list(MoveRequest.get_fields_and_field_types()) == list(REQUEST_FIELDS)
