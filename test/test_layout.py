@@ -29,15 +29,14 @@ FLOORS = {"zvshape_ros.errors": 0, "zvshape_ros.names": 0, "zvshape_ros.rosenv":
           "zvshape_ros.bag": 2, "zvshape_ros.analysis": 3,
           "zvshape_ros.nodes": 4, "zvshape_ros.cli": 5, "zvshape_ros.suite": 5}
 #: The ROS glue every node may use: the modules at the top of ``zvshape_ros/nodes/``.
-NODE_GLUE = ("common", "parameters", "qos", "realtime", "start", "suite_time", "trajmsg")
+NODE_GLUE = ("common", "parameters", "qos", "realtime", "start", "suite_time", "trajmsg",
+             "two_mode")
 #: The nodes, each a subpackage of ``zvshape_ros/nodes/`` (the recorder: one module).
 NODE_UNITS = ("evaluator", "player", "recorder", "rig", "shaper", "viewer")
-#: What one node imports of another, and why; nothing else crosses between nodes. The
-#: two-mode glue serves the rig simulator (the payload's gyro, ``is_two_mode``) as well as
-#: the evaluator, and reads a message's stamp as the recorder does.
-CROSS_NODE = {("zvshape_ros.nodes.rig.link", "zvshape_ros.nodes.evaluator.two_mode"),
-              ("zvshape_ros.nodes.rig.node", "zvshape_ros.nodes.evaluator.two_mode"),
-              ("zvshape_ros.nodes.evaluator.two_mode", "zvshape_ros.nodes.recorder")}
+#: What one node imports of another, and why; nothing else crosses between nodes. None:
+#: what two nodes share is glue (the two-mode glue serves the rig simulator's payload gyro
+#: and the evaluator's modal report; a message's stamp is read by common).
+CROSS_NODE = set()
 #: Floors that run without ROS (a bag is read and analysed on a machine without rclpy).
 WITHOUT_ROS = ("zvshape_ros.errors", "zvshape_ros.names", "zvshape_ros.shaping",
                "zvshape_ros.rig", "zvshape_ros.jobs", "zvshape_ros.bag", "zvshape_ros.analysis")

@@ -12,6 +12,7 @@ import faulthandler
 import math
 import os
 import signal
+import struct
 import sys
 import threading
 import time
@@ -45,6 +46,16 @@ def time_msg_ns(ns):
 
 def from_time_msg(stamp):
     return stamp.sec + stamp.nanosec * 1e-9
+
+
+_STAMP = struct.Struct("<iI")
+
+
+def header_stamp_ns(data):
+    """Stamp of a serialised message that starts with a ``std_msgs/Header`` (CDR little
+    endian: 4 bytes of encapsulation, then ``int32 sec, uint32 nanosec``)."""
+    sec, nsec = _STAMP.unpack_from(data, 4)
+    return sec * 1_000_000_000 + nsec
 
 
 def stamp_ns(stamp):

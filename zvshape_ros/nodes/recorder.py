@@ -29,7 +29,6 @@ shutdown never block on a stuck writer. Once the call returns the bag is closed.
 
 import contextlib
 import itertools
-import struct
 import threading
 import time
 import traceback
@@ -68,7 +67,6 @@ PER_MOVE = {
     names.RIG_STATS_TOPIC: (RigMoveStats, "zvshape_interfaces/msg/RigMoveStats", qos.EVENT_QOS),
     names.MODAL_REPORT_TOPIC: (ModalReport, "zvshape_interfaces/msg/ModalReport", qos.STATE_QOS),
 }
-_STAMP = struct.Struct("<iI")
 #: Shutting down, a STOP waits at most this long [s, wall] for the streams' end.
 SHUTDOWN_WAIT = 1.0
 #: On use_sim_time before the first /clock: at most this many messages wait for its time.
@@ -77,13 +75,6 @@ EARLY_LIMIT = 60_000
 #: [s, suite time] is stuck: a disk that hangs. Well above a slow disk's stall (an SD card,
 #: a network disk: 1.5 s is recorded whole, test_faults.py).
 WRITE_STUCK = 3.0
-
-
-def header_stamp_ns(data):
-    """Stamp of a serialised message that starts with a ``std_msgs/Header`` (CDR little
-    endian: 4 bytes of encapsulation, then ``int32 sec, uint32 nanosec``)."""
-    sec, nsec = _STAMP.unpack_from(data, 4)
-    return sec * 1_000_000_000 + nsec
 
 
 class _Recording:
@@ -220,7 +211,7 @@ class RecorderNode(common.SuiteNode):
             if rec is None or rec.bag is None or topic not in rec.topics:
                 return
             if self._write(rec, topic, data):
-                rec.last_stamp[topic] = header_stamp_ns(data)
+                rec.last_stamp[topic] = common.header_stamp_ns(data)
                 rec.last_arrival[topic] = now = self.suite_time.now()
                 if is_setpoint:
                     rec.last_player = now

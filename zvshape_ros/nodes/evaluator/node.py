@@ -25,7 +25,7 @@ from zvshape_ros.analysis.report import (evaluate_run, report_to_msg_fields, sel
 from zvshape_ros.analysis.theta import GyroIntegrator
 from zvshape_ros.nodes import common, qos
 from zvshape_ros.nodes.parameters import Parameters
-from zvshape_ros.nodes.evaluator.two_mode import ModalEvaluator
+from zvshape_ros.nodes.two_mode import ModalEvaluator
 from zvshape_ros.errors import InputError
 
 

@@ -10,7 +10,7 @@ so nothing but the stamps it publishes before the first setpoint depends on it.
 import os
 
 from zvshape_ros.shaping import Mode, build_kernel
-from zvshape_ros.nodes.evaluator.two_mode import is_two_mode
+from zvshape_ros.nodes.two_mode import is_two_mode
 
 CLOCK_OFFSET_VARIABLE = "ZVSHAPE_TEST_CLOCK_OFFSET"
 

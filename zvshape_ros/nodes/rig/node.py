@@ -44,7 +44,7 @@ from zvshape_ros import names
 from zvshape_ros.nodes import common, qos
 from zvshape_ros.nodes.parameters import ConfigError, Parameters, load_rig
 from zvshape_ros.nodes.rig.trajectory import TrajectoryInput
-from zvshape_ros.nodes.evaluator.two_mode import PayloadGyro, is_two_mode
+from zvshape_ros.nodes.two_mode import PayloadGyro, is_two_mode
 from zvshape_ros.rig import MoveTally, SetpointGuard, make_simulator, move_seed
 from zvshape_ros.rig.link import RealtimeLink, shaped_stop
 from zvshape_ros.rig.lockstep import FREE, GAP, SETPOINT, STOPPED, LockstepLine

@@ -22,7 +22,7 @@ from zvshape_ros.analysis.modal import ANGLES, modal_residual_from_gyros
 from zvshape_ros.analysis.report import select_samples
 from zvshape_ros.errors import InputError
 from zvshape_ros.nodes import qos
-from zvshape_ros.nodes.recorder import header_stamp_ns
+from zvshape_ros.nodes.common import header_stamp_ns
 from zvshape_ros.rig import DoublePendulumRigConfig, load_rig_config
 
 DEG = 0.017453292519943295
