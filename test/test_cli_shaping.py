@@ -20,6 +20,7 @@ def _args(module, argv):
 
 
 @pytest.mark.timeout(300)
+@pytest.mark.slow  # paper_cells: the duration scans, about 5 s, which no other fast test needs
 def test_compare_writes_tables_plots_json(tmp_path, capsys, monkeypatch, paper_cells):
     # the verb's tables, plots and JSON of the session's cells (paper.reproduce runs once
     # per test run; test_paper_tables checks the cells themselves)

@@ -7,20 +7,40 @@ from zvshape_ros.shaping import paper
 PUB = paper.published()
 
 
-@pytest.fixture(scope="module")
-def records(paper_cells):
-    recs, _ = paper_cells
+def _by_key(recs):
     return {(r["zeta"], r["use"], r["unshaped"], r["method"], r["metric"]): r for r in recs}
+
+
+@pytest.fixture(scope="module")
+def quick_records():
+    """The cells of ``paper.reproduce(scan=False)`` (0.4 s): all but the duration scans."""
+    return _by_key(paper.reproduce(scan=False)[0])
+
+
+@pytest.fixture(scope="module")
+def scan_records(paper_cells):
+    """Every cell, the duration scans ("lower_up_to") included: the session's paper_cells."""
+    return _by_key(paper_cells[0])
 
 
 def _id(key):
     return "-".join(str(k) for k in key)
 
 
+def _cell(key):
+    """A "lower_up_to" cell needs the duration scans of ``paper_cells`` (about 5 s, once per
+    run): marked slow; test_text_crossings_fig12 runs one scan in every run."""
+    return pytest.param(key, id=_id(key),
+                        marks=pytest.mark.slow if key[-1] == "lower_up_to" else ())
+
+
 @pytest.mark.timeout(300)
-@pytest.mark.parametrize("key", sorted(PUB, key=str), ids=_id)
-def test_published_cell(key, records):
-    rec = records[key]
+@pytest.mark.parametrize("key", [_cell(k) for k in sorted(PUB, key=str)])
+def test_published_cell(key, request):
+    if key[-1] == "lower_up_to":
+        rec = request.getfixturevalue("scan_records")[key]
+    else:
+        rec = request.getfixturevalue("quick_records")[key]
     value, pub = rec["value"], rec["paper"]
     metric = key[-1]
     if key in paper.KNOWN_DIFFERENCES:
