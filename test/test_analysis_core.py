@@ -205,14 +205,12 @@ def test_integrated_gyro_noise_is_never_a_clear_oscillation(seed):
         assert noise.warnings[0].startswith("no clear oscillation"), noise.warnings
 
 
-@pytest.mark.slow
 def test_table4_and_measured_are_told_apart():
     fds = [identify_free_oscillation(o["t"], o["theta"], t_start=te).fd
            for _, o, te in (excited_run("measured"), excited_run("table4"))]
     assert_allclose(fds[1] / fds[0], load_rig_config("table4").fd / 1.42, rtol=2e-3)
 
 
-@pytest.mark.slow
 def test_large_amplitude_swings_slower():
     fd = {}
     for amp in (5.0, 60.0):  # peak ~3 deg and ~40 deg

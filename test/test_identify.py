@@ -52,7 +52,6 @@ def test_identify_free_oscillation_of_a_foreign_bag(tmp_path, capsys):
     assert ident["fd"] == pytest.approx(FD, rel=0.01) and ident["zeta"] == pytest.approx(ZETA, rel=0.05)
 
 
-@pytest.mark.slow
 def test_identify_refuses_a_record_without_oscillation(tmp_path, capsys):
     # a pendulum at rest: the gyro shows white noise only (0.1 deg/s per sample)
     bag = make_bag(tmp_path, events=False, amp=0.0, noise=math.radians(0.1))

@@ -161,7 +161,6 @@ def two_suites_bag(tmp_path_factory):
                     suites={"/crane_a": 0.05, "/crane_b": 0.02})
 
 
-@pytest.mark.slow
 def test_a_bag_of_another_namespace_is_analysed_as_the_default_one(tmp_path):
     plain = make_bag(tmp_path / "plain", name="plain")
     moved = make_bag(tmp_path / "moved", name="moved", namespace="/plant/crane_a")
@@ -179,7 +178,6 @@ def test_a_bag_of_another_namespace_is_analysed_as_the_default_one(tmp_path):
     assert ident["modes"][0]["fd"] == pytest.approx(1.42, rel=0.01)
 
 
-@pytest.mark.slow
 def test_a_bag_of_two_suites_needs_namespace_and_it_picks_one(two_suites_bag, tmp_path, capsys):
     bag = two_suites_bag
     assert names.namespaces_in(list_topics(bag)) == ["/crane_a", "/crane_b"]

@@ -167,7 +167,6 @@ def test_two_mode_design_removes_both_modes_on_the_ideal_carriage():
     assert one.mode_residual[1] > 1.0 * unshaped.mode_residual[1]
 
 
-@pytest.mark.slow
 def test_identification_finds_both_modes_of_a_free_swing():
     """The measured-like rig (gyro noise, bias, filter, ADC; PI carriage): a short unshaped
     kick, then the free swing integrated from the hook gyro, as `zvshape identify` does."""
