@@ -170,7 +170,7 @@ def _oracle(tr, mode):
 
 @pytest.mark.timeout(120)
 @pytest.mark.parametrize("use", ["acceleration", "velocity",
-                                 pytest.param("displacement", marks=pytest.mark.slow)])  # ~6 s
+                                 pytest.param("displacement", marks=pytest.mark.slow)])  # ~4 s quiet
 def test_response_against_solve_ivp(use):
     m = Mode(1.0, 0.2)
     tr = design_move("zv", unshaped="versine", use=use, modes=m, duration=1.1)
