@@ -2,8 +2,9 @@
 
 Public API
 ----------
-Mode, design_move, Trajectory, model_response, predict, residual_amplitudes,
-laplace_at_poles, sensitivity, feasible_slope, METHODS, UNSHAPED, USES, BASES;
+Mode, MEASURED_MODE (the default mode), design_move, Trajectory, model_response, predict,
+residual_amplitudes, laplace_at_poles, sensitivity, feasible_slope, METHODS, UNSHAPED, USES,
+BASES;
 for a MoveRequest: plan_request, Limits, Defaults, Plan (``request``); a seeded
 request fuzzer and its check in ``fuzz``.  Everything refused raises the project's one
 error type, :class:`zvshape_ros.errors.InputError`.
@@ -18,7 +19,7 @@ import importlib
 _HOME = {
     "design": ("USES", "Trajectory", "design_move"),
     "kernels": ("BASES", "base_kernel", "first_spectral_zero"),
-    "modes": ("Mode",),
+    "modes": ("MEASURED_MODE", "Mode"),
     "response": ("feasible_slope", "laplace_at_poles", "model_response", "predict",
                  "proposed_slope_eq35", "residual_amplitudes", "sensitivity", "zv_slope_eq31"),
     "shapers": ("METHODS", "Method", "build_kernel"),
@@ -27,7 +28,7 @@ _HOME = {
 }
 _MODULE_OF = {name: module for module, names in _HOME.items() for name in names}
 
-__all__ = ["BASES", "UNSHAPED", "USES", "METHODS", "Method", "Mode", "Trajectory",
+__all__ = ["BASES", "UNSHAPED", "USES", "METHODS", "MEASURED_MODE", "Method", "Mode", "Trajectory",
            "Defaults", "Limits", "Plan", "plan_request",
            "base_kernel", "build_kernel", "design_move", "feasible_slope", "first_spectral_zero",
            "laplace_at_poles", "model_response", "predict", "proposed_slope_eq35",
