@@ -165,9 +165,10 @@ def test_a_restarted_player_never_executes_a_stale_trajectory(suite):
 
     suite.start("ideal")
     node = suite.node
-    events, samples, restart_ns, old_ns = [], [], [None], [0]
+    events, samples, restart_ns, old_ns, arrived = [], [], [None], [0], [time.monotonic()]
 
     def on_setpoint(sample):
+        arrived[0] = time.monotonic()
         # only the new player's (the old one's may still be in our reader): counted as they
         # come, so the wait below costs O(1) per callback on a loaded machine. The stamps
         # are on the rig's clock: the new player's time line starts past the old one's end
@@ -185,7 +186,9 @@ def test_a_restarted_player_never_executes_a_stale_trajectory(suite):
     pub.publish(ready.trajectory)
     assert spin_until(node, lambda: any(e.event == MoveEvent.FINISHED for e in events), 20.0)
     suite.procs["player"].stop()
-    spin_until(node, lambda: False, 0.5)        # the old player's last samples arrive
+    # the old player's last samples arrive: a reader on a loaded machine may still be
+    # seconds behind the stream when the FINISHED event (another topic) is in
+    spin_until(node, lambda: time.monotonic() - arrived[0] > 0.5, 30.0)
     restart_ns[0] = old_ns[0]
     suite.launch("player")
     assert spin_until(node, lambda: len(samples) > 3000, 30.0), "the new player never streamed"
